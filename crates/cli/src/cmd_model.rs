@@ -1,0 +1,15 @@
+//! `choreo train` and `choreo bench model` (owned by the TSMT issue; replaced when it lands).
+
+#[derive(clap::Args)]
+pub struct TrainArgs {}
+
+pub fn train(_args: TrainArgs) -> anyhow::Result<()> {
+    anyhow::bail!("`choreo train` is not built yet")
+}
+
+#[derive(clap::Args)]
+pub struct BenchArgs {}
+
+pub fn bench(_args: BenchArgs) -> anyhow::Result<()> {
+    anyhow::bail!("`choreo bench model` is not built yet")
+}
