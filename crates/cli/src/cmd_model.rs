@@ -1,11 +1,4 @@
-//! `choreo train` and `choreo bench model` (owned by the TSMT issue; replaced when it lands).
-
-#[derive(clap::Args)]
-pub struct TrainArgs {}
-
-pub fn train(_args: TrainArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`choreo train` is not built yet")
-}
+//! `choreo bench model` (owned by the TSMT issue; replaced when it lands).
 
 #[derive(clap::Args)]
 pub struct BenchArgs {}

@@ -9,6 +9,7 @@ mod cmd_eval;
 mod cmd_generate;
 mod cmd_model;
 mod cmd_motion;
+mod cmd_train;
 
 /// Turn music into 3D dance with the Two-Stream Motion Transformer (TSMT).
 ///
@@ -35,7 +36,7 @@ enum Command {
     #[command(subcommand)]
     Data(cmd_data::Command),
     /// Train a TSMT model from a config file.
-    Train(cmd_model::TrainArgs),
+    Train(cmd_train::Args),
     /// Evaluate a model: every metric of the paper and of AIST++, one report.
     Eval(cmd_eval::Args),
     /// Print speed figures (audio front end, model training and sampling).
@@ -58,7 +59,7 @@ fn main() -> anyhow::Result<()> {
         Command::Motion(cmd) => cmd_motion::run(cmd),
         Command::Audio(cmd) => cmd_audio::run(cmd),
         Command::Data(cmd) => cmd_data::run(cmd),
-        Command::Train(args) => cmd_model::train(args),
+        Command::Train(args) => cmd_train::run(args),
         Command::Eval(args) => cmd_eval::run(args),
         Command::Bench(BenchCommand::Audio(args)) => cmd_audio::bench(args),
         Command::Bench(BenchCommand::Model(args)) => cmd_model::bench(args),

@@ -36,7 +36,11 @@ pub struct Motion {
 
 impl Motion {
     /// Builds a motion; `positions.len()` must be a multiple of the joint count and every value finite.
-    pub fn new(fps: Fps, skeleton: Skeleton, positions: Vec<[f32; 3]>) -> Result<Self, MotionError> {
+    pub fn new(
+        fps: Fps,
+        skeleton: Skeleton,
+        positions: Vec<[f32; 3]>,
+    ) -> Result<Self, MotionError> {
         let joints = skeleton.len();
         if positions.len() % joints != 0 {
             return Err(MotionError::ShapeMismatch {
@@ -44,7 +48,10 @@ impl Motion {
                 joints,
             });
         }
-        if let Some(i) = positions.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
+        if let Some(i) = positions
+            .iter()
+            .position(|p| p.iter().any(|v| !v.is_finite()))
+        {
             return Err(MotionError::NonFinite {
                 frame: i / joints,
                 joint: i % joints,
