@@ -1,1 +1,49 @@
-//! placeholder
+//! Corpus building for choreo: real motion capture paired with real music by beat-synchronous
+//! retiming (DESIGN.md §4), cut into 480-frame windows with a song-level train/test split.
+//!
+//! There is no large dance-motion dataset offline, so the corpus is made from what exists: real
+//! mocap clips (DeepMimic, CMU, boxing) are cut at their motion beats ([`kinematic`]) into moves
+//! ([`graph`]), and each song gets its own dance by walking the motion graph and time-warping
+//! every move so its motion beats land on the song's beats ([`warp`], [`choreograph`]), the
+//! rhythmic-motion synthesis of Kim et al. 2003. The corpus is therefore *retimed real mocap*,
+//! not recorded dance.
+//!
+//! ```
+//! use choreo_data::choreograph::{ChoreoParams, choreograph};
+//! use choreo_data::graph::{ClipInput, LibraryParams, MoveLibrary};
+//! use choreo_motion::{Fps, Motion, Skeleton};
+//! use rand::SeedableRng;
+//!
+//! // A toy clip: the T-pose with both hands bobbing once a second.
+//! let skeleton = Skeleton::h36m();
+//! let rest: Vec<[f32; 3]> = skeleton.joints().iter().map(|j| j.offset).collect();
+//! let mut positions = Vec::new();
+//! for t in 0..120 {
+//!     let bob = (t as f32 / 60.0 * std::f32::consts::TAU).sin() * 0.2;
+//!     for (j, p) in rest.iter().enumerate() {
+//!         positions.push([p[0], p[1] + if j == 13 || j == 16 { bob } else { 0.0 }, p[2]]);
+//!     }
+//! }
+//! let motion = Motion::new(Fps::new(60.0).unwrap(), skeleton, positions).unwrap();
+//! let clip = ClipInput { name: "bob".into(), style: "demo".into(), motion };
+//! let library = MoveLibrary::new(&[clip], &LibraryParams::default()).unwrap();
+//!
+//! // Dance 10 s to a 110 BPM beat.
+//! let beats: Vec<f64> = (0..19).map(|k| 0.3 + k as f64 * 60.0 / 110.0).collect();
+//! let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+//! let dance = choreograph(&library, &|_| true, &beats, 10.0, &ChoreoParams::default(), &mut rng)
+//!     .unwrap();
+//! assert_eq!(dance.frames, 240);
+//! assert_eq!(dance.positions.len(), 240 * 17);
+//! ```
+
+pub mod choreograph;
+mod error;
+pub mod facing;
+pub mod graph;
+pub mod kinematic;
+#[cfg(test)]
+mod testutil;
+pub mod warp;
+
+pub use error::DataError;

@@ -1,0 +1,540 @@
+//! Beat-synchronous synthesis: a walk through the motion graph whose moves are time-warped so
+//! every motion beat lands on a music beat (Kim et al. 2003, *Rhythmic-motion synthesis based on
+//! motion-beat analysis*).
+//!
+//! The song's beats are extended to cover the whole song (with the median beat interval before
+//! the first and after the last beat) and subdivided into half beats. Each move maps its motion
+//! beats onto every `step`-th half beat (`step` = 2 is one motion beat per music beat, 4 is
+//! half time, 1 double time), choosing the step whose warp factors stay inside [`WarpLimits`] and
+//! are closest to 1. The next move is drawn among the cheapest pose-similar feasible ones; it is
+//! turned to face where the previous move ended, placed where it ended, and its first
+//! [`ChoreoParams::blend_seconds`] are blended from the previous end pose (a decaying offset, so
+//! the join is continuous). When no move fits, the dancer holds the pose for one beat.
+
+use crate::DataError;
+use crate::facing::{rotate_y, wrap_angle, yaw};
+use crate::graph::{JOINTS, MoveLibrary, frame_at};
+use crate::warp::{WarpLimits, render, warp_factors};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+/// Settings of [`choreograph`]; [`Default`] gives the corpus values.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChoreoParams {
+    /// Output frame rate (default 24 fps, the model's rate).
+    pub fps: f64,
+    pub warp: WarpLimits,
+    /// Length of the blended join in seconds (default 0.25 s).
+    pub blend_seconds: f64,
+    /// The next move is drawn among this many cheapest feasible candidates (default 8).
+    pub candidates: usize,
+    /// Softness of that draw in metres of pose distance (default 0.05 m): lower = greedier.
+    pub temperature_m: f64,
+    /// Half-beat steps to try per motion beat (default 2, 4, 1, 6, 8); odd steps put motion
+    /// beats on off-beats and cost [`ChoreoParams::offbeat_penalty`].
+    pub steps: Vec<usize>,
+    pub offbeat_penalty: f64,
+}
+
+impl Default for ChoreoParams {
+    fn default() -> Self {
+        Self {
+            fps: 24.0,
+            warp: WarpLimits::default(),
+            blend_seconds: 0.25,
+            candidates: 8,
+            temperature_m: 0.05,
+            steps: vec![2, 4, 1, 6, 8],
+            offbeat_penalty: 0.5,
+        }
+    }
+}
+
+/// Provenance of one placed move (stored in the corpus manifest).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Placement {
+    /// Source clip name; `None` for a held pose.
+    pub clip: Option<String>,
+    pub mirrored: bool,
+    /// Source span in seconds.
+    pub source_start_s: f64,
+    pub source_end_s: f64,
+    /// Output frames `[start, end)`.
+    pub start_frame: usize,
+    pub end_frame: usize,
+    /// Warp factor (output / source duration) of every beat interval of the move.
+    pub warp_factors: Vec<f64>,
+    /// Half beats per motion beat (2 = on every beat).
+    pub step: usize,
+    /// Pose distance of the join into this move, metres.
+    pub join_cost_m: f64,
+}
+
+/// The synthesised dance.
+#[derive(Debug, Clone)]
+pub struct Choreography {
+    pub fps: f64,
+    pub frames: usize,
+    /// H36M joint positions, frame-major (`frames * 17`).
+    pub positions: Vec<[f32; 3]>,
+    pub placements: Vec<Placement>,
+    /// Output times (seconds) where a motion beat of a move was placed.
+    pub placed_beats: Vec<f64>,
+}
+
+/// The song's beats extended to cover `[0, duration]` and subdivided into half beats.
+///
+/// `beats` are seconds; unsorted, duplicate or non-finite values are cleaned. Errors with fewer
+/// than two distinct beats.
+pub fn half_beat_grid(beats: &[f64], duration: f64) -> Result<Vec<f64>, String> {
+    let mut b: Vec<f64> = beats.iter().copied().filter(|t| t.is_finite()).collect();
+    b.sort_by(f64::total_cmp);
+    b.dedup_by(|x, y| (*x - *y).abs() < 1e-3);
+    if b.len() < 2 {
+        return Err(format!("needs at least two beats, found {}", b.len()));
+    }
+    let mut gaps: Vec<f64> = b.windows(2).map(|w| w[1] - w[0]).collect();
+    gaps.sort_by(f64::total_cmp);
+    let step = gaps[gaps.len() / 2];
+    let mut full = Vec::new();
+    let mut t = b[0];
+    while t > 0.0 {
+        t -= step;
+        full.push(t);
+    }
+    full.reverse();
+    full.extend_from_slice(&b);
+    let mut t = b[b.len() - 1];
+    while t < duration {
+        t += step;
+        full.push(t);
+    }
+    let mut grid = Vec::with_capacity(2 * full.len());
+    for w in full.windows(2) {
+        grid.push(w[0]);
+        grid.push(0.5 * (w[0] + w[1]));
+    }
+    grid.extend(full.last());
+    Ok(grid)
+}
+
+struct Fit {
+    mv: usize,
+    step: usize,
+    intervals: usize,
+    cost: f64,
+    join: f64,
+}
+
+/// Synthesises `duration` seconds of dance to the music `beats` (seconds) from moves of
+/// `library` whose variant satisfies `allowed` (e.g. one style pool). Deterministic for a
+/// given `rng` state.
+pub fn choreograph(
+    library: &MoveLibrary,
+    allowed: &dyn Fn(&crate::graph::Variant) -> bool,
+    beats: &[f64],
+    duration: f64,
+    params: &ChoreoParams,
+    rng: &mut impl Rng,
+) -> Result<Choreography, DataError> {
+    let song_err = |problem: String| DataError::Song {
+        song: "(beats)".into(),
+        problem,
+    };
+    if !(duration.is_finite() && duration > 0.0) {
+        return Err(song_err(format!("duration {duration} s is not positive")));
+    }
+    let grid = half_beat_grid(beats, duration).map_err(song_err)?;
+    let pool: Vec<usize> = (0..library.moves.len())
+        .filter(|&m| allowed(&library.variants[library.moves[m].variant]))
+        .collect();
+    if pool.is_empty() {
+        return Err(DataError::NoMoves("no move matches the style pool".into()));
+    }
+    let fps = params.fps;
+    let frames = (duration * fps).round() as usize;
+    let mut positions: Vec<[f32; 3]> = Vec::with_capacity(frames * JOINTS);
+    let mut placements = Vec::new();
+    let mut placed_beats = Vec::new();
+    // State at the current knot: global end pose, heading, and the move that produced it.
+    let mut end_pose: Option<Vec<[f32; 3]>> = None;
+    let mut heading = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+    let mut last_move: Option<usize> = None;
+    let mut cursor = 0usize;
+    let frame_of = |t: f64| ((t * fps).ceil().max(0.0) as usize).min(frames);
+
+    while cursor + 1 < grid.len() && frame_of(grid[cursor]) < frames {
+        let fits = feasible(library, &pool, &grid, cursor, last_move, params);
+        let chosen = pick(&fits, params, rng);
+        let Some(fit) = chosen else {
+            // Hold the pose for one beat: nothing can be warped onto this stretch of beats.
+            let next = (cursor + 2).min(grid.len() - 1);
+            let pose = end_pose
+                .clone()
+                .unwrap_or_else(|| first_pose(library, pool[0], heading));
+            let (f0, f1) = (frame_of(grid[cursor]), frame_of(grid[next]));
+            for _ in f0..f1 {
+                positions.extend_from_slice(&pose);
+            }
+            placements.push(Placement {
+                clip: None,
+                mirrored: false,
+                source_start_s: 0.0,
+                source_end_s: 0.0,
+                start_frame: f0,
+                end_frame: f1,
+                warp_factors: Vec::new(),
+                step: next - cursor,
+                join_cost_m: 0.0,
+            });
+            end_pose = Some(pose);
+            cursor = next;
+            continue;
+        };
+        let mv = &library.moves[fit.mv];
+        let variant = &library.variants[mv.variant];
+        let src: Vec<f64> = mv.beats[..=fit.intervals].to_vec();
+        let out: Vec<f64> = (0..=fit.intervals)
+            .map(|k| grid[cursor + k * fit.step])
+            .collect();
+        let (f0, f1) = (frame_of(out[0]), frame_of(out[fit.intervals]));
+        let mut frames_out = render(&variant.motion, &src, &out, fps, f0, f1);
+        // Align: same heading and floor position as where the previous move ended.
+        let start = frame_at(&variant.motion, src[0]);
+        let (root0, yaw0) = (start[0], yaw(start));
+        let target_root = end_pose.as_ref().map_or([0.0, root0[1], 0.0], |p| p[0]);
+        let turn = wrap_angle(heading - yaw0);
+        let place = |p: [f32; 3]| {
+            let q = rotate_y(p, turn, root0);
+            [
+                q[0] - root0[0] + target_root[0],
+                q[1],
+                q[2] - root0[2] + target_root[2],
+            ]
+        };
+        for p in frames_out.iter_mut() {
+            *p = place(*p);
+        }
+        let placed_start: Vec<[f32; 3]> = start.iter().map(|&p| place(p)).collect();
+        if let Some(prev) = &end_pose {
+            blend_in(&mut frames_out, prev, &placed_start, f0, out[0], params);
+        }
+        positions.extend_from_slice(&frames_out);
+        let end: Vec<[f32; 3]> = frame_at(&variant.motion, src[fit.intervals])
+            .iter()
+            .map(|&p| place(p))
+            .collect();
+        heading = yaw(&end);
+        end_pose = Some(end);
+        placed_beats.extend(out.iter().copied().filter(|&t| t >= 0.0 && t < duration));
+        placements.push(Placement {
+            clip: Some(variant.clip.clone()),
+            mirrored: variant.mirrored,
+            source_start_s: src[0],
+            source_end_s: src[fit.intervals],
+            start_frame: f0,
+            end_frame: f1,
+            warp_factors: warp_factors(&src, &out),
+            step: fit.step,
+            join_cost_m: fit.join,
+        });
+        last_move = Some(fit.mv);
+        cursor += fit.intervals * fit.step;
+    }
+    positions.truncate(frames * JOINTS);
+    // The grid always reaches past the song's end, so this only pads a final rounding frame.
+    while positions.len() < frames * JOINTS {
+        let last: Vec<[f32; 3]> = positions[positions.len().saturating_sub(JOINTS)..].to_vec();
+        if last.is_empty() {
+            break;
+        }
+        positions.extend_from_slice(&last);
+    }
+    placed_beats.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+    Ok(Choreography {
+        fps,
+        frames,
+        positions,
+        placements,
+        placed_beats,
+    })
+}
+
+/// Every (move, step) that fits the grid from `cursor` within the warp limits, with its cost.
+fn feasible(
+    library: &MoveLibrary,
+    pool: &[usize],
+    grid: &[f64],
+    cursor: usize,
+    last_move: Option<usize>,
+    params: &ChoreoParams,
+) -> Vec<Fit> {
+    let mut fits = Vec::new();
+    for &m in pool {
+        if Some(m) == last_move && pool.len() > 1 {
+            continue;
+        }
+        let mv = &library.moves[m];
+        let join = last_move.map_or(0.0, |l| library.transition_cost(l, m));
+        let intervals = mv.beats.len() - 1;
+        let mut best: Option<(usize, f64)> = None;
+        for &step in &params.steps {
+            if step == 0 || cursor + intervals * step >= grid.len() {
+                continue;
+            }
+            let out: Vec<f64> = (0..=intervals).map(|k| grid[cursor + k * step]).collect();
+            let factors = warp_factors(&mv.beats, &out);
+            if !factors.iter().all(|&f| params.warp.contains(f)) {
+                continue;
+            }
+            let timing = factors.iter().map(|f| f.ln().abs()).sum::<f64>() / intervals as f64
+                + if step % 2 == 1 {
+                    params.offbeat_penalty
+                } else {
+                    0.0
+                };
+            if best.is_none_or(|(_, c)| timing < c) {
+                best = Some((step, timing));
+            }
+        }
+        if let Some((step, timing)) = best {
+            // Timing cost is dimensionless; 0.1 of it weighs like 1 cm of pose distance.
+            fits.push(Fit {
+                mv: m,
+                step,
+                intervals,
+                cost: join + 0.1 * timing,
+                join,
+            });
+        }
+    }
+    fits
+}
+
+/// Draws among the cheapest candidates with weights `exp(-cost / temperature)`.
+fn pick<'a>(fits: &'a [Fit], params: &ChoreoParams, rng: &mut impl Rng) -> Option<&'a Fit> {
+    let mut order: Vec<&Fit> = fits.iter().collect();
+    order.sort_by(|a, b| a.cost.total_cmp(&b.cost).then(a.mv.cmp(&b.mv)));
+    order.truncate(params.candidates.max(1));
+    let best = order.first()?.cost;
+    let weights: Vec<f64> = order
+        .iter()
+        .map(|f| (-(f.cost - best) / params.temperature_m.max(1e-6)).exp())
+        .collect();
+    let total: f64 = weights.iter().sum();
+    let mut r = rng.random::<f64>() * total;
+    for (f, w) in order.iter().zip(&weights) {
+        if r < *w {
+            return Some(f);
+        }
+        r -= w;
+    }
+    order.last().copied()
+}
+
+/// The first frame of a move, turned to `heading` at the origin (for a hold before any move).
+fn first_pose(library: &MoveLibrary, m: usize, heading: f64) -> Vec<[f32; 3]> {
+    let mv = &library.moves[m];
+    let pose = frame_at(&library.variants[mv.variant].motion, mv.beats[0]);
+    let root = pose[0];
+    let turn = heading - yaw(pose);
+    pose.iter()
+        .map(|&p| {
+            let q = rotate_y(p, turn, root);
+            [q[0] - root[0], q[1], q[2] - root[2]]
+        })
+        .collect()
+}
+
+/// Adds the offset `prev - start`, decaying with a smoothstep over `blend_seconds`, to the
+/// first frames of a move that starts at output time `t0` (its first rendered frame is `f0`).
+fn blend_in(
+    frames: &mut [[f32; 3]],
+    prev: &[[f32; 3]],
+    start: &[[f32; 3]],
+    f0: usize,
+    t0: f64,
+    params: &ChoreoParams,
+) {
+    let offset: Vec<[f32; 3]> = prev
+        .iter()
+        .zip(start)
+        .map(|(p, s)| [p[0] - s[0], p[1] - s[1], p[2] - s[2]])
+        .collect();
+    for (i, frame) in frames.chunks_exact_mut(JOINTS).enumerate() {
+        let u = (((f0 + i) as f64 / params.fps - t0) / params.blend_seconds.max(1e-6)).max(0.0);
+        if u >= 1.0 {
+            break;
+        }
+        let w = (1.0 - u * u * (3.0 - 2.0 * u)) as f32;
+        for (p, o) in frame.iter_mut().zip(&offset) {
+            for k in 0..3 {
+                p[k] += w * o[k];
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::graph::{ClipInput, LibraryParams};
+    use crate::kinematic::{BeatParams, motion_beats};
+    use crate::testutil::swing;
+    use choreo_motion::{Fps, Motion, Skeleton};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    fn library() -> MoveLibrary {
+        let clips = [(1.0, "swing_1hz"), (0.7, "swing_07hz")].map(|(hz, name)| ClipInput {
+            name: name.into(),
+            style: "test".into(),
+            motion: swing(60.0, 6.0, hz),
+        });
+        MoveLibrary::new(&clips, &LibraryParams::default()).unwrap()
+    }
+
+    fn song(bpm: f64, offset: f64, duration: f64) -> Vec<f64> {
+        let step = 60.0 / bpm;
+        (0..)
+            .map(|k| offset + k as f64 * step)
+            .take_while(|&t| t < duration)
+            .collect()
+    }
+
+    #[test]
+    fn grid_covers_the_song_in_half_beats() {
+        let g = half_beat_grid(&[1.0, 1.5, 2.0, f64::NAN, 1.5], 3.0).unwrap();
+        assert!(g[0] <= 0.0 && *g.last().unwrap() >= 3.0);
+        assert!(g.windows(2).all(|w| (w[1] - w[0] - 0.25).abs() < 1e-9));
+        assert!(g.iter().any(|&t| (t - 1.0).abs() < 1e-9));
+        assert!(half_beat_grid(&[1.0], 3.0).is_err());
+    }
+
+    #[test]
+    fn motion_beats_land_on_music_beats() {
+        let lib = library();
+        let duration = 30.0;
+        let beats = song(100.0, 0.37, duration);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let dance = choreograph(
+            &lib,
+            &|_| true,
+            &beats,
+            duration,
+            &ChoreoParams::default(),
+            &mut rng,
+        )
+        .unwrap();
+        assert_eq!(dance.frames, 720);
+        assert_eq!(dance.positions.len(), 720 * 17);
+        assert!(dance.positions.iter().flatten().all(|v| v.is_finite()));
+        let limits = WarpLimits::default();
+        for p in &dance.placements {
+            assert!(p.warp_factors.iter().all(|&f| limits.contains(f)), "{p:?}");
+        }
+        // Every placed motion beat sits on a half-beat of the song.
+        for &t in &dance.placed_beats {
+            let d = beats
+                .iter()
+                .map(|&b| ((t - b) * 2.0 / 0.6 - ((t - b) * 2.0 / 0.6).round()).abs())
+                .fold(f64::MAX, f64::min);
+            assert!(d < 1e-6, "placed beat {t} is off the grid");
+        }
+        // Beats detected again in the synthesised dance fall within 2 frames of a music beat or
+        // half beat far more often than chance (2 frames of 7.2-frame half beats: ~55%).
+        let motion =
+            Motion::new(Fps::new(24.0).unwrap(), Skeleton::h36m(), dance.positions).unwrap();
+        let detected = motion_beats(&motion, &BeatParams::default());
+        assert!(detected.len() > 20, "{detected:?}");
+        let half = 0.3;
+        let near = detected
+            .iter()
+            .filter(|&&f| {
+                let t = f as f64 / 24.0 - 0.37;
+                ((t / half) - (t / half).round()).abs() * half <= 2.0 / 24.0 + 1e-9
+            })
+            .count();
+        let frac = near as f64 / detected.len() as f64;
+        assert!(
+            frac > 0.9,
+            "only {near} of {} beats on the music",
+            detected.len()
+        );
+    }
+
+    #[test]
+    fn same_seed_same_dance_other_seed_other_dance() {
+        let lib = library();
+        let beats = song(128.0, 0.1, 20.0);
+        let run = |seed| {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            choreograph(
+                &lib,
+                &|_| true,
+                &beats,
+                20.0,
+                &ChoreoParams::default(),
+                &mut rng,
+            )
+            .unwrap()
+            .positions
+        };
+        assert_eq!(run(5), run(5));
+        assert_ne!(run(5), run(6));
+    }
+
+    #[test]
+    fn joins_are_continuous() {
+        let lib = library();
+        let beats = song(90.0, 0.0, 20.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let dance = choreograph(
+            &lib,
+            &|_| true,
+            &beats,
+            20.0,
+            &ChoreoParams::default(),
+            &mut rng,
+        )
+        .unwrap();
+        // No joint jumps more than the swing's own peak per-frame travel (0.3 m x 2 pi x 1 Hz /
+        // 24 fps ~ 8 cm, up to 2x when a move plays at double speed).
+        for t in 1..dance.frames {
+            for j in 0..17 {
+                let (a, b) = (
+                    dance.positions[(t - 1) * 17 + j],
+                    dance.positions[t * 17 + j],
+                );
+                let d =
+                    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+                assert!(d < 0.2, "frame {t} joint {j} jumps {d} m");
+            }
+        }
+    }
+
+    #[test]
+    fn impossible_tempo_holds_instead_of_breaking_limits() {
+        let lib = library();
+        // One beat every 4 s: even 8 half-beats per motion beat is far slower than 2x.
+        let beats = song(15.0, 0.5, 30.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let params = ChoreoParams {
+            steps: vec![2],
+            ..ChoreoParams::default()
+        };
+        let dance = choreograph(&lib, &|_| true, &beats, 30.0, &params, &mut rng).unwrap();
+        assert!(dance.placements.iter().all(|p| p.clip.is_none()));
+        assert_eq!(dance.positions.len(), dance.frames * 17);
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let lib = library();
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let p = ChoreoParams::default();
+        assert!(choreograph(&lib, &|_| true, &[1.0], 10.0, &p, &mut rng).is_err());
+        assert!(choreograph(&lib, &|_| true, &[1.0, 2.0], f64::NAN, &p, &mut rng).is_err());
+        assert!(choreograph(&lib, &|_| false, &[1.0, 2.0], 5.0, &p, &mut rng).is_err());
+    }
+}
