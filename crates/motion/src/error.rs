@@ -18,4 +18,35 @@ pub enum MotionError {
         #[source]
         source: std::io::Error,
     },
+    /// An operation that needs the canonical 17-joint layout got another skeleton.
+    #[error("{operation} needs the 17-joint H36M skeleton, got {joints} joints (retarget first)")]
+    NotH36m {
+        operation: &'static str,
+        joints: usize,
+    },
+    /// Two inputs that must have the same length do not.
+    #[error("{what}: lengths differ ({left} vs {right})")]
+    LengthMismatch {
+        what: &'static str,
+        left: usize,
+        right: usize,
+    },
+    #[error("invalid quantizer: {0}")]
+    InvalidQuantizer(String),
+    /// A file whose content does not match its format (JSON, NPY/NPZ, DeepMimic).
+    #[error("{path}: {message}")]
+    Format { path: PathBuf, message: String },
+    #[error(
+        "{path}: unsupported motion format (expected .bvh, .txt/.json DeepMimic, .json, .npy or .npz)"
+    )]
+    UnsupportedFormat { path: PathBuf },
+    /// No retargeting table knows this skeleton.
+    #[error("cannot retarget a {joints}-joint skeleton rooted at `{root}` to H36M: {reason}")]
+    UnknownSkeleton {
+        joints: usize,
+        root: String,
+        reason: String,
+    },
+    #[error("motion has no frames")]
+    Empty,
 }

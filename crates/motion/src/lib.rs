@@ -11,6 +11,8 @@
 
 mod error;
 mod motion;
+pub mod pose;
+pub mod quantize;
 mod skeleton;
 
 pub use error::MotionError;

@@ -42,7 +42,7 @@ impl Motion {
         positions: Vec<[f32; 3]>,
     ) -> Result<Self, MotionError> {
         let joints = skeleton.len();
-        if positions.len() % joints != 0 {
+        if !positions.len().is_multiple_of(joints) {
             return Err(MotionError::ShapeMismatch {
                 values: positions.len(),
                 joints,
