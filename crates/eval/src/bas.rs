@@ -1,0 +1,170 @@
+//! Beat Align Score, the two published variants, named apart.
+//!
+//! Both find motion beats as local minima of joint speed and score them against music beats
+//! with a Gaussian of the frame distance; they differ in direction, smoothing and extrema order.
+//! Reference frame rate 60 fps (AIST++); lengths stated in frames at 60 fps are scaled to the
+//! motion's rate (`frames × fps / 60`).
+//!
+//! **FACT / AIST++** (Li et al. 2021, "AI Choreographer", `aist_plusplus` `calc_beat_align`):
+//! envelope(t) = Σ_j ‖x_j(t) − x_j(t−1)‖ (envelope(0) = 0), motion beats =
+//! `argrelextrema(envelope, np.less, order=10@60fps)`, and
+//! BAS = (1/|B_motion|) Σ_{m ∈ B_motion} exp(−min_b (m − b)² / (2σ²)), σ = 3 frames @ 60 fps,
+//! i.e. every *motion* beat is scored against its nearest music beat (0 when there is no
+//! motion beat).
+//!
+//! **Bailando** (Li et al. 2022, `utils/metrics_new.py` `calc_db`/`BA`): speed(t) = mean_j
+//! ‖x_j(t+1) − x_j(t)‖, smoothed with `gaussian_filter(speed, 5@60fps)`, motion beats =
+//! `argrelextrema(speed, np.less)` (order 1), and
+//! BAS = (1/|B_music|) Σ_{b ∈ B_music} exp(−min_m (m − b)² / (2σ²)), σ = 3 frames @ 60 fps,
+//! i.e. every *music* beat is scored against its nearest motion beat.
+//!
+//! Music beats are given in seconds and placed on the motion's frame grid by rounding
+//! (`round(t · fps)`); beats outside the motion are dropped. The oracle is
+//! `tools/oracles/eval_bas.py` (numpy + scipy, the reference formulas verbatim).
+
+use choreo_motion::Motion;
+
+use crate::EvalError;
+use crate::kinematics::check_h36m;
+use crate::signal::{argrelmin, gaussian_filter1d, scale_frames};
+
+const REF_FPS: f64 = 60.0;
+
+/// Music beat times (seconds) as frame indices of a `frames`-long motion at `fps`.
+pub fn music_beat_frames(beat_times: &[f64], fps: f64, frames: usize) -> Vec<usize> {
+    beat_times
+        .iter()
+        .filter(|t| t.is_finite() && **t >= 0.0)
+        .map(|t| (t * fps).round() as usize)
+        .filter(|&f| f < frames)
+        .collect()
+}
+
+fn joint_displacements(motion: &Motion, t: usize) -> impl Iterator<Item = f64> + '_ {
+    motion
+        .frame(t)
+        .iter()
+        .zip(motion.frame(t - 1))
+        .map(|(a, b)| {
+            let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+            ((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) as f64).sqrt()
+        })
+}
+
+/// FACT/AIST++ motion beats: strict local minima (order 10 frames @ 60 fps) of the summed
+/// joint speed envelope, as frame indices.
+pub fn fact_motion_beats(motion: &Motion) -> Result<Vec<usize>, EvalError> {
+    check_h36m(motion, "BAS (FACT)", 1)?;
+    let n = motion.num_frames();
+    let mut envelope = vec![0.0; n];
+    for (t, e) in envelope.iter_mut().enumerate().skip(1) {
+        *e = joint_displacements(motion, t).sum();
+    }
+    let order = scale_frames(10.0, REF_FPS, motion.fps().get())
+        .round()
+        .max(1.0) as usize;
+    Ok(argrelmin(&envelope, order))
+}
+
+/// Bailando motion beats: strict local minima of the mean joint speed smoothed with a Gaussian
+/// of σ = 5 frames @ 60 fps.
+pub fn bailando_motion_beats(motion: &Motion) -> Result<Vec<usize>, EvalError> {
+    check_h36m(motion, "BAS (Bailando)", 2)?;
+    let j = motion.num_joints() as f64;
+    let speed: Vec<f64> = (1..motion.num_frames())
+        .map(|t| joint_displacements(motion, t).sum::<f64>() / j)
+        .collect();
+    let sigma = scale_frames(5.0, REF_FPS, motion.fps().get());
+    Ok(argrelmin(&gaussian_filter1d(&speed, sigma), 1))
+}
+
+/// Mean over `from` of exp(−d²/(2σ²)), d = distance (frames) to the nearest beat of `to`.
+fn gaussian_alignment(from: &[usize], to: &[usize], sigma: f64) -> f64 {
+    if from.is_empty() || to.is_empty() {
+        return 0.0;
+    }
+    let total: f64 = from
+        .iter()
+        .map(|&a| {
+            let d = to
+                .iter()
+                .map(|&b| (a as f64 - b as f64).abs())
+                .fold(f64::INFINITY, f64::min);
+            (-d * d / (2.0 * sigma * sigma)).exp()
+        })
+        .sum();
+    total / from.len() as f64
+}
+
+/// Beat Align Score, FACT/AIST++ variant: every motion beat against its nearest music beat.
+/// `music_beats` in seconds. 0 when the motion has no beat or the music none inside it.
+pub fn bas_fact(motion: &Motion, music_beats: &[f64]) -> Result<f64, EvalError> {
+    let fps = motion.fps().get();
+    let motion_b = fact_motion_beats(motion)?;
+    let music_b = music_beat_frames(music_beats, fps, motion.num_frames());
+    Ok(gaussian_alignment(
+        &motion_b,
+        &music_b,
+        scale_frames(3.0, REF_FPS, fps),
+    ))
+}
+
+/// Beat Align Score, Bailando variant: every music beat against its nearest motion beat.
+/// `music_beats` in seconds. 0 when either side has no beat.
+pub fn bas_bailando(motion: &Motion, music_beats: &[f64]) -> Result<f64, EvalError> {
+    let fps = motion.fps().get();
+    let motion_b = bailando_motion_beats(motion)?;
+    let music_b = music_beat_frames(music_beats, fps, motion.num_frames());
+    Ok(gaussian_alignment(
+        &music_b,
+        &motion_b,
+        scale_frames(3.0, REF_FPS, fps),
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::tests::{motion_from, rest_pose};
+    use glam::DVec3;
+
+    /// A body bobbing up and down, stopping (speed 0) at every `period / 2` frames from `phase`.
+    fn bobbing(frames: usize, period: f64, phase: f64) -> Motion {
+        let p = rest_pose();
+        let f: Vec<_> = (0..frames)
+            .map(|t| {
+                let y = 0.1 * (2.0 * std::f64::consts::PI * (t as f64 - phase) / period).cos();
+                p.map(|v| v + DVec3::new(0.0, y, 0.0))
+            })
+            .collect();
+        motion_from(&f, 24.0)
+    }
+
+    #[test]
+    fn aligned_motion_scores_high_and_shifted_lower() {
+        // Music beats every 12 frames (0.5 s at 24 fps); the body stops on each beat.
+        let beats: Vec<f64> = (1..20).map(|k| k as f64 * 0.5).collect();
+        // Stops a quarter frame before each beat, so that the frame-difference speed has a
+        // strict minimum (an exactly symmetric stop ties two frames, which neither
+        // reference counts as a minimum).
+        let aligned = bobbing(240, 24.0, -0.25);
+        let shifted = bobbing(240, 24.0, 3.0 - 0.25);
+        for f in [bas_fact, bas_bailando] {
+            let a = f(&aligned, &beats).unwrap();
+            let s = f(&shifted, &beats).unwrap();
+            assert!(a > 0.6, "aligned {a}");
+            assert!(s < a - 0.3, "shifted {s} vs aligned {a}");
+        }
+    }
+
+    #[test]
+    fn no_beats_scores_zero_and_beats_are_clipped() {
+        let frozen = motion_from(&vec![rest_pose(); 50], 24.0);
+        assert_eq!(bas_fact(&frozen, &[0.5, 1.0]).unwrap(), 0.0);
+        assert_eq!(bas_bailando(&frozen, &[0.5, 1.0]).unwrap(), 0.0);
+        assert_eq!(
+            music_beat_frames(&[0.5, 99.0, -1.0, f64::NAN], 24.0, 50),
+            vec![12]
+        );
+    }
+}
