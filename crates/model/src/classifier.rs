@@ -1,0 +1,1 @@
+//! Style classifier (eval issue).

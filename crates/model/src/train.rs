@@ -1,0 +1,484 @@
+//! The training loop (paper section 3.4 + the public code's optimiser settings): windows of 480
+//! frames with 50% overlap, mini-batches of 32, Adam (lr 1e-4, weight decay 1e-5) with the
+//! gradient's global norm clipped to 0.25, the learning rate multiplied by 0.3 every
+//! `decay_every_epochs` epochs (the paper: after 200), validation loss after every epoch, and a
+//! checkpoint every `checkpoint_every_steps` steps and at each epoch end.
+//!
+//! Every random choice derives from `seed`: initial weights, the per-epoch window order
+//! (a ChaCha8 permutation keyed by `(seed, epoch)`) and dropout masks (keyed by
+//! `(seed, step)`). A checkpoint therefore only needs the position `(epoch, batch)` besides the
+//! weights and Adam moments, and resuming reproduces the uninterrupted loss curve exactly.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::tensor::Device;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::adam::{Adam, AdamHyper};
+use crate::checkpoint::{Checkpoint, TrainState};
+use crate::tsmt::{Batch, DropoutRng, Tsmt};
+use crate::{ModelError, Sequence, TsmtConfig};
+
+/// Training hyper-parameters; every field has a default, so a TOML file may name only some.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Passes over the training windows.
+    pub epochs: usize,
+    /// Windows per optimizer step (32).
+    pub batch_size: usize,
+    /// Initial Adam learning rate (1e-4).
+    pub lr: f32,
+    /// Learning-rate factor applied every `decay_every_epochs` epochs (0.3).
+    pub lr_decay: f32,
+    /// Epochs between learning-rate decays (the paper: 200).
+    pub decay_every_epochs: usize,
+    /// L2 weight decay added to the gradient (1e-5).
+    pub weight_decay: f32,
+    /// Maximum global L2 norm of the gradient (0.25); 0 disables clipping.
+    pub grad_clip: f32,
+    /// Frames per training window (480 = 20 s at 24 fps); at most the model's window.
+    pub window: usize,
+    /// Frames between window starts (`None`: window / 2, i.e. 50% overlap).
+    pub hop: Option<usize>,
+    /// Write a checkpoint every this many optimizer steps (also at each epoch end).
+    pub checkpoint_every_steps: u64,
+    /// Seed of all randomness.
+    pub seed: u64,
+    /// Adam epsilon (PyTorch's 1e-8; burn's own default would be 1e-5).
+    pub adam_eps: f32,
+    /// Stop (with a checkpoint) after this many steps in total; `None`: run all epochs.
+    pub max_steps: Option<u64>,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            epochs: 400,
+            batch_size: 32,
+            lr: 1e-4,
+            lr_decay: 0.3,
+            decay_every_epochs: 200,
+            weight_decay: 1e-5,
+            grad_clip: 0.25,
+            window: 480,
+            hop: None,
+            checkpoint_every_steps: 500,
+            seed: 0,
+            adam_eps: 1e-8,
+            max_steps: None,
+        }
+    }
+}
+
+impl TrainConfig {
+    fn validate(&self, model: &TsmtConfig) -> Result<(), ModelError> {
+        let bad = |m: String| Err(ModelError::Config(m));
+        if self.batch_size == 0 {
+            return bad("batch_size must be positive".into());
+        }
+        if self.window < 2 || self.window > model.window {
+            return bad(format!(
+                "training window {} must be in 2..={} (the model window)",
+                self.window, model.window
+            ));
+        }
+        if self.hop == Some(0) {
+            return bad("hop must be positive".into());
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite())
+            || !(self.lr_decay > 0.0 && self.lr_decay.is_finite())
+        {
+            return bad("lr and lr_decay must be positive".into());
+        }
+        if self.decay_every_epochs == 0 || self.checkpoint_every_steps == 0 {
+            return bad("decay_every_epochs and checkpoint_every_steps must be positive".into());
+        }
+        if !(self.weight_decay >= 0.0 && self.grad_clip >= 0.0 && self.adam_eps > 0.0) {
+            return bad("weight_decay and grad_clip must be >= 0, adam_eps > 0".into());
+        }
+        Ok(())
+    }
+
+    /// Learning rate during `epoch` (step decay).
+    pub fn lr_at(&self, epoch: usize) -> f32 {
+        self.lr * self.lr_decay.powi((epoch / self.decay_every_epochs) as i32)
+    }
+
+    /// The part of the configuration that must not change when resuming.
+    fn resume_key(&self) -> TrainConfig {
+        TrainConfig {
+            epochs: 0,
+            max_steps: None,
+            checkpoint_every_steps: 1,
+            ..self.clone()
+        }
+    }
+}
+
+/// Reported after every optimizer step (and with `val_loss` after each epoch).
+#[derive(Clone, Debug)]
+pub struct TrainProgress {
+    /// Epoch in progress (0-based).
+    pub epoch: usize,
+    /// Total epochs.
+    pub epochs: usize,
+    /// Batch within the epoch just taken (1-based).
+    pub batch: usize,
+    /// Batches per epoch.
+    pub batches_per_epoch: usize,
+    /// Optimizer steps taken in total.
+    pub global_step: u64,
+    /// Training loss of the step (mean cross-entropy, nats per coordinate).
+    pub loss: f32,
+    /// Learning rate of the step.
+    pub lr: f32,
+    /// Global gradient norm before clipping.
+    pub grad_norm: f32,
+    /// Predicted frames per second of wall time in this step.
+    pub frames_per_s: f64,
+    /// Validation loss, set on the report that closes an epoch.
+    pub val_loss: Option<f32>,
+}
+
+/// What a finished (or stopped) run did.
+#[derive(Clone, Debug)]
+pub struct TrainSummary {
+    /// Optimizer steps taken in total (including those before a resume).
+    pub steps: u64,
+    /// Training loss of every step (including those before a resume).
+    pub losses: Vec<f32>,
+    /// Validation loss after every finished epoch.
+    pub val_losses: Vec<f32>,
+    /// Last training loss.
+    pub final_train_loss: Option<f32>,
+    /// Last validation loss.
+    pub final_val_loss: Option<f32>,
+    /// The checkpoint folder (`run_dir/checkpoint`).
+    pub checkpoint: PathBuf,
+    /// Whether `max_steps` stopped the run before all epochs were done.
+    pub stopped_early: bool,
+}
+
+/// One training window: sequence index, first frame, length.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Win {
+    seq: usize,
+    start: usize,
+    len: usize,
+}
+
+/// Windows of `window` frames every `hop` frames; a sequence shorter than `window` (but with at
+/// least 2 frames) gives one window of its own length.
+fn windows(seqs: &[Sequence], window: usize, hop: usize) -> Vec<Win> {
+    let mut out = Vec::new();
+    for (i, s) in seqs.iter().enumerate() {
+        let n = s.frames();
+        if n < 2 {
+            continue;
+        }
+        if n <= window {
+            out.push(Win {
+                seq: i,
+                start: 0,
+                len: n,
+            });
+            continue;
+        }
+        let mut start = 0;
+        while start + window <= n {
+            out.push(Win {
+                seq: i,
+                start,
+                len: window,
+            });
+            start += hop;
+        }
+    }
+    out
+}
+
+/// The window order of `epoch`: a Fisher-Yates permutation from `(seed, epoch)`.
+fn epoch_order(n: usize, seed: u64, epoch: usize) -> Vec<usize> {
+    let mut rng =
+        ChaCha8Rng::seed_from_u64(seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let mut idx: Vec<usize> = (0..n).collect();
+    for i in (1..n).rev() {
+        let j = rng.random_range(0..=i);
+        idx.swap(i, j);
+    }
+    idx
+}
+
+/// Stacks windows, cropped to the shortest of them.
+fn make_batch(cfg: &TsmtConfig, seqs: &[Sequence], wins: &[Win]) -> Result<Batch, ModelError> {
+    let len = wins.iter().map(|w| w.len).min().unwrap_or(2);
+    let parts: Vec<(&Sequence, usize)> = wins.iter().map(|w| (&seqs[w.seq], w.start)).collect();
+    Batch::from_windows(cfg, &parts, len)
+}
+
+/// Mean validation loss (weighted by predicted frames) of `model` without dropout.
+pub fn validation_loss(
+    model: &Tsmt,
+    val: &[Sequence],
+    window: usize,
+    batch_size: usize,
+) -> Result<Option<f32>, ModelError> {
+    let wins = windows(val, window, window);
+    if wins.is_empty() {
+        return Ok(None);
+    }
+    let (mut total, mut weight) = (0.0f64, 0.0f64);
+    for chunk in wins.chunks(batch_size.max(1)) {
+        let batch = make_batch(model.config(), val, chunk)?;
+        let loss = model.loss(&batch)?.into_scalar::<f32>();
+        let w = (batch.batch * (batch.frames - 1)) as f64;
+        total += loss as f64 * w;
+        weight += w;
+    }
+    Ok(Some((total / weight) as f32))
+}
+
+/// The device training runs on: burn's pure-Rust `flex` CPU backend with autodiff.
+pub fn training_device() -> Device {
+    Device::flex().autodiff()
+}
+
+/// Trains `model` on `train` windows, validating on `val` after each epoch, checkpointing into
+/// `run_dir/checkpoint/` (with `preprocessing` stored inside). With `resume`, continues from that
+/// checkpoint exactly (same data order, optimizer state and dropout masks) if it exists.
+#[allow(clippy::too_many_arguments)]
+pub fn train(
+    model: &TsmtConfig,
+    cfg: &TrainConfig,
+    train: &[Sequence],
+    val: &[Sequence],
+    run_dir: &Path,
+    preprocessing: serde_json::Value,
+    resume: bool,
+    progress: &mut dyn FnMut(&TrainProgress),
+) -> Result<TrainSummary, ModelError> {
+    model.validate()?;
+    cfg.validate(model)?;
+    for (i, s) in train.iter().chain(val).enumerate() {
+        s.validate(model)
+            .map_err(|e| ModelError::Input(format!("sequence {i}: {e}")))?;
+    }
+    let hop = cfg.hop.unwrap_or((cfg.window / 2).max(1));
+    let wins = windows(train, cfg.window, hop);
+    if wins.is_empty() {
+        return Err(ModelError::Input(
+            "no training window: every training sequence has fewer than 2 frames".into(),
+        ));
+    }
+    let ckpt_dir = run_dir.join("checkpoint");
+    let device = training_device();
+    let hyper = AdamHyper {
+        beta1: 0.9,
+        beta2: 0.999,
+        eps: cfg.adam_eps,
+        weight_decay: cfg.weight_decay,
+        grad_clip: (cfg.grad_clip > 0.0).then_some(cfg.grad_clip),
+    };
+
+    let has_ckpt = resume && (ckpt_dir.exists() || run_dir.join("checkpoint.old").exists());
+    let (mut net, mut adam, mut state) = if has_ckpt {
+        let ck = Checkpoint::load(&ckpt_dir)?;
+        if &ck.config != model {
+            return Err(ModelError::Config(format!(
+                "{}: the checkpoint's model configuration differs from the requested one",
+                ckpt_dir.display()
+            )));
+        }
+        let (Some(state), Some((m, v, step))) = (ck.train_state, ck.optimizer) else {
+            return Err(ModelError::Config(format!(
+                "{}: not a training checkpoint (no train_state.json)",
+                ckpt_dir.display()
+            )));
+        };
+        if state.train_config.resume_key() != cfg.resume_key() {
+            return Err(ModelError::Config(format!(
+                "{}: the checkpoint was trained with different settings (only epochs, max_steps and checkpoint_every_steps may change on resume)",
+                ckpt_dir.display()
+            )));
+        }
+        let net = Tsmt::from_weights(model, &ck.weights, &device)?;
+        let mut adam = Adam::new(hyper, &net.params);
+        let inner = device.clone().inner();
+        let to_t = |w: &Vec<f32>, s: &crate::layout::Spec| {
+            burn::tensor::Tensor::<2>::from_data(
+                burn::tensor::TensorData::new(w.clone(), s.shape),
+                &inner,
+            )
+        };
+        adam.m = m
+            .iter()
+            .zip(&net.layout.specs)
+            .map(|(w, s)| to_t(w, s))
+            .collect();
+        adam.v = v
+            .iter()
+            .zip(&net.layout.specs)
+            .map(|(w, s)| to_t(w, s))
+            .collect();
+        adam.step = step;
+        let state = TrainState {
+            train_config: cfg.clone(),
+            ..state
+        };
+        (net, adam, state)
+    } else {
+        let net = Tsmt::new(model, cfg.seed, &device)?;
+        let adam = Adam::new(hyper, &net.params);
+        let state = TrainState {
+            train_config: cfg.clone(),
+            epoch: 0,
+            batch_in_epoch: 0,
+            global_step: 0,
+            losses: Vec::new(),
+            val_losses: Vec::new(),
+        };
+        (net, adam, state)
+    };
+
+    let batches_per_epoch = wins.len().div_ceil(cfg.batch_size);
+    let save = |net: &Tsmt, adam: &Adam, state: &TrainState| -> Result<(), ModelError> {
+        let to_vec = |ts: &[burn::tensor::Tensor<2>]| -> Result<Vec<Vec<f32>>, ModelError> {
+            ts.iter()
+                .map(|t| {
+                    t.to_data()
+                        .try_to_vec::<f32>()
+                        .map_err(|e| ModelError::Config(format!("reading optimizer state: {e:?}")))
+                })
+                .collect()
+        };
+        let ck = Checkpoint {
+            config: model.clone(),
+            preprocessing: preprocessing.clone(),
+            weights: net.weights()?,
+            train_state: Some(state.clone()),
+            optimizer: Some((to_vec(&adam.m)?, to_vec(&adam.v)?, adam.step)),
+        };
+        ck.save(&ckpt_dir)
+    };
+
+    let mut stopped_early = false;
+    'epochs: while state.epoch < cfg.epochs {
+        let order = epoch_order(wins.len(), cfg.seed, state.epoch);
+        let lr = cfg.lr_at(state.epoch);
+        while state.batch_in_epoch < batches_per_epoch {
+            if cfg.max_steps.is_some_and(|m| state.global_step >= m) {
+                stopped_early = true;
+                break 'epochs;
+            }
+            let t0 = Instant::now();
+            let lo = state.batch_in_epoch * cfg.batch_size;
+            let hi = (lo + cfg.batch_size).min(wins.len());
+            let chosen: Vec<Win> = order[lo..hi].iter().map(|&i| wins[i]).collect();
+            let batch = make_batch(model, train, &chosen)?;
+            let mut drop = DropoutRng::new(
+                cfg.seed.wrapping_mul(0xD1B5_4A32_D192_ED03) ^ state.global_step,
+                model.dropout,
+            );
+            let loss = net.loss_inner(&batch, Some(&mut drop))?;
+            let loss_value = loss.clone().into_scalar::<f32>();
+            if !loss_value.is_finite() {
+                return Err(ModelError::Diverged {
+                    step: state.global_step,
+                    message: format!("loss is {loss_value}"),
+                });
+            }
+            let grads = loss.backward();
+            let params = std::mem::take(&mut net.params);
+            let (params, grad_norm) = adam.update(params, &grads, lr)?;
+            net.params = params;
+            state.global_step += 1;
+            state.batch_in_epoch += 1;
+            state.losses.push(loss_value);
+            let frames = (batch.batch * (batch.frames - 1)) as f64;
+            let mut report = TrainProgress {
+                epoch: state.epoch,
+                epochs: cfg.epochs,
+                batch: state.batch_in_epoch,
+                batches_per_epoch,
+                global_step: state.global_step,
+                loss: loss_value,
+                lr,
+                grad_norm,
+                frames_per_s: frames / t0.elapsed().as_secs_f64().max(1e-9),
+                val_loss: None,
+            };
+            let epoch_done = state.batch_in_epoch == batches_per_epoch;
+            if epoch_done {
+                if let Some(v) = validation_loss(&net.detached(), val, cfg.window, cfg.batch_size)?
+                {
+                    state.val_losses.push(v);
+                    report.val_loss = Some(v);
+                }
+                state.epoch += 1;
+                state.batch_in_epoch = 0;
+            }
+            progress(&report);
+            if epoch_done || state.global_step % cfg.checkpoint_every_steps == 0 {
+                save(&net, &adam, &state)?;
+            }
+            if epoch_done {
+                continue 'epochs;
+            }
+        }
+    }
+    save(&net, &adam, &state)?;
+    Ok(TrainSummary {
+        steps: state.global_step,
+        final_train_loss: state.losses.last().copied(),
+        final_val_loss: state.val_losses.last().copied(),
+        losses: state.losses,
+        val_losses: state.val_losses,
+        checkpoint: ckpt_dir,
+        stopped_early,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn windows_overlap_by_half_and_keep_short_sequences() {
+        let seq = |n: usize| Sequence {
+            tokens: vec![0; n * 48],
+            mfcc: vec![0.0; n * 26],
+            beats: vec![false; n],
+        };
+        let w = windows(&[seq(10), seq(3), seq(1)], 4, 2);
+        let starts: Vec<_> = w.iter().map(|w| (w.seq, w.start, w.len)).collect();
+        assert_eq!(
+            starts,
+            vec![(0, 0, 4), (0, 2, 4), (0, 4, 4), (0, 6, 4), (1, 0, 3)]
+        );
+    }
+
+    #[test]
+    fn epoch_order_is_a_seeded_permutation() {
+        let a = epoch_order(50, 7, 3);
+        let mut sorted = a.clone();
+        sorted.sort();
+        assert_eq!(sorted, (0..50).collect::<Vec<_>>());
+        assert_eq!(a, epoch_order(50, 7, 3));
+        assert_ne!(a, epoch_order(50, 7, 4));
+    }
+
+    #[test]
+    fn lr_decays_stepwise() {
+        let c = TrainConfig {
+            decay_every_epochs: 2,
+            ..TrainConfig::default()
+        };
+        assert_eq!(c.lr_at(1), 1e-4);
+        assert!((c.lr_at(2) - 3e-5).abs() < 1e-9);
+        assert!((c.lr_at(5) - 9e-6).abs() < 1e-9);
+    }
+}
