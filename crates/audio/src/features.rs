@@ -1,0 +1,331 @@
+//! The paper's music features on the motion frame grid: 13 MFCC + 13 deltas, onset strength,
+//! tempo and beats (section 4.6: librosa features of 44.1 kHz, R128-normalised audio at 24 fps).
+//!
+//! Two grids are computed from one pass over the samples (see [`crate::stft`] for the grid):
+//! - the **feature grid** at `fps` (default 24): STFT (n_fft 2048, periodic Hann, centred) ->
+//!   128-band Slaney mel power -> dB (`top_db` 80) -> MFCC 13 + delta (width 9) and the mean
+//!   onset envelope. librosa equivalent, when `sr / fps` is an integer `hop`:
+//!   `S = librosa.power_to_db(librosa.feature.melspectrogram(y=y, sr=sr, n_fft=2048,
+//!   hop_length=hop))`, `librosa.feature.mfcc(S=S, n_mfcc=13)`,
+//!   `librosa.feature.delta(mfcc, width=9)`, `librosa.onset.onset_strength(y=y, sr=sr,
+//!   hop_length=hop)`;
+//! - the **beat grid** at `beat_fps` (default 100, hop 441 at 44.1 kHz, an integer hop so the
+//!   tracker is exactly `librosa.beat.beat_track(y=y, sr=44100, hop_length=441)`; a 24 fps
+//!   onset envelope is too coarse for a 70 ms beat tolerance). Beat times are then snapped to
+//!   the nearest feature frame for [`SongFeatures::beat_frames`].
+//!
+//! Memory: only mel power (128 x f32 per frame and grid) is kept, never the STFT or the
+//! samples: about 44 MB per hour of audio at 24 fps plus 184 MB per hour on the 100 fps beat
+//! grid. The dB conversion needs the song's global maximum (librosa's `top_db`), so it runs
+//! once all frames are in; the loudness gain is applied there too (mel power scales by
+//! `gain^2`), which lets [`crate::analyze_file`] measure and analyse in a single decode.
+
+use crate::AudioError;
+use crate::beat::{BeatConfig, beat_track};
+use crate::decode::Audio;
+use crate::mel::{MelFilterbank, apply_top_db, db};
+use crate::mfcc::{Dct, delta};
+use crate::onset::{Aggregate, onset_strength};
+use crate::resample::TARGET_RATE;
+use crate::stft::{FrameGrid, StreamingStft};
+
+/// MFCC coefficients per frame (the paper's 13).
+pub const N_MFCC: usize = 13;
+
+/// Analysis settings; [`FeatureConfig::new`] gives the paper's / librosa's defaults.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FeatureConfig {
+    /// Feature frames per second (the motion frame rate). Default 24.
+    pub fps: f64,
+    /// FFT size and window length (samples). Default 2048.
+    pub n_fft: usize,
+    /// Mel bands. Default 128.
+    pub n_mels: usize,
+    /// Dynamic range kept by `power_to_db` (dB). Default 80.
+    pub top_db: f64,
+    /// Delta window (frames, odd). Default 9.
+    pub delta_width: usize,
+    /// Onset-envelope rate for beat tracking (frames/s). Default 100.
+    pub beat_fps: f64,
+    /// Tracker settings.
+    pub beat: BeatConfig,
+}
+
+impl FeatureConfig {
+    /// Defaults at `fps` feature frames per second.
+    pub fn new(fps: f64) -> Self {
+        Self {
+            fps,
+            n_fft: 2048,
+            n_mels: 128,
+            top_db: 80.0,
+            delta_width: 9,
+            beat_fps: 100.0,
+            beat: BeatConfig::default(),
+        }
+    }
+}
+
+/// Per-frame music features of a song.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SongFeatures {
+    /// Feature frames per second.
+    pub fps: f64,
+    /// Number of frames; frame `k` is centred at `k / fps` s.
+    pub num_frames: usize,
+    /// MFCC (13, dB-scaled DCT-II ortho), one per frame.
+    pub mfcc: Vec<[f32; N_MFCC]>,
+    /// Savitzky-Golay delta of `mfcc` (width 9), one per frame.
+    pub mfcc_delta: Vec<[f32; N_MFCC]>,
+    /// Onset strength per frame (mean spectral flux of the dB mel spectrogram, dB).
+    pub onset: Vec<f32>,
+    /// Global tempo (BPM); 0 when the song has no onsets (silence).
+    pub tempo_bpm: f64,
+    /// Beat times (s), increasing.
+    pub beat_times: Vec<f64>,
+    /// Beats on the feature grid (`round(t * fps)`), increasing, without duplicates.
+    pub beat_frames: Vec<usize>,
+}
+
+impl SongFeatures {
+    /// One flag per frame, true on beat frames.
+    pub fn beat_flags(&self) -> Vec<bool> {
+        let mut flags = vec![false; self.num_frames];
+        for &f in &self.beat_frames {
+            if let Some(v) = flags.get_mut(f) {
+                *v = true;
+            }
+        }
+        flags
+    }
+
+    /// The paper's 26-d audio vector of `frame`: MFCC then delta (zeros past the end).
+    pub fn mfcc26(&self, frame: usize) -> [f32; 26] {
+        let mut out = [0f32; 26];
+        if let (Some(m), Some(d)) = (self.mfcc.get(frame), self.mfcc_delta.get(frame)) {
+            out[..N_MFCC].copy_from_slice(m);
+            out[N_MFCC..].copy_from_slice(d);
+        }
+        out
+    }
+}
+
+/// Intermediate arrays, for parity tests and diagnostics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FeatureDetail {
+    /// dB mel spectrogram on the feature grid, frame-major (`num_frames x n_mels`).
+    pub mel_db: Vec<f32>,
+    /// Median onset envelope on the beat grid (what the tracker saw).
+    pub beat_onset: Vec<f32>,
+    /// Beats as frames of the beat grid.
+    pub beat_grid_frames: Vec<usize>,
+}
+
+/// One mel-power accumulator per grid.
+struct GridState {
+    stft: StreamingStft,
+    mel_power: Vec<f32>,
+}
+
+impl GridState {
+    fn new(grid: FrameGrid, n_fft: usize) -> Result<Self, AudioError> {
+        Ok(Self {
+            stft: StreamingStft::new(grid, n_fft)?,
+            mel_power: Vec::new(),
+        })
+    }
+
+    fn push(&mut self, fb: &MelFilterbank, x: &[f32], tmp: &mut [f64]) -> Result<(), AudioError> {
+        let mel = &mut self.mel_power;
+        self.stft.push(x, &mut |_, p| {
+            fb.apply(p, tmp);
+            mel.extend(tmp.iter().map(|&v| v as f32));
+        })
+    }
+
+    fn finish(&mut self, fb: &MelFilterbank, tmp: &mut [f64]) -> Result<usize, AudioError> {
+        let mel = &mut self.mel_power;
+        self.stft.finish(&mut |_, p| {
+            fb.apply(p, tmp);
+            mel.extend(tmp.iter().map(|&v| v as f32));
+        })
+    }
+
+    /// Converts the stored power (times `gain^2`) to clamped dB in place.
+    fn to_db(&mut self, gain: f64, top_db: f64) -> Vec<f32> {
+        let g2 = gain * gain;
+        let mut v = std::mem::take(&mut self.mel_power);
+        for x in v.iter_mut() {
+            *x = db(f64::from(*x) * g2) as f32;
+        }
+        apply_top_db(&mut v, top_db);
+        v
+    }
+}
+
+/// Streaming feature extractor: push 44.1 kHz mono samples, then [`Self::finish`].
+pub struct FeatureExtractor {
+    cfg: FeatureConfig,
+    sample_rate: u32,
+    fb: MelFilterbank,
+    feat: GridState,
+    beat: Option<GridState>,
+    tmp: Vec<f64>,
+    pushed: u64,
+}
+
+impl FeatureExtractor {
+    /// An extractor for audio at `sample_rate` Hz (the paper uses 44.1 kHz; any rate works).
+    pub fn new(cfg: FeatureConfig, sample_rate: u32) -> Result<Self, AudioError> {
+        let feat_grid = FrameGrid::new(sample_rate, cfg.fps)?;
+        let beat_grid = FrameGrid::new(sample_rate, cfg.beat_fps)?;
+        if cfg.n_mels == 0 {
+            return Err(AudioError::InvalidParameter("n_mels must be > 0".into()));
+        }
+        let fb = MelFilterbank::slaney(
+            sample_rate,
+            cfg.n_fft,
+            cfg.n_mels,
+            0.0,
+            f64::from(sample_rate) / 2.0,
+        );
+        let beat = if cfg.beat_fps == cfg.fps {
+            None
+        } else {
+            Some(GridState::new(beat_grid, cfg.n_fft)?)
+        };
+        Ok(Self {
+            tmp: vec![0.0; cfg.n_mels],
+            feat: GridState::new(feat_grid, cfg.n_fft)?,
+            beat,
+            fb,
+            cfg,
+            sample_rate,
+            pushed: 0,
+        })
+    }
+
+    /// Adds samples. Non-finite samples are an error (they would poison every later frame).
+    pub fn push(&mut self, samples: &[f32]) -> Result<(), AudioError> {
+        if let Some(i) = samples.iter().position(|s| !s.is_finite()) {
+            return Err(AudioError::NonFinite {
+                what: "audio".into(),
+                index: self.pushed as usize + i,
+                value: samples[i],
+            });
+        }
+        self.pushed += samples.len() as u64;
+        self.feat.push(&self.fb, samples, &mut self.tmp)?;
+        if let Some(b) = self.beat.as_mut() {
+            b.push(&self.fb, samples, &mut self.tmp)?;
+        }
+        Ok(())
+    }
+
+    /// Finishes the analysis; `gain` is the linear loudness gain to apply (1 if the samples
+    /// were already normalised).
+    pub fn finish(self, gain: f64) -> Result<SongFeatures, AudioError> {
+        self.finish_detailed(gain).map(|(f, _)| f)
+    }
+
+    /// [`Self::finish`] plus the intermediate arrays.
+    pub fn finish_detailed(
+        mut self,
+        gain: f64,
+    ) -> Result<(SongFeatures, FeatureDetail), AudioError> {
+        if self.pushed == 0 {
+            return Err(AudioError::TooShort {
+                what: "audio".into(),
+                reason: "no samples".into(),
+            });
+        }
+        let cfg = self.cfg;
+        let n_mels = cfg.n_mels;
+        let num_frames = self.feat.finish(&self.fb, &mut self.tmp)?;
+        let mel_db = self.feat.to_db(gain, cfg.top_db);
+        let dct = Dct::new(n_mels, N_MFCC);
+        let mfcc: Vec<[f32; N_MFCC]> = mel_db
+            .chunks_exact(n_mels)
+            .map(|frame| {
+                let mut c = [0f32; N_MFCC];
+                dct.apply(frame, &mut c);
+                c
+            })
+            .collect();
+        let mfcc_delta = delta(&mfcc, cfg.delta_width)?;
+        let feat_hop = f64::from(self.sample_rate) / cfg.fps;
+        let onset = onset_strength(&mel_db, n_mels, cfg.n_fft, feat_hop, Aggregate::Mean);
+
+        let beat_hop = f64::from(self.sample_rate) / cfg.beat_fps;
+        let beat_onset = match self.beat.as_mut() {
+            Some(b) => {
+                b.finish(&self.fb, &mut self.tmp)?;
+                let beat_db = b.to_db(gain, cfg.top_db);
+                onset_strength(&beat_db, n_mels, cfg.n_fft, beat_hop, Aggregate::Median)
+            }
+            None => onset_strength(&mel_db, n_mels, cfg.n_fft, beat_hop, Aggregate::Median),
+        };
+        let beats = beat_track(&beat_onset, self.sample_rate, beat_hop, &cfg.beat);
+        // librosa.frames_to_time: frame * hop / sr.
+        let beat_times: Vec<f64> = beats
+            .frames
+            .iter()
+            .map(|&f| f as f64 * beat_hop / f64::from(self.sample_rate))
+            .collect();
+        let mut beat_frames: Vec<usize> = beat_times
+            .iter()
+            .map(|&t| ((t * cfg.fps).round() as usize).min(num_frames.saturating_sub(1)))
+            .collect();
+        beat_frames.dedup();
+        Ok((
+            SongFeatures {
+                fps: cfg.fps,
+                num_frames,
+                mfcc,
+                mfcc_delta,
+                onset,
+                tempo_bpm: beats.bpm,
+                beat_times,
+                beat_frames,
+            },
+            FeatureDetail {
+                mel_db,
+                beat_onset,
+                beat_grid_frames: beats.frames,
+            },
+        ))
+    }
+}
+
+/// Features of `audio` at `fps` frames per second with the default settings.
+///
+/// Expects 44.1 kHz audio as returned by [`crate::prepare`]; other rates are resampled to
+/// 44.1 kHz first (so features always mean the same thing). No loudness change is applied here.
+pub fn analyze(audio: &Audio, fps: f64) -> Result<SongFeatures, AudioError> {
+    analyze_with(audio, &FeatureConfig::new(fps))
+}
+
+/// [`analyze`] with explicit settings.
+pub fn analyze_with(audio: &Audio, cfg: &FeatureConfig) -> Result<SongFeatures, AudioError> {
+    analyze_detailed(audio, cfg).map(|(f, _)| f)
+}
+
+/// [`analyze_with`] plus the intermediate arrays.
+pub fn analyze_detailed(
+    audio: &Audio,
+    cfg: &FeatureConfig,
+) -> Result<(SongFeatures, FeatureDetail), AudioError> {
+    let resampled;
+    let audio = if audio.sample_rate == TARGET_RATE {
+        audio
+    } else {
+        resampled = crate::resample::resample(audio, TARGET_RATE)?;
+        &resampled
+    };
+    let mut fx = FeatureExtractor::new(*cfg, audio.sample_rate)?;
+    // Push in blocks so the STFT buffer stays small even for a huge in-memory song.
+    for block in audio.samples.chunks(1 << 16) {
+        fx.push(block)?;
+    }
+    fx.finish_detailed(1.0)
+}

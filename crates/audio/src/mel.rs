@@ -1,0 +1,154 @@
+//! Slaney mel filterbank and `power_to_db`.
+//!
+//! Equivalent: `librosa.filters.mel(sr=sr, n_fft=n_fft, n_mels=128, fmin=0, fmax=sr/2,
+//! htk=False, norm='slaney')` (weights computed in f64, stored as f32 as librosa does) and
+//! `librosa.power_to_db(S, ref=1.0, amin=1e-10, top_db=80.0)`.
+
+/// Hz to mel on the Slaney (Auditory Toolbox) scale: linear below 1 kHz (200/3 Hz per mel),
+/// logarithmic above (`librosa.hz_to_mel(f, htk=False)`).
+pub fn hz_to_mel(hz: f64) -> f64 {
+    const F_SP: f64 = 200.0 / 3.0;
+    const MIN_LOG_HZ: f64 = 1000.0;
+    let min_log_mel = MIN_LOG_HZ / F_SP;
+    let logstep = 6.4f64.ln() / 27.0;
+    if hz >= MIN_LOG_HZ {
+        min_log_mel + (hz / MIN_LOG_HZ).ln() / logstep
+    } else {
+        hz / F_SP
+    }
+}
+
+/// Inverse of [`hz_to_mel`] (`librosa.mel_to_hz(m, htk=False)`).
+pub fn mel_to_hz(mel: f64) -> f64 {
+    const F_SP: f64 = 200.0 / 3.0;
+    const MIN_LOG_HZ: f64 = 1000.0;
+    let min_log_mel = MIN_LOG_HZ / F_SP;
+    let logstep = 6.4f64.ln() / 27.0;
+    if mel >= min_log_mel {
+        MIN_LOG_HZ * (logstep * (mel - min_log_mel)).exp()
+    } else {
+        F_SP * mel
+    }
+}
+
+/// A mel filterbank stored sparsely: each band keeps only its non-zero FFT bins.
+#[derive(Debug, Clone)]
+pub struct MelFilterbank {
+    bands: Vec<(usize, Vec<f32>)>,
+    n_bins: usize,
+}
+
+impl MelFilterbank {
+    /// Slaney-normalised triangular filters (area-normalised: `2 / (f_{i+2} - f_i)`), `n_mels`
+    /// bands between `fmin` and `fmax` Hz over the `n_fft / 2 + 1` bins of an `n_fft`-point FFT.
+    pub fn slaney(sample_rate: u32, n_fft: usize, n_mels: usize, fmin: f64, fmax: f64) -> Self {
+        let n_bins = n_fft / 2 + 1;
+        let sr = f64::from(sample_rate);
+        let fft_freqs: Vec<f64> = (0..n_bins)
+            .map(|i| i as f64 * (sr / 2.0) / (n_bins - 1).max(1) as f64)
+            .collect();
+        let (lo, hi) = (hz_to_mel(fmin), hz_to_mel(fmax));
+        let n_pts = n_mels + 2;
+        let mel_f: Vec<f64> = (0..n_pts)
+            .map(|i| mel_to_hz(lo + (hi - lo) * i as f64 / (n_pts - 1) as f64))
+            .collect();
+        let bands = (0..n_mels)
+            .map(|i| {
+                let (f0, f1, f2) = (mel_f[i], mel_f[i + 1], mel_f[i + 2]);
+                let enorm = 2.0 / (f2 - f0);
+                let w: Vec<f32> = fft_freqs
+                    .iter()
+                    .map(|&f| {
+                        let lower = (f - f0) / (f1 - f0);
+                        let upper = (f2 - f) / (f2 - f1);
+                        (lower.min(upper).max(0.0) * enorm) as f32
+                    })
+                    .collect();
+                let first = w.iter().position(|&v| v != 0.0).unwrap_or(0);
+                let last = w.iter().rposition(|&v| v != 0.0).map_or(first, |p| p + 1);
+                (first, w[first..last.max(first)].to_vec())
+            })
+            .collect();
+        Self { bands, n_bins }
+    }
+
+    /// Number of bands.
+    pub fn n_mels(&self) -> usize {
+        self.bands.len()
+    }
+
+    /// FFT bins expected by [`Self::apply`].
+    pub fn n_bins(&self) -> usize {
+        self.n_bins
+    }
+
+    /// Mel power of one power-spectrum frame (`mel_basis @ S[:, t]`).
+    pub fn apply(&self, power: &[f64], out: &mut [f64]) {
+        for ((start, w), o) in self.bands.iter().zip(out.iter_mut()) {
+            *o = power.get(*start..start + w.len()).map_or(0.0, |p| {
+                p.iter().zip(w).map(|(p, w)| p * f64::from(*w)).sum()
+            });
+        }
+    }
+}
+
+/// librosa's `amin` for `power_to_db`.
+pub const AMIN: f64 = 1e-10;
+/// librosa's `top_db` for `power_to_db`.
+pub const TOP_DB: f64 = 80.0;
+
+/// `10 * log10(max(amin, x))` (`ref = 1`).
+pub fn db(x: f64) -> f64 {
+    10.0 * x.max(AMIN).log10()
+}
+
+/// `librosa.power_to_db(S, ref=1.0, amin=1e-10, top_db)` in place on dB values that were
+/// already converted with [`db`]: clamps everything to at least `max - top_db`, the maximum being
+/// taken over the whole array (the whole song), as librosa does.
+pub fn apply_top_db(values_db: &mut [f32], top_db: f64) {
+    let max = values_db.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    if !max.is_finite() {
+        return;
+    }
+    let floor = (f64::from(max) - top_db) as f32;
+    for v in values_db {
+        if *v < floor {
+            *v = floor;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slaney_scale_round_trips_and_has_its_knee_at_1khz() {
+        assert!((hz_to_mel(1000.0) - 15.0).abs() < 1e-12);
+        for hz in [0.0, 200.0, 999.0, 1000.0, 4000.0, 22_050.0] {
+            assert!((mel_to_hz(hz_to_mel(hz)) - hz).abs() < 1e-9 * hz.max(1.0));
+        }
+    }
+
+    #[test]
+    fn filters_are_area_normalised_triangles() {
+        let fb = MelFilterbank::slaney(44_100, 2048, 128, 0.0, 22_050.0);
+        assert_eq!(fb.n_mels(), 128);
+        // A flat spectrum of 1 gives each band roughly its area times bins per Hz: 2/(f2-f0) *
+        // (f2-f0)/2 * bins/Hz = bins per Hz.
+        let ones = vec![1.0; 1025];
+        let mut out = vec![0.0; 128];
+        fb.apply(&ones, &mut out);
+        let bins_per_hz = 2048.0 / 44_100.0;
+        for (i, v) in out.iter().enumerate().skip(40) {
+            assert!((v / bins_per_hz - 1.0).abs() < 0.05, "band {i}: {v}");
+        }
+    }
+
+    #[test]
+    fn top_db_clamps_relative_to_the_global_max() {
+        let mut v = vec![db(1.0) as f32, db(1e-12) as f32, db(1e-5) as f32];
+        apply_top_db(&mut v, 80.0);
+        assert_eq!(v, vec![0.0, -80.0, -50.0]);
+    }
+}

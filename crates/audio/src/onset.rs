@@ -1,0 +1,100 @@
+//! Spectral-flux onset strength (librosa `onset.onset_strength` semantics).
+//!
+//! Equivalent: `librosa.onset.onset_strength(y=y, sr=sr, hop_length=hop, n_fft=2048, lag=1,
+//! max_size=1, center=True, aggregate=np.mean)` — log-power (dB, `top_db=80`) mel spectrogram
+//! with 128 bands; `env[t] = aggregate_m max(0, S[m, t] - S[m, t - 1])`, then shifted right by
+//! `lag + floor(n_fft / (2 * hop))` frames with zeros in front and cut to the spectrogram's
+//! length (librosa's centring compensation: 2 frames at hop 441, none at hop 1837.5).
+//! `librosa.beat.beat_track(y=...)` uses the same envelope with `aggregate=np.median`.
+
+/// How the per-band flux is reduced to one value per frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Aggregate {
+    /// `np.mean` (the `onset_strength` default).
+    Mean,
+    /// `np.median` (what `beat_track` uses).
+    Median,
+}
+
+/// Onset strength of a dB mel spectrogram stored frame-major (`mel_db[t * n_mels + m]`), in dB
+/// per frame, one value per frame. `hop` is the hop in samples (may be fractional).
+pub fn onset_strength(
+    mel_db: &[f32],
+    n_mels: usize,
+    n_fft: usize,
+    hop: f64,
+    aggregate: Aggregate,
+) -> Vec<f32> {
+    if n_mels == 0 {
+        return Vec::new();
+    }
+    let t = mel_db.len() / n_mels;
+    let lag = 1usize;
+    let pad = lag + (n_fft as f64 / (2.0 * hop)).floor() as usize;
+    let mut env = vec![0f32; t];
+    let mut flux = vec![0f64; n_mels];
+    // env[pad + i] = flux between frames i + lag and i.
+    for (i, out_t) in (pad..t).enumerate() {
+        let Some(cur) = mel_db.get((i + lag) * n_mels..(i + lag + 1) * n_mels) else {
+            break;
+        };
+        let prev = &mel_db[i * n_mels..(i + 1) * n_mels];
+        for ((f, c), p) in flux.iter_mut().zip(cur).zip(prev) {
+            // librosa subtracts in f32.
+            *f = f64::from((c - p).max(0.0));
+        }
+        env[out_t] = match aggregate {
+            Aggregate::Mean => (flux.iter().sum::<f64>() / n_mels as f64) as f32,
+            Aggregate::Median => median(&mut flux) as f32,
+        };
+    }
+    env
+}
+
+/// Median with numpy's convention (mean of the two middle values for even lengths).
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_unstable_by(f64::total_cmp);
+    let n = v.len();
+    if n == 0 {
+        0.0
+    } else if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_step_gives_one_peak_at_the_compensated_frame() {
+        // 2 bands, 8 frames, energy jumps by 10 dB at frame 4.
+        let mut s = vec![0f32; 16];
+        for t in 4..8 {
+            s[t * 2] = 10.0;
+            s[t * 2 + 1] = 20.0;
+        }
+        // hop 441 with n_fft 2048: shift = 1 + 2 = 3 frames.
+        let mean = onset_strength(&s, 2, 2048, 441.0, Aggregate::Mean);
+        let mut expect = vec![0f32; 8];
+        expect[6] = 15.0;
+        assert_eq!(mean, expect);
+        // fractional hop 1837.5: shift = 1, the peak lands on the frame of the jump.
+        let med = onset_strength(&s, 2, 2048, 1837.5, Aggregate::Median);
+        expect = vec![0f32; 8];
+        expect[4] = 15.0;
+        assert_eq!(med, expect);
+    }
+
+    #[test]
+    fn falling_energy_is_not_an_onset() {
+        let s: Vec<f32> = (0..10).map(|t| -(t as f32)).collect();
+        assert!(
+            onset_strength(&s, 1, 2048, 1837.5, Aggregate::Mean)
+                .iter()
+                .all(|&v| v == 0.0)
+        );
+    }
+}

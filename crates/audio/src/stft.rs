@@ -1,0 +1,266 @@
+//! The exact frame grid and a streaming short-time power spectrum on it.
+//!
+//! **Frame grid.** Frame `k` is centred at `t_k = k / fps` seconds, i.e. at sample
+//! `c_k = round(k * sample_rate / fps)` (nearest sample, ties up). The hop is therefore
+//! fractional when `sample_rate / fps` is not an integer (44 100 / 24 = 1837.5): each centre is
+//! within half a sample (11 µs at 44.1 kHz) of `k / fps` and there is no cumulative drift.
+//! A signal of `n` samples has `1 + floor(n * fps / sample_rate)` frames.
+//!
+//! **Relation to librosa.** librosa only supports an integer `hop_length`, with frame `k` centred
+//! at `k * hop_length` (`center=True`). When `sample_rate / fps` is an integer (e.g. 100 fps at
+//! 44.1 kHz, hop 441) the grids are identical, sample for sample, and our spectra equal
+//! `np.abs(librosa.stft(y, n_fft=2048, hop_length=441, window='hann', center=True,
+//! pad_mode='constant'))**2`. For fractional hops the oracle script builds the same frames itself
+//! (`tools/oracles/audio_features.py`, `--frames exact`).
+//!
+//! **Window and padding** as librosa ≥ 0.10: periodic Hann of length `n_fft`
+//! (`scipy.signal.get_window('hann', n_fft, fftbins=True)`), samples outside the signal are
+//! zeros (`pad_mode='constant'`).
+
+use std::sync::Arc;
+
+use realfft::num_complex::Complex;
+use realfft::{RealFftPlanner, RealToComplex};
+
+use crate::AudioError;
+
+/// A frame grid: where frame `k` sits in a signal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameGrid {
+    /// Samples per second (Hz).
+    pub sample_rate: u32,
+    /// Frames per second.
+    pub fps: f64,
+}
+
+impl FrameGrid {
+    /// A grid of `fps` frames per second over a signal at `sample_rate` Hz.
+    pub fn new(sample_rate: u32, fps: f64) -> Result<Self, AudioError> {
+        if sample_rate == 0 {
+            return Err(AudioError::InvalidParameter(
+                "sample rate must be > 0 Hz".into(),
+            ));
+        }
+        if !fps.is_finite() || fps <= 0.0 || fps > f64::from(sample_rate) {
+            return Err(AudioError::InvalidParameter(format!(
+                "frame rate must be in (0, {sample_rate}] frames/s, got {fps}"
+            )));
+        }
+        Ok(Self { sample_rate, fps })
+    }
+
+    /// Hop between frame centres in samples (possibly fractional).
+    pub fn hop(&self) -> f64 {
+        f64::from(self.sample_rate) / self.fps
+    }
+
+    /// Centre sample of frame `k`.
+    pub fn centre(&self, k: usize) -> i64 {
+        (k as f64 * f64::from(self.sample_rate) / self.fps).round() as i64
+    }
+
+    /// Number of frames for a signal of `n_samples` samples (`1 + floor(n * fps / sr)`).
+    pub fn num_frames(&self, n_samples: u64) -> usize {
+        1 + (n_samples as f64 * self.fps / f64::from(self.sample_rate)).floor() as usize
+    }
+
+    /// Time of frame `k` in seconds (`k / fps`).
+    pub fn time(&self, k: usize) -> f64 {
+        k as f64 / self.fps
+    }
+}
+
+/// Periodic Hann window of length `n` (`scipy.signal.get_window('hann', n, fftbins=True)`).
+pub fn hann_periodic(n: usize) -> Vec<f64> {
+    (0..n)
+        .map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / n as f64).cos())
+        .collect()
+}
+
+/// Streaming power spectrogram: push samples, receive `|STFT|^2` frames (`n_fft / 2 + 1` bins,
+/// squared magnitude of the unnormalised DFT, as `np.abs(librosa.stft(...))**2`) in order.
+pub struct StreamingStft {
+    grid: FrameGrid,
+    n_fft: usize,
+    window: Vec<f64>,
+    fft: Arc<dyn RealToComplex<f64>>,
+    input: Vec<f64>,
+    spectrum: Vec<Complex<f64>>,
+    scratch: Vec<Complex<f64>>,
+    power: Vec<f64>,
+    /// Samples kept, starting at absolute sample `buf_start`.
+    buf: Vec<f32>,
+    buf_start: i64,
+    pushed: u64,
+    next_frame: usize,
+}
+
+impl StreamingStft {
+    /// A streaming STFT with an `n_fft`-point periodic Hann window on `grid`.
+    pub fn new(grid: FrameGrid, n_fft: usize) -> Result<Self, AudioError> {
+        if n_fft < 2 || n_fft % 2 != 0 {
+            return Err(AudioError::InvalidParameter(format!(
+                "n_fft must be even and >= 2, got {n_fft}"
+            )));
+        }
+        let fft = RealFftPlanner::<f64>::new().plan_fft_forward(n_fft);
+        let spectrum = fft.make_output_vec();
+        let scratch = fft.make_scratch_vec();
+        Ok(Self {
+            grid,
+            n_fft,
+            window: hann_periodic(n_fft),
+            input: vec![0.0; n_fft],
+            spectrum,
+            scratch,
+            power: vec![0.0; n_fft / 2 + 1],
+            fft,
+            buf: Vec::new(),
+            buf_start: 0,
+            pushed: 0,
+            next_frame: 0,
+        })
+    }
+
+    /// Frames emitted so far.
+    pub fn frames_done(&self) -> usize {
+        self.next_frame
+    }
+
+    /// The grid.
+    pub fn grid(&self) -> FrameGrid {
+        self.grid
+    }
+
+    fn frame_start(&self, k: usize) -> i64 {
+        self.grid.centre(k) - (self.n_fft / 2) as i64
+    }
+
+    fn emit(&mut self, k: usize, sink: &mut dyn FnMut(usize, &[f64])) -> Result<(), AudioError> {
+        let start = self.frame_start(k);
+        for (j, (x, w)) in self.input.iter_mut().zip(&self.window).enumerate() {
+            let abs = start + j as i64;
+            let rel = abs - self.buf_start;
+            let s = if abs < 0 || rel < 0 {
+                0.0
+            } else {
+                self.buf.get(rel as usize).copied().unwrap_or(0.0)
+            };
+            *x = f64::from(s) * w;
+        }
+        self.fft
+            .process_with_scratch(&mut self.input, &mut self.spectrum, &mut self.scratch)
+            .map_err(|e| AudioError::InvalidParameter(format!("FFT failed: {e}")))?;
+        for (p, c) in self.power.iter_mut().zip(&self.spectrum) {
+            *p = c.norm_sqr();
+        }
+        sink(k, &self.power);
+        Ok(())
+    }
+
+    fn drop_consumed(&mut self) {
+        let keep_from = self.frame_start(self.next_frame).max(self.buf_start);
+        let n = ((keep_from - self.buf_start) as usize).min(self.buf.len());
+        if n > 0 {
+            self.buf.drain(..n);
+            self.buf_start += n as i64;
+        }
+    }
+
+    /// Adds samples; calls `sink(frame_index, power)` for every frame whose window is complete.
+    pub fn push(
+        &mut self,
+        samples: &[f32],
+        sink: &mut dyn FnMut(usize, &[f64]),
+    ) -> Result<(), AudioError> {
+        self.buf.extend_from_slice(samples);
+        self.pushed += samples.len() as u64;
+        let end = self.pushed as i64;
+        while self.frame_start(self.next_frame) + self.n_fft as i64 <= end {
+            self.emit(self.next_frame, sink)?;
+            self.next_frame += 1;
+        }
+        self.drop_consumed();
+        Ok(())
+    }
+
+    /// Emits the remaining frames (zero padding past the end). Returns the total frame count,
+    /// `grid.num_frames(samples pushed)`.
+    pub fn finish(&mut self, sink: &mut dyn FnMut(usize, &[f64])) -> Result<usize, AudioError> {
+        let total = self.grid.num_frames(self.pushed);
+        while self.next_frame < total {
+            self.emit(self.next_frame, sink)?;
+            self.next_frame += 1;
+        }
+        Ok(total)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fractional_grid_does_not_drift() {
+        let g = FrameGrid::new(44_100, 24.0).unwrap();
+        assert_eq!(g.centre(0), 0);
+        assert_eq!(g.centre(1), 1838); // 1837.5 rounds up
+        assert_eq!(g.centre(2), 3675);
+        // One hour later the centre is still the exact sample.
+        assert_eq!(g.centre(24 * 3600), 44_100 * 3600);
+        assert_eq!(g.num_frames(44_100), 25);
+        assert_eq!(
+            FrameGrid::new(44_100, 100.0)
+                .unwrap()
+                .num_frames(44_100 * 3 + 440),
+            301
+        );
+    }
+
+    #[test]
+    fn rejects_bad_rates() {
+        assert!(FrameGrid::new(44_100, 0.0).is_err());
+        assert!(FrameGrid::new(44_100, f64::NAN).is_err());
+        assert!(FrameGrid::new(0, 24.0).is_err());
+    }
+
+    #[test]
+    fn streaming_equals_direct_dft_and_ignores_chunking() {
+        let grid = FrameGrid::new(8_000, 24.0).unwrap();
+        let n_fft = 64;
+        let x: Vec<f32> = (0..3_001)
+            .map(|i| ((i * 37 % 101) as f32 / 50.0 - 1.0) * 0.5)
+            .collect();
+        let collect = |chunk: usize| {
+            let mut s = StreamingStft::new(grid, n_fft).unwrap();
+            let mut frames: Vec<Vec<f64>> = Vec::new();
+            let mut sink = |k: usize, p: &[f64]| {
+                assert_eq!(k, frames.len());
+                frames.push(p.to_vec());
+            };
+            for c in x.chunks(chunk) {
+                s.push(c, &mut sink).unwrap();
+            }
+            s.finish(&mut sink).unwrap();
+            frames
+        };
+        let a = collect(1);
+        let b = collect(1_000);
+        assert_eq!(a, b);
+        assert_eq!(a.len(), grid.num_frames(x.len() as u64));
+        // Direct DFT of frame 3 (centre 1000, fractional hop 333.33).
+        let w = hann_periodic(n_fft);
+        let start = grid.centre(3) - 32;
+        for bin in [0usize, 5, 32] {
+            let (mut re, mut im) = (0.0f64, 0.0f64);
+            for j in 0..n_fft {
+                let s = f64::from(x[(start + j as i64) as usize]) * w[j];
+                let ph = -2.0 * std::f64::consts::PI * (bin * j) as f64 / n_fft as f64;
+                re += s * ph.cos();
+                im += s * ph.sin();
+            }
+            let p = re * re + im * im;
+            assert!((a[3][bin] - p).abs() <= 1e-9 * p.max(1.0), "bin {bin}");
+        }
+    }
+}

@@ -1,0 +1,177 @@
+//! Global tempo from an onset envelope: autocorrelation tempogram + log-normal tempo prior.
+//!
+//! Equivalent: `librosa.feature.tempo(onset_envelope=env, sr=sr, hop_length=hop,
+//! start_bpm=120, std_bpm=1, ac_size=8, max_tempo=320, aggregate=np.mean)`, which is what
+//! `librosa.beat.beat_track` calls. Steps, exactly as librosa 0.11:
+//! 1. `win = floor(floor(ac_size * sr) / hop)` frames (8 s);
+//! 2. pad the envelope by `win / 2` on each side with a linear ramp from 0 (`np.pad(...,
+//!    mode='linear_ramp')`), take every length-`win` window (hop 1) centred on each frame,
+//!    multiply by a periodic Hann window, autocorrelate (lags `0..win`), divide each frame by its
+//!    maximum (`norm=np.inf`; all-zero frames stay zero), average over frames;
+//! 3. `bpm[l] = 60 * frame_rate / l`; score `log1p(1e6 * ac[l]) - 0.5 * (log2(bpm[l]) -
+//!    log2(start_bpm))^2 / std_bpm^2`, lags with `bpm >= max_tempo` excluded; the best lag wins
+//!    (first on ties).
+
+use std::sync::Arc;
+
+use realfft::num_complex::Complex;
+use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
+
+use crate::stft::hann_periodic;
+
+/// Tempo estimation settings (librosa defaults).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TempoConfig {
+    /// Centre of the log-normal prior (BPM). Default 120.
+    pub start_bpm: f64,
+    /// Width of the prior in octaves. Default 1.
+    pub std_bpm: f64,
+    /// Autocorrelation window (s). Default 8.
+    pub ac_size: f64,
+    /// Tempi at or above this are never chosen (BPM). Default 320.
+    pub max_tempo: f64,
+}
+
+impl Default for TempoConfig {
+    fn default() -> Self {
+        Self {
+            start_bpm: 120.0,
+            std_bpm: 1.0,
+            ac_size: 8.0,
+            max_tempo: 320.0,
+        }
+    }
+}
+
+/// Mean normalised autocorrelation tempogram over the whole envelope (`win` lags).
+pub fn mean_tempogram(env: &[f32], win: usize) -> Vec<f64> {
+    let n = env.len();
+    if win == 0 || n == 0 {
+        return vec![0.0; win];
+    }
+    let half = win / 2;
+    let padded: Vec<f64> = {
+        let mut p = Vec::with_capacity(n + 2 * half);
+        let first = f64::from(env[0]);
+        let last = f64::from(env[n - 1]);
+        p.extend((0..half).map(|i| first * i as f64 / half as f64));
+        p.extend(env.iter().map(|&v| f64::from(v)));
+        p.extend((0..half).map(|j| last * (half - 1 - j) as f64 / half as f64));
+        p
+    };
+    let window = hann_periodic(win);
+    let nfft = (2 * win - 1).next_power_of_two();
+    let mut planner = RealFftPlanner::<f64>::new();
+    let fwd: Arc<dyn RealToComplex<f64>> = planner.plan_fft_forward(nfft);
+    let inv: Arc<dyn ComplexToReal<f64>> = planner.plan_fft_inverse(nfft);
+    let mut buf = vec![0.0; nfft];
+    let mut spec: Vec<Complex<f64>> = fwd.make_output_vec();
+    let mut acc = vec![0.0f64; win];
+    let mut ac = vec![0.0f64; nfft];
+    for t in 0..n {
+        let frame = padded.get(t..t + win).unwrap_or(&[]);
+        if frame.len() < win {
+            break;
+        }
+        if frame.iter().all(|&v| v == 0.0) {
+            continue;
+        }
+        for (b, (x, w)) in buf.iter_mut().zip(frame.iter().zip(&window)) {
+            *b = x * w;
+        }
+        buf[win..].fill(0.0);
+        if fwd.process(&mut buf, &mut spec).is_err() {
+            continue;
+        }
+        for c in spec.iter_mut() {
+            *c = Complex::new(c.norm_sqr(), 0.0);
+        }
+        if inv.process(&mut spec, &mut ac).is_err() {
+            continue;
+        }
+        let max = ac[..win].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let scale = if max > f64::MIN_POSITIVE {
+            1.0 / max
+        } else {
+            1.0
+        };
+        for (a, v) in acc.iter_mut().zip(&ac[..win]) {
+            *a += v * scale;
+        }
+    }
+    for a in acc.iter_mut() {
+        *a /= n as f64;
+    }
+    acc
+}
+
+/// Window length in frames for `ac_size` seconds: `floor(floor(ac_size * sr) / hop)`.
+pub fn window_frames(ac_size: f64, sample_rate: u32, hop: f64) -> usize {
+    ((ac_size * f64::from(sample_rate)).floor() / hop)
+        .floor()
+        .max(1.0) as usize
+}
+
+/// Estimated tempo (BPM) of an onset envelope with `hop` samples per frame at `sample_rate` Hz
+/// (frame rate `sample_rate / hop`). An all-zero envelope gives the prior's favourite lag, as
+/// librosa; [`crate::beat::beat_track`] reports 0 BPM for it instead.
+pub fn tempo(env: &[f32], sample_rate: u32, hop: f64, cfg: &TempoConfig) -> f64 {
+    let frame_rate = f64::from(sample_rate) / hop;
+    let win = window_frames(cfg.ac_size, sample_rate, hop);
+    let tg = mean_tempogram(env, win);
+    let mut best = (f64::NEG_INFINITY, 0.0);
+    let mut allowed = false;
+    for (lag, &v) in tg.iter().enumerate().skip(1) {
+        let bpm = 60.0 * frame_rate / lag as f64;
+        allowed |= bpm < cfg.max_tempo;
+        if !allowed {
+            continue;
+        }
+        let prior = -0.5 * ((bpm.log2() - cfg.start_bpm.log2()) / cfg.std_bpm).powi(2);
+        let score = (1e6 * v).ln_1p() + prior;
+        if score > best.0 {
+            best = (score, bpm);
+        }
+    }
+    best.1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pulses(frame_rate: f64, bpm: f64, secs: f64) -> Vec<f32> {
+        let n = (frame_rate * secs) as usize;
+        let period = frame_rate * 60.0 / bpm;
+        (0..n)
+            .map(|i| {
+                let ph = (i as f64 / period).fract();
+                if ph < 1.0 / period { 1.0 } else { 0.0 }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn finds_the_pulse_rate() {
+        for bpm in [100.0, 120.0, 150.0] {
+            let env = pulses(100.0, bpm, 30.0);
+            let t = tempo(&env, 44_100, 441.0, &TempoConfig::default());
+            let lag = (6000.0 / bpm).round();
+            assert!((t - 6000.0 / lag).abs() < 1e-9, "{bpm}: {t}");
+        }
+    }
+
+    #[test]
+    fn silence_has_no_tempo_preference_beyond_the_prior() {
+        let env = vec![0f32; 3000];
+        let tg = mean_tempogram(&env, 800);
+        assert!(tg.iter().all(|&v| v == 0.0));
+    }
+
+    #[test]
+    fn window_matches_librosa_time_to_frames() {
+        assert_eq!(window_frames(8.0, 44_100, 441.0), 800);
+        assert_eq!(window_frames(8.0, 44_100, 1837.5), 192);
+        assert_eq!(window_frames(8.0, 22_050, 512.0), 344);
+    }
+}
