@@ -41,7 +41,7 @@ pub fn joint_speed(motion: &Motion) -> Vec<f64> {
     let fps = motion.fps().get();
     let joints = motion.num_joints() as f64;
     let mut speed = vec![0.0; frames];
-    for t in 1..frames {
+    for (t, v) in speed.iter_mut().enumerate().skip(1) {
         let (a, b) = (motion.frame(t - 1), motion.frame(t));
         let sum: f64 = a
             .iter()
@@ -51,7 +51,7 @@ pub fn joint_speed(motion: &Motion) -> Vec<f64> {
                 d.sqrt()
             })
             .sum();
-        speed[t] = sum / joints * fps;
+        *v = sum / joints * fps;
     }
     if frames > 1 {
         speed[0] = speed[1];
@@ -62,7 +62,7 @@ pub fn joint_speed(motion: &Motion) -> Vec<f64> {
 /// Gaussian smoothing with reflected borders (like `scipy.ndimage.gaussian_filter1d`, truncate 4).
 pub fn gaussian_smooth(series: &[f64], sigma: f64) -> Vec<f64> {
     let n = series.len();
-    if n == 0 || !(sigma > 0.0) {
+    if n == 0 || sigma.is_nan() || sigma <= 0.0 {
         return series.to_vec();
     }
     let radius = (4.0 * sigma).ceil() as isize;

@@ -38,12 +38,15 @@
 //! ```
 
 pub mod choreograph;
+pub mod corpus;
 mod error;
 pub mod facing;
 pub mod graph;
 pub mod kinematic;
+pub mod split;
 #[cfg(test)]
 mod testutil;
 pub mod warp;
 
+pub use corpus::{Corpus, Manifest, Split, Window};
 pub use error::DataError;
