@@ -113,6 +113,13 @@ pub struct ClipEntry {
     pub motion_beats: usize,
 }
 
+/// A song left out of the corpus and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SkippedSong {
+    pub song: String,
+    pub reason: String,
+}
+
 /// `manifest.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
@@ -126,6 +133,9 @@ pub struct Manifest {
     pub clips: Vec<ClipEntry>,
     pub songs: Vec<SongEntry>,
     pub windows: Vec<WindowEntry>,
+    /// Songs left out (too few beats, undecodable) and why.
+    #[serde(default)]
+    pub skipped: Vec<SkippedSong>,
 }
 
 impl Manifest {
@@ -235,6 +245,7 @@ impl Corpus {
             clips,
             songs: song_entries,
             windows: entries,
+            skipped: Vec::new(),
         };
         Self { manifest, windows }
     }

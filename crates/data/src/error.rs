@@ -25,6 +25,8 @@ pub enum DataError {
     #[error("no usable motion: {0}")]
     NoMoves(String),
     #[error(transparent)]
+    Audio(#[from] choreo_audio::AudioError),
+    #[error(transparent)]
     Motion(#[from] choreo_motion::MotionError),
 }
 

@@ -43,6 +43,7 @@ mod error;
 pub mod facing;
 pub mod graph;
 pub mod kinematic;
+pub mod music;
 pub mod split;
 #[cfg(test)]
 mod testutil;
