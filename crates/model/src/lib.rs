@@ -21,15 +21,20 @@ mod adam;
 pub mod checkpoint;
 pub mod classifier;
 pub mod config;
+mod engine;
 mod error;
+mod kernels;
 pub(crate) mod layout;
+pub mod sample;
 mod store;
+mod token_sampler;
 pub mod train;
 pub mod tsmt;
 
 pub use checkpoint::Checkpoint;
 pub use config::{AudioFeatures, HeadKind, StreamConfig, Streams, TsmtConfig};
 pub use error::ModelError;
+pub use sample::{GenerateRequest, Sampler};
 pub use tsmt::{Batch, Tsmt};
 
 /// One training or conditioning sequence on the model's 24 fps frame grid.

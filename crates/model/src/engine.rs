@@ -1,0 +1,517 @@
+//! The fused inference engine: TSMT's decode step in plain Rust over the checkpoint's weights,
+//! with a KV cache per layer, no autograd and no allocation per step (every buffer lives in the
+//! [`Decoder`]). It reads the same [`Layout`] as the burn model, and the tests check that its
+//! logits equal the burn forward's.
+//!
+//! Sliding window: the model was trained on windows of `window` frames with positions from 0.
+//! At frame t the context starts at [`window_start`]: 0 until the window is full, then it jumps
+//! forward by `window - keep` frames, keeping the last `keep = window / 2` frames, whose keys and
+//! values are recomputed at their new positions. The context therefore always holds between
+//! `keep` and `window` frames (10-20 s at 24 fps), so there is no cliff at 20 s, and the cost of
+//! the re-encoding is spread over `window - keep` frames.
+
+use rayon::prelude::*;
+
+use crate::config::TsmtConfig;
+use crate::kernels::{dot, fast_exp, layer_norm_rows, matmul};
+use crate::layout::{Head, Layout, Stream, sinusoid_table};
+
+/// First frame of the context used to predict frame `t` (see the module docs).
+pub(crate) fn window_start(t: usize, window: usize, keep: usize) -> usize {
+    if t < window {
+        return 0;
+    }
+    let stride = window - keep;
+    ((t - window) / stride + 1) * stride
+}
+
+/// Frames kept when the window slides.
+pub(crate) fn keep_frames(window: usize) -> usize {
+    (window / 2).max(1)
+}
+
+/// Weights plus position tables, ready for decoding.
+pub(crate) struct Engine {
+    pub cfg: TsmtConfig,
+    pub layout: Layout,
+    w: Vec<Vec<f32>>,
+    pos_pose: Vec<f32>,
+    pos_audio: Vec<f32>,
+}
+
+/// Per-layer key/value cache, `[n, heads, capacity, d_head]`.
+struct KvCache {
+    k: Vec<f32>,
+    v: Vec<f32>,
+}
+
+/// One stream's cache and scratch buffers for `n` sequences decoded in lockstep.
+struct StreamState {
+    n: usize,
+    cap: usize,
+    len: usize,
+    layers: Vec<KvCache>,
+    /// Input features `[n, d_in]` of the position being added.
+    inp: Vec<f32>,
+    /// Hidden state `[n, d_model]`; after a step, the stream output z of the new position.
+    x: Vec<f32>,
+    qkv: Vec<f32>,
+    att: Vec<f32>,
+    tmp: Vec<f32>,
+    ff: Vec<f32>,
+    scores: Vec<f32>,
+}
+
+impl StreamState {
+    fn new(s: &Stream, d_in: usize, n: usize, cap: usize) -> Self {
+        let (h, dk) = s.blocks.first().map_or((1, 1), |b| (b.n_heads, b.d_head));
+        let di = s.blocks.first().map_or(1, |b| b.ff1.d_out);
+        StreamState {
+            n,
+            cap,
+            len: 0,
+            layers: s
+                .blocks
+                .iter()
+                .map(|_| KvCache {
+                    k: vec![0.0; n * h * cap * dk],
+                    v: vec![0.0; n * h * cap * dk],
+                })
+                .collect(),
+            inp: vec![0.0; n * d_in],
+            x: vec![0.0; n * s.d_model],
+            qkv: vec![0.0; n * 3 * h * dk],
+            att: vec![0.0; n * h * dk],
+            tmp: vec![0.0; n * s.d_model],
+            ff: vec![0.0; n * di],
+            scores: vec![0.0; n * h * cap],
+        }
+    }
+}
+
+impl Engine {
+    /// Engine over `weights` in layout order (checked by the caller, e.g. [`crate::Checkpoint`]).
+    pub fn new(cfg: &TsmtConfig, weights: Vec<Vec<f32>>) -> Engine {
+        let layout = Layout::new(cfg);
+        let pos_audio = layout
+            .audio
+            .as_ref()
+            .map_or(Vec::new(), |a| sinusoid_table(cfg.window, a.d_model));
+        Engine {
+            pos_pose: sinusoid_table(cfg.window, cfg.pose.d_model),
+            pos_audio,
+            cfg: cfg.clone(),
+            layout,
+            w: weights,
+        }
+    }
+
+    fn w(&self, i: usize) -> &[f32] {
+        &self.w[i]
+    }
+
+    fn wb(&self, b: Option<usize>) -> Option<&[f32]> {
+        b.map(|b| self.w[b].as_slice())
+    }
+
+    /// Per-frame audio embeddings `[frames, A]` of a song (MFCC `tanh(Linear)`, then beat rows).
+    fn audio_embeddings(&self, mfcc: &[f32], beats: &[bool], frames: usize) -> Vec<f32> {
+        let ai = &self.layout.audio_in;
+        let a = ai.dim;
+        let mut out = vec![0.0f32; frames * a];
+        if a == 0 {
+            return out;
+        }
+        let md = self.cfg.mfcc_dims;
+        let e = self.cfg.audio_embed;
+        let mut off = 0;
+        if let Some(m) = &ai.mfcc {
+            let mut tmp = vec![0.0f32; frames * e];
+            matmul(
+                &mfcc[..frames * md],
+                frames,
+                md,
+                self.w(m.w),
+                e,
+                self.wb(m.b),
+                &mut tmp,
+                false,
+            );
+            for f in 0..frames {
+                for (o, v) in out[f * a..f * a + e]
+                    .iter_mut()
+                    .zip(&tmp[f * e..(f + 1) * e])
+                {
+                    *o = v.tanh();
+                }
+            }
+            off = e;
+        }
+        if let Some(table) = ai.beat {
+            let t = self.w(table);
+            for (f, &b) in beats.iter().take(frames).enumerate() {
+                let row = b as usize;
+                out[f * a + off..f * a + off + e].copy_from_slice(&t[row * e..(row + 1) * e]);
+            }
+        }
+        out
+    }
+
+    /// Adds one position to `st` (input already in `st.x`), leaving the stream output in `st.x`.
+    fn stream_step(&self, s: &Stream, pos: &[f32], st: &mut StreamState) {
+        let (n, d, len, cap) = (st.n, s.d_model, st.len, st.cap);
+        let prow = &pos[len * d..(len + 1) * d];
+        for row in st.x.chunks_exact_mut(d) {
+            row.iter_mut().zip(prow).for_each(|(x, p)| *x += p);
+        }
+        let eps = self.cfg.ln_eps;
+        for (li, blk) in s.blocks.iter().enumerate() {
+            let (h, dk) = (blk.n_heads, blk.d_head);
+            let hd = h * dk;
+            matmul(
+                &st.x,
+                n,
+                d,
+                self.w(blk.qkv.w),
+                3 * hd,
+                self.wb(blk.qkv.b),
+                &mut st.qkv,
+                false,
+            );
+            let cache = &mut st.layers[li];
+            for b in 0..n {
+                let row = &st.qkv[b * 3 * hd..(b + 1) * 3 * hd];
+                for hh in 0..h {
+                    let off = ((b * h + hh) * cap + len) * dk;
+                    cache.k[off..off + dk].copy_from_slice(&row[hd + hh * dk..hd + (hh + 1) * dk]);
+                    cache.v[off..off + dk]
+                        .copy_from_slice(&row[2 * hd + hh * dk..2 * hd + (hh + 1) * dk]);
+                }
+            }
+            let scale = 1.0 / (dk as f32).sqrt();
+            let l = len + 1;
+            let (qkv, kc, vc) = (&st.qkv, &cache.k, &cache.v);
+            let attend = |b: usize, out: &mut [f32], scores: &mut [f32]| {
+                for hh in 0..h {
+                    let q = &qkv[b * 3 * hd + hh * dk..b * 3 * hd + (hh + 1) * dk];
+                    let base = (b * h + hh) * cap * dk;
+                    let sc = &mut scores[hh * cap..hh * cap + l];
+                    let mut max = f32::NEG_INFINITY;
+                    for (j, s) in sc.iter_mut().enumerate() {
+                        *s = dot(q, &kc[base + j * dk..base + (j + 1) * dk]) * scale;
+                        max = max.max(*s);
+                    }
+                    let mut sum = 0.0;
+                    for s in sc.iter_mut() {
+                        *s = fast_exp(*s - max);
+                        sum += *s;
+                    }
+                    let o = &mut out[hh * dk..(hh + 1) * dk];
+                    o.fill(0.0);
+                    let inv = 1.0 / sum;
+                    for (j, &p) in sc.iter().enumerate() {
+                        let p = p * inv;
+                        let v = &vc[base + j * dk..base + (j + 1) * dk];
+                        o.iter_mut().zip(v).for_each(|(o, v)| *o += p * v);
+                    }
+                }
+            };
+            if n > 1 && n * h * l * dk >= 1 << 16 {
+                st.att
+                    .par_chunks_mut(hd)
+                    .zip(st.scores.par_chunks_mut(h * cap))
+                    .enumerate()
+                    .for_each(|(b, (o, s))| attend(b, o, s));
+            } else {
+                st.att
+                    .chunks_mut(hd)
+                    .zip(st.scores.chunks_mut(h * cap))
+                    .enumerate()
+                    .for_each(|(b, (o, s))| attend(b, o, s));
+            }
+            matmul(
+                &st.att,
+                n,
+                hd,
+                self.w(blk.out.w),
+                d,
+                self.wb(blk.out.b),
+                &mut st.tmp,
+                false,
+            );
+            st.x.iter_mut().zip(&st.tmp).for_each(|(x, t)| *x += t);
+            layer_norm_rows(&mut st.x, d, self.w(blk.ln1.g), self.w(blk.ln1.b), eps);
+            let di = blk.ff1.d_out;
+            matmul(
+                &st.x,
+                n,
+                d,
+                self.w(blk.ff1.w),
+                di,
+                self.wb(blk.ff1.b),
+                &mut st.ff,
+                false,
+            );
+            st.ff.iter_mut().for_each(|v| *v = v.max(0.0));
+            matmul(
+                &st.ff,
+                n,
+                di,
+                self.w(blk.ff2.w),
+                d,
+                self.wb(blk.ff2.b),
+                &mut st.tmp,
+                false,
+            );
+            st.x.iter_mut().zip(&st.tmp).for_each(|(x, t)| *x += t);
+            layer_norm_rows(&mut st.x, d, self.w(blk.ln2.g), self.w(blk.ln2.b), eps);
+        }
+        st.len += 1;
+    }
+}
+
+/// Incremental decoder for `n` dancers sharing one song.
+pub(crate) struct Decoder<'e> {
+    e: &'e Engine,
+    n: usize,
+    frames: usize,
+    pose: StreamState,
+    audio: Option<StreamState>,
+    /// Audio embeddings of the whole song `[frames, A]`.
+    aemb: Vec<f32>,
+    start: usize,
+    keep: usize,
+    /// Logits `[n, pose_dims * n_bins]` of the last [`Decoder::step`].
+    pub logits: Vec<f32>,
+    head_a: Vec<f32>,
+    head_in: Vec<f32>,
+    head_r: Vec<f32>,
+}
+
+impl<'e> Decoder<'e> {
+    /// A decoder for `n` dancers over a song of `frames` frames (`mfcc`: `frames * 26`,
+    /// `beats`: `frames`; lengths checked by the caller).
+    pub fn new(e: &'e Engine, n: usize, mfcc: &[f32], beats: &[bool], frames: usize) -> Self {
+        let c = &e.cfg;
+        let l = &e.layout;
+        let pose = StreamState::new(&l.pose, l.pose_in.d_in, n, c.window);
+        let audio = l
+            .audio
+            .as_ref()
+            .zip(l.audio_conv.as_ref())
+            .map(|(s, conv)| StreamState::new(s, conv.d_in, 1, c.window));
+        let out = c.pose_dims * c.n_bins;
+        let (head_in, head_r) = match l.head {
+            Head::Paper { .. } => (Vec::new(), Vec::new()),
+            Head::Official { fuse, rank, .. } => {
+                (vec![0.0; n * fuse.d_in], vec![0.0; n * c.pose_dims * rank])
+            }
+        };
+        Decoder {
+            e,
+            n,
+            frames,
+            pose,
+            audio,
+            aemb: e.audio_embeddings(mfcc, beats, frames),
+            start: 0,
+            keep: keep_frames(c.window),
+            logits: vec![0.0; n * out],
+            head_a: vec![0.0; out],
+            head_in,
+            head_r,
+        }
+    }
+
+    /// Logits of frame `t >= 1` for every dancer, given `history` holding the tokens of frames
+    /// `0 .. t` frame-major as `[frame][dancer][pose_dims]`.
+    pub fn step(&mut self, t: usize, history: &[u16]) -> &[f32] {
+        let c = &self.e.cfg;
+        debug_assert!(t >= 1 && t < self.frames && history.len() >= t * self.n * c.pose_dims);
+        let s = window_start(t, c.window, self.keep);
+        if s != self.start {
+            self.start = s;
+            self.pose.len = 0;
+            if let Some(a) = &mut self.audio {
+                a.len = 0;
+            }
+        }
+        // Pose stream must hold frames s .. t-1, the audio stream frames s .. t.
+        while self.pose.len < t - s {
+            let f = s + self.pose.len;
+            self.pose_input(f, history);
+            self.e
+                .stream_step(&self.e.layout.pose, &self.e.pos_pose, &mut self.pose);
+        }
+        if let Some(st) = &mut self.audio {
+            while st.len < t - s + 1 {
+                let f = s + st.len;
+                audio_input(self.e, &self.aemb, f, s, st);
+                if let Some(a) = &self.e.layout.audio {
+                    self.e.stream_step(a, &self.e.pos_audio, st);
+                }
+            }
+        }
+        self.head();
+        &self.logits
+    }
+
+    /// Embeds frame `f` of every dancer into the pose stream's input and projects it to D^M.
+    fn pose_input(&mut self, f: usize, history: &[u16]) {
+        let e = self.e;
+        let (c, l) = (&e.cfg, &e.layout);
+        let (p, de, n) = (c.pose_dims, c.embed_dim, self.n);
+        let d_in = l.pose_in.d_in;
+        let emb = e.w(l.tok_emb);
+        let a = l.audio_in.dim;
+        let single = l.audio.is_none() && a > 0;
+        for b in 0..n {
+            let toks = &history[(f * n + b) * p..(f * n + b + 1) * p];
+            let row = &mut self.pose.inp[b * d_in..(b + 1) * d_in];
+            for (ci, &tok) in toks.iter().enumerate() {
+                let tok = (tok as usize).min(c.n_bins - 1);
+                row[ci * de..(ci + 1) * de].copy_from_slice(&emb[tok * de..(tok + 1) * de]);
+            }
+            if single {
+                // Single-stream: the audio of the frame being predicted (f + 1) joins the input.
+                let g = (f + 1).min(self.frames - 1);
+                row[p * de..p * de + a].copy_from_slice(&self.aemb[g * a..(g + 1) * a]);
+            }
+        }
+        let pi = &l.pose_in;
+        matmul(
+            &self.pose.inp,
+            n,
+            d_in,
+            e.w(pi.w),
+            pi.d_out,
+            e.wb(pi.b),
+            &mut self.pose.x,
+            false,
+        );
+    }
+
+    fn head(&mut self) {
+        let e = self.e;
+        let (c, l) = (&e.cfg, &e.layout);
+        let n = self.n;
+        let dm = c.pose.d_model;
+        let out = c.pose_dims * c.n_bins;
+        let za = self.audio.as_ref().map(|a| &a.x[..]);
+        match l.head {
+            Head::Paper { wx, wa } => {
+                matmul(
+                    &self.pose.x,
+                    n,
+                    dm,
+                    e.w(wx.w),
+                    out,
+                    e.wb(wx.b),
+                    &mut self.logits,
+                    false,
+                );
+                if let (Some(wa), Some(za)) = (wa, za) {
+                    // The audio term is shared by all dancers: compute it once.
+                    matmul(
+                        za,
+                        1,
+                        wa.d_in,
+                        e.w(wa.w),
+                        out,
+                        None,
+                        &mut self.head_a,
+                        false,
+                    );
+                    for row in self.logits.chunks_exact_mut(out) {
+                        row.iter_mut().zip(&self.head_a).for_each(|(o, a)| *o += a);
+                    }
+                }
+            }
+            Head::Official { fuse, out: o, rank } => {
+                let d_in = fuse.d_in;
+                for b in 0..n {
+                    let row = &mut self.head_in[b * d_in..(b + 1) * d_in];
+                    row[..dm].copy_from_slice(&self.pose.x[b * dm..(b + 1) * dm]);
+                    if let Some(za) = za {
+                        row[dm..].copy_from_slice(za);
+                    }
+                }
+                let pr = c.pose_dims * rank;
+                matmul(
+                    &self.head_in,
+                    n,
+                    d_in,
+                    e.w(fuse.w),
+                    pr,
+                    e.wb(fuse.b),
+                    &mut self.head_r,
+                    false,
+                );
+                matmul(
+                    &self.head_r,
+                    n * c.pose_dims,
+                    rank,
+                    e.w(o.w),
+                    c.n_bins,
+                    e.wb(o.b),
+                    &mut self.logits,
+                    false,
+                );
+            }
+        }
+    }
+}
+
+/// Causal-conv input of audio frame `f` in a window starting at `s`: the embeddings of frames
+/// `f - (k - 1) .. f`, zero before the window start (as the burn forward pads each window).
+fn audio_input(e: &Engine, aemb: &[f32], f: usize, s: usize, st: &mut StreamState) {
+    let a = e.layout.audio_in.dim;
+    let k = e.cfg.audio_conv_kernel;
+    for j in 0..k {
+        let dst = &mut st.inp[j * a..(j + 1) * a];
+        match (f + j).checked_sub(k - 1) {
+            Some(g) if g >= s => dst.copy_from_slice(&aemb[g * a..(g + 1) * a]),
+            _ => dst.fill(0.0),
+        }
+    }
+    if let Some(conv) = &e.layout.audio_conv {
+        matmul(
+            &st.inp,
+            1,
+            conv.d_in,
+            e.w(conv.w),
+            conv.d_out,
+            e.wb(conv.b),
+            &mut st.x,
+            false,
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn window_start_keeps_between_keep_and_window_frames() {
+        let (w, keep) = (8, 4);
+        let mut prev = 0;
+        for t in 0..100 {
+            let s = window_start(t, w, keep);
+            assert!(
+                t - s < w,
+                "audio position {} out of the window at t={t}",
+                t - s
+            );
+            if t >= w {
+                assert!(t - s >= keep, "t={t} s={s}");
+            }
+            assert!(s >= prev);
+            prev = s;
+        }
+        assert_eq!(window_start(7, w, keep), 0);
+        assert_eq!(window_start(8, w, keep), 4);
+        assert_eq!(window_start(11, w, keep), 4);
+        assert_eq!(window_start(12, w, keep), 8);
+    }
+}

@@ -1,0 +1,205 @@
+//! Plain-Rust numeric kernels of the fused inference engine: row-major matrix products (the
+//! `gemm` crate for batches, a tiled vector-matrix product for one row), LayerNorm over rows and a
+//! vectorisable exponential. No allocation: callers own every buffer.
+
+use rayon::prelude::*;
+
+/// Work (multiply-adds) below which splitting over threads costs more than it saves.
+const PARALLEL_WORK: usize = 1 << 17;
+/// Output columns per tile of the one-row product (a 4 KiB accumulator stays in L1).
+const TILE: usize = 1024;
+
+/// `out[m, n] (+)= x[m, k] @ w[k, n] (+ bias[n])`, all row-major. With `accumulate` the product
+/// is added to `out` (bias is then added too if given).
+pub(crate) fn matmul(
+    x: &[f32],
+    m: usize,
+    k: usize,
+    w: &[f32],
+    n: usize,
+    bias: Option<&[f32]>,
+    out: &mut [f32],
+    accumulate: bool,
+) {
+    debug_assert!(x.len() >= m * k && w.len() >= k * n && out.len() >= m * n);
+    let out = &mut out[..m * n];
+    if !accumulate {
+        match bias {
+            Some(b) => out
+                .chunks_exact_mut(n)
+                .for_each(|r| r.copy_from_slice(&b[..n])),
+            None => out.fill(0.0),
+        }
+    } else if let Some(b) = bias {
+        out.chunks_exact_mut(n)
+            .for_each(|r| r.iter_mut().zip(b).for_each(|(o, b)| *o += b));
+    }
+    if m == 1 {
+        vecmat(&x[..k], w, n, out);
+        return;
+    }
+    let parallelism = if m * n * k >= PARALLEL_WORK {
+        gemm::Parallelism::Rayon(0)
+    } else {
+        gemm::Parallelism::None
+    };
+    // SAFETY: the slices hold at least m*k, k*n and m*n elements (checked above in debug, and
+    // guaranteed by every caller's buffer sizes); strides describe dense row-major matrices.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            out.as_mut_ptr(),
+            1,
+            n as isize,
+            true,
+            x.as_ptr(),
+            1,
+            k as isize,
+            w.as_ptr(),
+            1,
+            n as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            parallelism,
+        );
+    }
+}
+
+/// `out[n] += x[k] @ w[k, n]`, tiled over output columns and split over threads when large.
+fn vecmat(x: &[f32], w: &[f32], n: usize, out: &mut [f32]) {
+    let k = x.len();
+    let tile = |c0: usize, y: &mut [f32]| {
+        let c1 = c0 + y.len();
+        for (i, &xi) in x.iter().enumerate() {
+            let row = &w[i * n + c0..i * n + c1];
+            y.iter_mut().zip(row).for_each(|(y, w)| *y += xi * w);
+        }
+    };
+    if k * n >= PARALLEL_WORK && n > TILE {
+        out.par_chunks_mut(TILE)
+            .enumerate()
+            .for_each(|(t, y)| tile(t * TILE, y));
+    } else {
+        out.chunks_mut(TILE)
+            .enumerate()
+            .for_each(|(t, y)| tile(t * TILE, y));
+    }
+}
+
+/// In-place LayerNorm of each `d`-wide row: `(x - mean) / sqrt(var + eps) * g + b` (biased var).
+pub(crate) fn layer_norm_rows(x: &mut [f32], d: usize, g: &[f32], b: &[f32], eps: f32) {
+    for row in x.chunks_exact_mut(d) {
+        let mean = row.iter().sum::<f32>() / d as f32;
+        let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d as f32;
+        let inv = 1.0 / (var + eps).sqrt();
+        for ((v, g), b) in row.iter_mut().zip(g).zip(b) {
+            *v = (*v - mean) * inv * g + b;
+        }
+    }
+}
+
+/// Dot product.
+#[inline]
+pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
+    // Eight independent accumulators let the compiler keep a SIMD register of partial sums.
+    let mut acc = [0.0f32; 8];
+    let chunks = a.len() / 8;
+    for c in 0..chunks {
+        for l in 0..8 {
+            acc[l] += a[c * 8 + l] * b[c * 8 + l];
+        }
+    }
+    let mut s: f32 = acc.iter().sum();
+    for i in chunks * 8..a.len() {
+        s += a[i] * b[i];
+    }
+    s
+}
+
+/// `e^x` for `x <= 0` (clamped below at -87), relative error below 2e-7: `2^(x log2 e)` split
+/// into an integer power (exponent bits) and a degree-6 polynomial on [-0.5, 0.5]. Branch-free so
+/// loops over it vectorise.
+#[inline(always)]
+pub(crate) fn fast_exp(x: f32) -> f32 {
+    let t = x.max(-87.0) * std::f32::consts::LOG2_E;
+    let n = (t + 0.5).floor();
+    let f = t - n;
+    let p = 1.0
+        + f * (0.693_147_2
+            + f * (0.240_226_5
+                + f * (0.055_504_11
+                    + f * (0.009_618_129 + f * (0.001_333_356 + f * 0.000_154_035_3)))));
+    let bits = ((n as i32 + 127) as u32) << 23;
+    p * f32::from_bits(bits)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn naive(x: &[f32], m: usize, k: usize, w: &[f32], n: usize) -> Vec<f32> {
+        let mut out = vec![0.0; m * n];
+        for i in 0..m {
+            for j in 0..n {
+                out[i * n + j] = (0..k).map(|l| x[i * k + l] * w[l * n + j]).sum();
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn matmul_matches_naive_for_one_and_many_rows() {
+        for (m, k, n) in [(1, 300, 2500), (7, 33, 65), (64, 256, 300)] {
+            let x: Vec<f32> = (0..m * k)
+                .map(|i| ((i * 37 % 101) as f32 - 50.0) / 50.0)
+                .collect();
+            let w: Vec<f32> = (0..k * n)
+                .map(|i| ((i * 53 % 97) as f32 - 48.0) / 48.0)
+                .collect();
+            let bias: Vec<f32> = (0..n).map(|j| j as f32 * 0.01).collect();
+            let mut out = vec![9.0; m * n];
+            matmul(&x, m, k, &w, n, Some(&bias), &mut out, false);
+            let r = naive(&x, m, k, &w, n);
+            for i in 0..m * n {
+                let want = r[i] + bias[i % n];
+                assert!(
+                    (out[i] - want).abs() < 1e-3 * (1.0 + want.abs()),
+                    "{m}x{k}x{n} at {i}"
+                );
+            }
+            matmul(&x, m, k, &w, n, None, &mut out, true);
+            for i in 0..m * n {
+                let want = 2.0 * r[i] + bias[i % n];
+                assert!((out[i] - want).abs() < 1e-3 * (1.0 + want.abs()));
+            }
+        }
+    }
+
+    #[test]
+    fn fast_exp_is_accurate() {
+        let mut worst = 0.0f32;
+        for i in 0..=100_000 {
+            let x = -80.0 * i as f32 / 100_000.0;
+            let rel = (fast_exp(x) - x.exp()).abs() / x.exp();
+            worst = worst.max(rel);
+        }
+        assert!(worst < 5e-7, "{worst}");
+        assert!(fast_exp(-1000.0) >= 0.0 && fast_exp(-1000.0) < 1e-37);
+    }
+
+    #[test]
+    fn layer_norm_normalises() {
+        let mut x = vec![1.0, 2.0, 3.0, 4.0, 10.0, 10.0, 10.0, 14.0];
+        layer_norm_rows(&mut x, 4, &[1.0; 4], &[0.5; 4], 1e-6);
+        for row in x.chunks(4) {
+            let mean: f32 = row.iter().sum::<f32>() / 4.0;
+            let var: f32 = row.iter().map(|v| (v - mean).powi(2)).sum::<f32>() / 4.0;
+            assert!((mean - 0.5).abs() < 1e-5 && (var - 1.0).abs() < 1e-3);
+        }
+    }
+}

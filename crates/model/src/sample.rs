@@ -1,0 +1,199 @@
+//! Generation: autoregressive sampling of N dancers for one song with the fused engine
+//! ([`crate::engine`]): KV-cached incremental decoding, a sliding window for songs longer than
+//! the training window, temperature / top-k / nucleus sampling, seed frames, and one ChaCha8
+//! stream per dancer keyed by `(seed, dancer)`, so a request is reproducible.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+use crate::engine::{Decoder, Engine};
+use crate::token_sampler::{SamplingParams, TokenSampler};
+use crate::{Checkpoint, ModelError, Sequence, TsmtConfig};
+
+/// What to generate.
+#[derive(Clone, Debug)]
+pub struct GenerateRequest {
+    /// `k >= 1` seed frames x `pose_dims` tokens; every dancer starts from them (the public code
+    /// seeds with 1 real frame).
+    pub seed_tokens: Vec<u16>,
+    /// `frames * mfcc_dims` normalised MFCC features of the song (at least).
+    pub mfcc: Vec<f32>,
+    /// `frames` beat flags (at least).
+    pub beats: Vec<bool>,
+    /// Total frames per dancer, seed frames included.
+    pub frames: usize,
+    /// Number of dancers sampled together.
+    pub dancers: usize,
+    /// Softmax temperature (1.0 in the public code; 0 = greedy).
+    pub temperature: f32,
+    /// Keep only the k most likely bins per coordinate.
+    pub top_k: Option<usize>,
+    /// Nucleus sampling: keep the most likely bins up to this probability mass.
+    pub top_p: Option<f32>,
+    /// Seed of all randomness.
+    pub seed: u64,
+}
+
+/// A loaded model ready to sample.
+pub struct Sampler {
+    engine: Engine,
+}
+
+impl Sampler {
+    /// Prepares the engine from a checkpoint's weights.
+    pub fn new(ck: &Checkpoint) -> Result<Sampler, ModelError> {
+        ck.config.validate()?;
+        let ck = Checkpoint::new(
+            ck.config.clone(),
+            ck.preprocessing.clone(),
+            ck.weights.clone(),
+        )?;
+        Ok(Sampler {
+            engine: Engine::new(&ck.config, ck.weights),
+        })
+    }
+
+    /// The model configuration.
+    pub fn config(&self) -> &TsmtConfig {
+        &self.engine.cfg
+    }
+
+    fn check(&self, req: &GenerateRequest) -> Result<usize, ModelError> {
+        let c = &self.engine.cfg;
+        let bad = |m: String| Err(ModelError::Input(m));
+        let p = c.pose_dims;
+        if req.seed_tokens.is_empty() || req.seed_tokens.len() % p != 0 {
+            return bad(format!(
+                "seed_tokens must hold k >= 1 frames of {p} tokens (got {} values)",
+                req.seed_tokens.len()
+            ));
+        }
+        let k = req.seed_tokens.len() / p;
+        if let Some(v) = req.seed_tokens.iter().find(|&&v| v as usize >= c.n_bins) {
+            return bad(format!("seed token {v} >= n_bins {}", c.n_bins));
+        }
+        if req.frames < k {
+            return bad(format!(
+                "frames ({}) is fewer than the {k} seed frames",
+                req.frames
+            ));
+        }
+        if req.mfcc.len() < req.frames * c.mfcc_dims || req.beats.len() < req.frames {
+            return bad(format!(
+                "music features cover {} frames (MFCC) / {} (beats), {} requested",
+                req.mfcc.len() / c.mfcc_dims,
+                req.beats.len(),
+                req.frames
+            ));
+        }
+        if req.mfcc[..req.frames * c.mfcc_dims]
+            .iter()
+            .any(|v| !v.is_finite())
+        {
+            return bad("MFCC features contain NaN or infinity".into());
+        }
+        if req.dancers == 0 {
+            return bad("dancers must be at least 1".into());
+        }
+        if !(req.temperature >= 0.0 && req.temperature.is_finite()) {
+            return bad(format!(
+                "temperature {} must be finite and >= 0",
+                req.temperature
+            ));
+        }
+        if req.top_k == Some(0) {
+            return bad("top_k must be at least 1".into());
+        }
+        if let Some(tp) = req.top_p
+            && !(tp > 0.0 && tp <= 1.0)
+        {
+            return bad(format!("top_p {tp} must be in (0, 1]"));
+        }
+        Ok(k)
+    }
+
+    /// Samples `dancers` sequences of `frames` frames (seed frames first); `progress` receives
+    /// the number of frames done. Returns per dancer `frames * pose_dims` tokens.
+    pub fn generate(
+        &self,
+        req: &GenerateRequest,
+        progress: &mut dyn FnMut(usize),
+    ) -> Result<Vec<Vec<u16>>, ModelError> {
+        let k = self.check(req)?;
+        let c = &self.engine.cfg;
+        let (p, nb, n) = (c.pose_dims, c.n_bins, req.dancers);
+        let mut hist = vec![0u16; req.frames * n * p];
+        for f in 0..k {
+            for d in 0..n {
+                hist[(f * n + d) * p..(f * n + d + 1) * p]
+                    .copy_from_slice(&req.seed_tokens[f * p..(f + 1) * p]);
+            }
+        }
+        progress(k);
+        let params = SamplingParams {
+            temperature: req.temperature,
+            top_k: req.top_k,
+            top_p: req.top_p,
+        };
+        let mut samplers: Vec<(TokenSampler, ChaCha8Rng)> = (0..n)
+            .map(|d| {
+                let mut rng = ChaCha8Rng::seed_from_u64(req.seed);
+                rng.set_stream(d as u64);
+                (TokenSampler::new(params, nb), rng)
+            })
+            .collect();
+        let mut dec = Decoder::new(&self.engine, n, &req.mfcc, &req.beats, req.frames);
+        for t in k..req.frames {
+            let logits = dec.step(t, &hist);
+            let (_, rest) = hist.split_at_mut(t * n * p);
+            let frame = &mut rest[..n * p];
+            let draw =
+                |((out, lg), (s, rng)): ((&mut [u16], &[f32]), &mut (TokenSampler, ChaCha8Rng))| {
+                    for (o, l) in out.iter_mut().zip(lg.chunks_exact(nb)) {
+                        *o = s.sample(l, rng);
+                    }
+                };
+            if n > 1 {
+                frame
+                    .par_chunks_mut(p)
+                    .zip(logits.par_chunks(p * nb))
+                    .zip(samplers.par_iter_mut())
+                    .for_each(draw);
+            } else {
+                frame
+                    .chunks_mut(p)
+                    .zip(logits.chunks(p * nb))
+                    .zip(samplers.iter_mut())
+                    .for_each(draw);
+            }
+            progress(t + 1);
+        }
+        Ok((0..n)
+            .map(|d| {
+                (0..req.frames)
+                    .flat_map(|f| hist[(f * n + d) * p..(f * n + d + 1) * p].iter().copied())
+                    .collect()
+            })
+            .collect())
+    }
+
+    /// Teacher-forced logits of every frame `1 .. frames` of `seq` (`[frames - 1]` rows of
+    /// `pose_dims * n_bins`), decoded incrementally with the same cache and sliding window as
+    /// [`Sampler::generate`]. Row `t - 1` predicts frame t from the true frames before it.
+    pub fn teacher_forced_logits(&self, seq: &Sequence) -> Result<Vec<Vec<f32>>, ModelError> {
+        seq.validate(&self.engine.cfg)?;
+        let frames = seq.frames();
+        let mut dec = Decoder::new(&self.engine, 1, &seq.mfcc, &seq.beats, frames);
+        Ok((1..frames)
+            .map(|t| dec.step(t, &seq.tokens).to_vec())
+            .collect())
+    }
+}
+
+/// First frame of the context the sampler uses to predict frame `t` with a model window of
+/// `window` frames: 0 until the window is full, then it advances `window - window / 2` frames at
+/// a time (the last `window / 2` frames are kept and re-encoded at their new positions).
+pub fn window_start(t: usize, window: usize) -> usize {
+    crate::engine::window_start(t, window, crate::engine::keep_frames(window))
+}

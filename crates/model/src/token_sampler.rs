@@ -1,0 +1,196 @@
+//! Drawing one token per coordinate from its logits, fused: the softmax is never written out.
+//!
+//! Plain temperature sampling takes two passes over the `n_bins` logits: the normaliser
+//! `sum exp((l - max) / T)`, then a running sum (recomputing the exponentials 16 at a time)
+//! until it passes `u * normaliser`. Top-k and nucleus (top-p) need an order, so they sort a
+//! reusable `(logit, bin)` scratch (top-k first narrows it with a selection).
+
+use rand::Rng;
+
+use crate::kernels::fast_exp;
+
+/// Sampling settings shared by all coordinates.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct SamplingParams {
+    /// Softmax temperature; 0 means greedy (argmax).
+    pub temperature: f32,
+    /// Keep only the k most likely bins.
+    pub top_k: Option<usize>,
+    /// Keep the smallest set of most likely bins whose probability reaches p.
+    pub top_p: Option<f32>,
+}
+
+/// Per-dancer sampler with its scratch buffer.
+pub(crate) struct TokenSampler {
+    params: SamplingParams,
+    scratch: Vec<(f32, u16)>,
+}
+
+const CHUNK: usize = 16;
+
+impl TokenSampler {
+    pub fn new(params: SamplingParams, n_bins: usize) -> Self {
+        TokenSampler {
+            params,
+            scratch: Vec::with_capacity(n_bins),
+        }
+    }
+
+    /// One token from `logits` (length `n_bins`).
+    pub fn sample(&mut self, logits: &[f32], rng: &mut impl Rng) -> u16 {
+        let p = self.params;
+        if p.temperature <= 0.0 || p.top_k == Some(1) {
+            return argmax(logits);
+        }
+        let inv_t = 1.0 / p.temperature;
+        let max = logits.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+        let u: f32 = rng.random();
+        if p.top_k.is_none() && p.top_p.is_none() {
+            let total: f32 = logits.iter().map(|&l| fast_exp((l - max) * inv_t)).sum();
+            let target = u * total;
+            let mut acc = 0.0f32;
+            for (ci, chunk) in logits.chunks(CHUNK).enumerate() {
+                let mut w = [0.0f32; CHUNK];
+                for (w, &l) in w.iter_mut().zip(chunk) {
+                    *w = fast_exp((l - max) * inv_t);
+                }
+                let cs: f32 = w.iter().sum();
+                if acc + cs > target {
+                    for (j, &wj) in w.iter().enumerate().take(chunk.len()) {
+                        acc += wj;
+                        if acc > target {
+                            return (ci * CHUNK + j) as u16;
+                        }
+                    }
+                }
+                acc += cs;
+            }
+            // Rounding left the target just above the sum: the last bin with weight wins.
+            return last_positive(logits, max, inv_t);
+        }
+        let s = &mut self.scratch;
+        s.clear();
+        s.extend(logits.iter().enumerate().map(|(i, &l)| (l, i as u16)));
+        let desc = |a: &(f32, u16), b: &(f32, u16)| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1));
+        if let Some(k) = p.top_k
+            && k < s.len()
+        {
+            s.select_nth_unstable_by(k - 1, desc);
+            s.truncate(k);
+        }
+        s.sort_unstable_by(desc);
+        for e in s.iter_mut() {
+            e.0 = fast_exp((e.0 - max) * inv_t);
+        }
+        let total: f32 = s.iter().map(|e| e.0).sum();
+        let mut keep = s.len();
+        if let Some(top_p) = p.top_p {
+            let mut acc = 0.0;
+            for (i, e) in s.iter().enumerate() {
+                acc += e.0;
+                if acc >= top_p * total {
+                    keep = i + 1;
+                    break;
+                }
+            }
+        }
+        let kept: f32 = s[..keep].iter().map(|e| e.0).sum();
+        let target = u * kept;
+        let mut acc = 0.0;
+        for e in &s[..keep] {
+            acc += e.0;
+            if acc > target {
+                return e.1;
+            }
+        }
+        s[keep - 1].1
+    }
+}
+
+/// Index of the largest logit (the first on ties).
+pub(crate) fn argmax(logits: &[f32]) -> u16 {
+    let mut best = 0;
+    for (i, &v) in logits.iter().enumerate() {
+        if v > logits[best] {
+            best = i;
+        }
+    }
+    best as u16
+}
+
+fn last_positive(logits: &[f32], max: f32, inv_t: f32) -> u16 {
+    logits
+        .iter()
+        .rposition(|&l| fast_exp((l - max) * inv_t) > 0.0)
+        .unwrap_or(0) as u16
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    fn histogram(params: SamplingParams, logits: &[f32], draws: usize) -> Vec<f64> {
+        let mut s = TokenSampler::new(params, logits.len());
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut h = vec![0.0; logits.len()];
+        for _ in 0..draws {
+            h[s.sample(logits, &mut rng) as usize] += 1.0 / draws as f64;
+        }
+        h
+    }
+
+    fn softmax(logits: &[f32], t: f32) -> Vec<f64> {
+        let m = logits.iter().cloned().fold(f32::MIN, f32::max);
+        let e: Vec<f64> = logits
+            .iter()
+            .map(|&l| (((l - m) / t) as f64).exp())
+            .collect();
+        let s: f64 = e.iter().sum();
+        e.iter().map(|v| v / s).collect()
+    }
+
+    #[test]
+    fn temperature_sampling_follows_the_softmax() {
+        let logits: Vec<f32> = (0..40).map(|i| ((i * 7 % 13) as f32) * 0.3).collect();
+        for t in [1.0, 0.5] {
+            let p = SamplingParams {
+                temperature: t,
+                top_k: None,
+                top_p: None,
+            };
+            let h = histogram(p, &logits, 200_000);
+            let want = softmax(&logits, t);
+            for (a, b) in h.iter().zip(&want) {
+                assert!((a - b).abs() < 0.006, "t={t}: {a} vs {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn top_k_and_top_p_truncate_the_distribution() {
+        let logits = [0.0f32, 3.0, 1.0, 2.9, -1.0, 2.0];
+        let p = SamplingParams {
+            temperature: 1.0,
+            top_k: Some(2),
+            top_p: None,
+        };
+        let h = histogram(p, &logits, 50_000);
+        assert!(h[1] > 0.4 && h[3] > 0.4 && h[1] + h[3] > 0.999, "{h:?}");
+        // Probabilities ~[.02,.40,.06,.37,.01,.14]: top-p 0.7 keeps bins 1 and 3 only.
+        let p = SamplingParams {
+            temperature: 1.0,
+            top_k: None,
+            top_p: Some(0.7),
+        };
+        let h = histogram(p, &logits, 50_000);
+        assert!(h[1] + h[3] > 0.999, "{h:?}");
+        let p = SamplingParams {
+            temperature: 0.0,
+            top_k: None,
+            top_p: None,
+        };
+        assert_eq!(histogram(p, &logits, 10)[1], 1.0);
+    }
+}
