@@ -191,7 +191,7 @@ fn read_cache(path: &Path) -> Result<AnalysedSong, DataError> {
     let reference_beats: Vec<f64> = read_vec(&mut npz, path, "reference_beats")?;
     let tempo: Vec<f64> = read_vec(&mut npz, path, "tempo_bpm")?;
     let beat_frames: Vec<u64> = read_vec(&mut npz, path, "beat_frames")?;
-    if mfcc.len() % 26 != 0 || mfcc.iter().any(|v| !v.is_finite()) {
+    if !mfcc.len().is_multiple_of(26) || mfcc.iter().any(|v| !v.is_finite()) {
         return Err(DataError::corrupt(path, "bad mfcc array"));
     }
     Ok(AnalysedSong {
