@@ -125,7 +125,7 @@ pub fn bas_bailando(motion: &Motion, music_beats: &[f64]) -> Result<f64, EvalErr
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kinematics::tests::{motion_from, rest_pose};
+    use crate::testutil::{motion_from, rest_pose};
     use glam::DVec3;
 
     /// A body bobbing up and down, stopping (speed 0) at every `period / 2` frames from `phase`.

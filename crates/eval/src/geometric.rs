@@ -5,7 +5,7 @@
 //! Each feature is a boolean relation per frame (a joint moving faster than a threshold along a
 //! direction, lying in front of a plane, an angle inside a range); the sequence feature is the
 //! fraction of frames 1..T in which it holds. Thresholds are in the reference's body units:
-//! humerus length `hl` = 0.256 m, shoulder width `sw` = 0.391 m, hip width `hw` = 0.119 m
+//! humerus length `hl` = 0.2568 m, shoulder width `sw` = 0.3908 m, hip width `hw` = 0.1192 m
 //! (the reference's generic SMPL values), velocities in m/s (the reference divides per-frame
 //! displacements by 1/60 s; here by the motion's frame period).
 //!
@@ -22,9 +22,11 @@ use crate::kinematics::{check_h36m, frame_vectors};
 
 pub const GEOMETRIC_DIMS: usize = 32;
 
-const HL: f64 = 0.256_107;
-const SW: f64 = 0.390_962;
-const HW: f64 = 0.119_274;
+// Distances between the reference's GENERIC_HUMERUS / GENERIC_SHOULDER / GENERIC_HIP point
+// pairs (SMPL rest pose, metres), evaluated in f64.
+const HL: f64 = 0.256_838_109_211_520_7;
+const SW: f64 = 0.390_848_358_549_455_27;
+const HW: f64 = 0.119_247_065_868_862_04;
 
 /// A point a feature refers to: a joint or one of the reference's virtual points.
 #[derive(Clone, Copy)]
@@ -58,7 +60,10 @@ const LTOES: P = LAN;
 const RTOES: P = RAN;
 
 enum F {
-    /// Velocity of p relative to j1, along j1 → j2, above threshold (m/s).
+    /// Velocity of p relative to j1, along j1 → j2, above threshold (m/s). `p` is the
+    /// reference's *third* argument: its `f_move(j1, j2, j3, j4)` passes j3, not j4, to
+    /// `velocity_direction_above_threshold`, so features 5, 6 and 10 measure the chest and the
+    /// right wrist; kept as is so scores stay comparable with published AIST++ numbers.
     Move(P, P, P, f64),
     /// Velocity of p relative to j1, along the normal (j3 − j1) × (j2 − j1), above threshold.
     NMove(P, P, P, P, f64),
@@ -78,8 +83,8 @@ const FEATURES: [F; GEOMETRIC_DIMS] = [
     F::NMove(NECK, LHIP, RHIP, LWR, 1.8 * HL),
     F::NPlane(CHEST, NECK, NECK, RWR, 0.2 * HL),
     F::NPlane(CHEST, NECK, NECK, LWR, 0.2 * HL),
-    F::Move(BELLY, CHEST, RWR, 1.8 * HL),
-    F::Move(BELLY, CHEST, LWR, 1.8 * HL),
+    F::Move(BELLY, CHEST, CHEST, 1.8 * HL),
+    F::Move(BELLY, CHEST, CHEST, 1.8 * HL),
     F::Angle(REL, RSH, REL, RWR, 0.0, 110.0),
     F::Angle(LEL, LSH, LEL, LWR, 0.0, 110.0),
     F::NPlane(LSH, RSH, LWR, RWR, 2.5 * SW),
@@ -193,7 +198,7 @@ pub fn geometric_features(motion: &Motion) -> Result<Vec<f64>, EvalError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kinematics::tests::{motion_from, rest_pose};
+    use crate::testutil::{motion_from, rest_pose};
 
     #[test]
     fn standing_still_in_t_pose() {

@@ -327,31 +327,9 @@ pub fn motion_angular_speeds(motion: &Motion) -> Result<Vec<[f64; 11]>, EvalErro
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
+mod tests {
     use super::*;
-    use choreo_motion::{Fps, Skeleton};
-
-    /// The rest pose of `Skeleton::h36m()` in world positions.
-    pub(crate) fn rest_pose() -> [DVec3; h36m::NUM_JOINTS] {
-        let mut p = [DVec3::ZERO; h36m::NUM_JOINTS];
-        for j in 0..h36m::NUM_JOINTS {
-            let o = h36m::REST_OFFSETS[j];
-            let o = DVec3::new(o[0] as f64, o[1] as f64, o[2] as f64);
-            p[j] = match h36m::PARENTS[j] {
-                Some(par) => p[par] + o,
-                None => o,
-            };
-        }
-        p
-    }
-
-    pub(crate) fn motion_from(frames: &[[DVec3; h36m::NUM_JOINTS]], fps: f64) -> Motion {
-        let positions = frames
-            .iter()
-            .flat_map(|f| f.iter().map(|v| [v.x as f32, v.y as f32, v.z as f32]))
-            .collect();
-        Motion::new(Fps::new(fps).unwrap(), Skeleton::h36m(), positions).unwrap()
-    }
+    use crate::testutil::{motion_from, rest_pose};
 
     #[test]
     fn rest_pose_is_neutral() {

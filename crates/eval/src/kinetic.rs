@@ -78,7 +78,7 @@ pub fn kinetic_features(motion: &Motion) -> Result<Vec<f64>, EvalError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kinematics::tests::{motion_from, rest_pose};
+    use crate::testutil::{motion_from, rest_pose};
     use glam::DVec3;
 
     #[test]

@@ -47,8 +47,13 @@ pub mod kinematics;
 pub mod kinetic;
 pub mod limits;
 pub mod motion_beats;
+#[cfg(test)]
+mod oracle_tests;
 pub mod pfc;
 pub mod plausibility;
+pub mod report;
 pub mod signal;
+#[cfg(test)]
+mod testutil;
 
 pub use error::EvalError;

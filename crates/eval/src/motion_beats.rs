@@ -124,7 +124,7 @@ pub fn beat_prf(reference: &[usize], estimated: &[usize], tolerance: usize) -> B
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kinematics::tests::{motion_from, rest_pose};
+    use crate::testutil::{motion_from, rest_pose};
     use choreo_motion::h36m;
     use glam::DVec3;
 

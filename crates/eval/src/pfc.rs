@@ -66,7 +66,7 @@ pub fn pfc(motions: &[&Motion]) -> Result<f64, EvalError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kinematics::tests::{motion_from, rest_pose};
+    use crate::testutil::{motion_from, rest_pose};
     use glam::DVec3;
 
     #[test]

@@ -95,27 +95,9 @@ pub fn coherence(motion: &Motion) -> Result<f64, EvalError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kinematics::tests::{motion_from, rest_pose};
+    use crate::testutil::{motion_from, rest_pose};
     use choreo_motion::h36m;
     use glam::DVec3;
-    use rand::{Rng, SeedableRng};
-    use rand_chacha::ChaCha8Rng;
-
-    fn noise_motion(frames: usize, seed: u64) -> Motion {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let f: Vec<[DVec3; h36m::NUM_JOINTS]> = (0..frames)
-            .map(|_| {
-                std::array::from_fn(|_| {
-                    DVec3::new(
-                        rng.random_range(-0.5..0.5),
-                        rng.random_range(0.0..1.8),
-                        rng.random_range(-0.5..0.5),
-                    )
-                })
-            })
-            .collect();
-        motion_from(&f, 24.0)
-    }
 
     #[test]
     fn frozen_pose_is_authentic_and_coherent() {
@@ -127,7 +109,7 @@ mod tests {
 
     #[test]
     fn random_noise_is_neither() {
-        let m = noise_motion(2000, 7);
+        let m = crate::testutil::noise(2000, 7);
         let a = authenticity_detail(&m).unwrap();
         assert!(a.authenticity < 0.05, "{a:?}");
         let c = coherence(&m).unwrap();

@@ -1,0 +1,561 @@
+//! The evaluation report: every metric for the model and for the ground truth, laid out as the
+//! paper's tables (Coherence, Authenticity, Beat P/R/F, FID, A-seq-D, I-seq-D, S-music-D) plus
+//! the AIST++ columns (FID_k, FID_g, Div_k, Div_g, BAS FACT, BAS Bailando, PFC), written as
+//! Markdown and JSON.
+//!
+//! Pairing: every sample carries a `key` naming its music (one corpus window). Beat P/R/F
+//! compares each generated dance with the ground-truth dance of the same key (mean over
+//! generated dances); S-music-D groups the dances of one key. The ground-truth row is computed
+//! the same way against itself, so its FID is 0 and its beat F-score 1 by measurement, not by
+//! decree. FID_k and FID_g use features z-scored with the ground truth's mean and std
+//! ([`crate::diversity::normalize_by_reference`]).
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use choreo_motion::Motion;
+use serde::{Deserialize, Serialize};
+
+use crate::diversity::{
+    intra_sequence_diversity, mean_pairwise_distance, normalize_by_reference, same_music_diversity,
+};
+use crate::motion_beats::{BEAT_TOLERANCE_FRAMES, beat_prf, motion_beats};
+use crate::{EvalError, bas, fid, geometric, kinetic, pfc, plausibility};
+
+/// One dance to evaluate: its motion (H36M), its music's beat times (seconds) and the key of
+/// its music (generated dances share the key of the ground-truth window they accompany).
+#[derive(Debug, Clone)]
+pub struct Sample {
+    pub key: String,
+    pub motion: Motion,
+    pub music_beats: Vec<f64>,
+}
+
+/// Perceptual features of dances (the style classifier's penultimate layer, paper §5.1.3).
+pub trait Embedder {
+    /// Frames per chunk for I-seq-D (the classifier's window).
+    fn chunk_frames(&self) -> usize;
+    /// One feature vector per motion, all of the same length.
+    fn embed(&self, motions: &[&Motion]) -> Result<Vec<Vec<f64>>, EvalError>;
+    /// Held-out top-1 and top-2 accuracy of the classifier, and its class names, for the report.
+    fn accuracy(&self) -> Option<ClassifierInfo> {
+        None
+    }
+}
+
+/// What the report says about the style classifier.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClassifierInfo {
+    pub classes: Vec<String>,
+    pub top1: f64,
+    pub top2: f64,
+    pub validation_windows: usize,
+}
+
+/// One row of the tables. Classifier columns are `None` without an embedder; S-music-D is
+/// `None` when no music has two dances.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Row {
+    pub coherence: f64,
+    pub authenticity: f64,
+    pub beat_precision: f64,
+    pub beat_recall: f64,
+    pub beat_f: f64,
+    pub fid: Option<f64>,
+    pub a_seq_d: Option<f64>,
+    pub i_seq_d: Option<f64>,
+    pub s_music_d: Option<f64>,
+    pub fid_k: f64,
+    pub fid_g: f64,
+    pub div_k: f64,
+    pub div_g: f64,
+    pub bas_fact: f64,
+    pub bas_bailando: f64,
+    pub pfc: f64,
+}
+
+/// The whole report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    pub ground_truth: Row,
+    pub model: Row,
+    pub generated_dances: usize,
+    pub ground_truth_dances: usize,
+    pub seconds_per_dance: f64,
+    pub classifier: Option<ClassifierInfo>,
+    /// Free-form provenance lines (model, corpus, split, seed) shown under the tables.
+    pub notes: Vec<String>,
+}
+
+/// Stages reported to the progress callback, with (done, total) counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    Motions,
+    Classifier,
+}
+
+/// Per-dance measurements, computed once per sample.
+struct PerDance {
+    coherence: f64,
+    authenticity: f64,
+    beats: Vec<usize>,
+    bas_fact: f64,
+    bas_bailando: f64,
+    kinetic: Vec<f64>,
+    geometric: Vec<f64>,
+}
+
+fn in_sample(set: &str, index: usize, key: &str, e: EvalError) -> EvalError {
+    EvalError::Invalid {
+        what: format!("{set} dance {index} (music `{key}`)"),
+        message: e.to_string(),
+    }
+}
+
+fn measure(
+    set: &str,
+    samples: &[Sample],
+    progress: &mut dyn FnMut(Stage, usize, usize),
+    done: &mut usize,
+    total: usize,
+) -> Result<Vec<PerDance>, EvalError> {
+    let mut out = Vec::with_capacity(samples.len());
+    for (i, s) in samples.iter().enumerate() {
+        let m = &s.motion;
+        let d = (|| {
+            Ok::<_, EvalError>(PerDance {
+                coherence: plausibility::coherence(m)?,
+                authenticity: plausibility::authenticity(m)?,
+                beats: motion_beats(m)?,
+                bas_fact: bas::bas_fact(m, &s.music_beats)?,
+                bas_bailando: bas::bas_bailando(m, &s.music_beats)?,
+                kinetic: kinetic::kinetic_features(m)?,
+                geometric: geometric::geometric_features(m)?,
+            })
+        })()
+        .map_err(|e| in_sample(set, i, &s.key, e))?;
+        out.push(d);
+        *done += 1;
+        progress(Stage::Motions, *done, total);
+    }
+    Ok(out)
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 { f64::NAN } else { s / n as f64 }
+}
+
+/// Classifier features of whole dances and of their chunks.
+struct Embedded {
+    whole: Vec<Vec<f64>>,
+    chunks: Vec<Vec<Vec<f64>>>,
+}
+
+fn embed_set(embedder: &dyn Embedder, samples: &[Sample]) -> Result<Embedded, EvalError> {
+    let motions: Vec<&Motion> = samples.iter().map(|s| &s.motion).collect();
+    let whole = embedder.embed(&motions)?;
+    let len = embedder.chunk_frames().max(2);
+    let mut chunk_motions = Vec::new();
+    let mut owner = Vec::new();
+    for (i, s) in samples.iter().enumerate() {
+        let n = s.motion.num_frames();
+        let mut start = 0;
+        while start + len <= n {
+            chunk_motions.push(s.motion.slice(start..start + len));
+            owner.push(i);
+            start += len;
+        }
+    }
+    let refs: Vec<&Motion> = chunk_motions.iter().collect();
+    let feats = if refs.is_empty() {
+        Vec::new()
+    } else {
+        embedder.embed(&refs)?
+    };
+    let mut chunks = vec![Vec::new(); samples.len()];
+    for (f, o) in feats.into_iter().zip(owner) {
+        if let Some(c) = chunks.get_mut(o) {
+            c.push(f);
+        }
+    }
+    Ok(Embedded { whole, chunks })
+}
+
+fn groups_by_key(samples: &[Sample], features: &[Vec<f64>]) -> Vec<Vec<Vec<f64>>> {
+    let mut g: BTreeMap<&str, Vec<Vec<f64>>> = BTreeMap::new();
+    for (s, f) in samples.iter().zip(features) {
+        g.entry(s.key.as_str()).or_default().push(f.clone());
+    }
+    g.into_values().collect()
+}
+
+fn row(
+    samples: &[Sample],
+    per: &[PerDance],
+    gt_samples: &[Sample],
+    gt: &[PerDance],
+    emb: Option<(&Embedded, &Embedded)>,
+) -> Result<Row, EvalError> {
+    // Beat P/R/F against the ground-truth dance of the same music.
+    let gt_by_key: BTreeMap<&str, &PerDance> = gt_samples
+        .iter()
+        .zip(gt)
+        .map(|(s, d)| (s.key.as_str(), d))
+        .collect();
+    let mut prf = Vec::new();
+    for (i, (s, d)) in samples.iter().zip(per).enumerate() {
+        let reference = gt_by_key
+            .get(s.key.as_str())
+            .ok_or_else(|| EvalError::Invalid {
+                what: format!("dance {i}"),
+                message: format!("no ground-truth dance for music `{}`", s.key),
+            })?;
+        prf.push(beat_prf(&reference.beats, &d.beats, BEAT_TOLERANCE_FRAMES));
+    }
+    let kin: Vec<Vec<f64>> = per.iter().map(|d| d.kinetic.clone()).collect();
+    let geo: Vec<Vec<f64>> = per.iter().map(|d| d.geometric.clone()).collect();
+    let gt_kin: Vec<Vec<f64>> = gt.iter().map(|d| d.kinetic.clone()).collect();
+    let gt_geo: Vec<Vec<f64>> = gt.iter().map(|d| d.geometric.clone()).collect();
+    let (gk, k, _) = normalize_by_reference(&gt_kin, &kin)?;
+    let (gg, g, _) = normalize_by_reference(&gt_geo, &geo)?;
+    let motions: Vec<&Motion> = samples.iter().map(|s| &s.motion).collect();
+    let (fid_style, a_seq_d, i_seq_d, s_music_d) = match emb {
+        Some((e, gt_e)) => (
+            Some(fid::fid(&e.whole, &gt_e.whole)?),
+            Some(mean_pairwise_distance(&e.whole, "A-seq-D")?),
+            intra_sequence_diversity(&e.chunks).ok(),
+            same_music_diversity(&groups_by_key(samples, &e.whole)).ok(),
+        ),
+        None => (None, None, None, None),
+    };
+    Ok(Row {
+        coherence: mean(per.iter().map(|d| d.coherence)),
+        authenticity: mean(per.iter().map(|d| d.authenticity)),
+        beat_precision: mean(prf.iter().map(|s| s.precision)),
+        beat_recall: mean(prf.iter().map(|s| s.recall)),
+        beat_f: mean(prf.iter().map(|s| s.f_score)),
+        fid: fid_style,
+        a_seq_d,
+        i_seq_d,
+        s_music_d,
+        fid_k: fid::fid(&k, &gk)?,
+        fid_g: fid::fid(&g, &gg)?,
+        div_k: mean_pairwise_distance(&k, "Div_k")?,
+        div_g: mean_pairwise_distance(&g, "Div_g")?,
+        bas_fact: mean(per.iter().map(|d| d.bas_fact)),
+        bas_bailando: mean(per.iter().map(|d| d.bas_bailando)),
+        pfc: pfc::pfc(&motions)?,
+    })
+}
+
+/// Computes every metric for `generated` and `ground_truth` (≥ 2 dances each).
+///
+/// `embedder` supplies the style-classifier features; without one the classifier columns are
+/// `None`. `progress(stage, done, total)` is called after each dance and each embedding batch.
+pub fn evaluate(
+    ground_truth: &[Sample],
+    generated: &[Sample],
+    embedder: Option<&dyn Embedder>,
+    progress: &mut dyn FnMut(Stage, usize, usize),
+) -> Result<Report, EvalError> {
+    for (set, s) in [("ground truth", ground_truth), ("generated", generated)] {
+        if s.len() < 2 {
+            return Err(EvalError::TooFew {
+                what: format!("{set} dances"),
+                needed: 2,
+                got: s.len(),
+            });
+        }
+    }
+    let total = ground_truth.len() + generated.len();
+    let mut done = 0;
+    let gt = measure("ground-truth", ground_truth, progress, &mut done, total)?;
+    let gen_per = measure("generated", generated, progress, &mut done, total)?;
+    let embedded = match embedder {
+        Some(e) => {
+            progress(Stage::Classifier, 0, 2);
+            let gt_e = embed_set(e, ground_truth)?;
+            progress(Stage::Classifier, 1, 2);
+            let gen_e = embed_set(e, generated)?;
+            progress(Stage::Classifier, 2, 2);
+            Some((gt_e, gen_e))
+        }
+        None => None,
+    };
+    let gt_row = row(
+        ground_truth,
+        &gt,
+        ground_truth,
+        &gt,
+        embedded.as_ref().map(|(g, _)| (g, g)),
+    )?;
+    let model_row = row(
+        generated,
+        &gen_per,
+        ground_truth,
+        &gt,
+        embedded.as_ref().map(|(g, m)| (m, g)),
+    )?;
+    Ok(Report {
+        ground_truth: gt_row,
+        model: model_row,
+        generated_dances: generated.len(),
+        ground_truth_dances: ground_truth.len(),
+        seconds_per_dance: mean(generated.iter().map(|s| s.motion.duration_seconds())),
+        classifier: embedder.and_then(|e| e.accuracy()),
+        notes: Vec::new(),
+    })
+}
+
+fn cell(v: Option<f64>) -> String {
+    match v {
+        Some(x) if x.is_finite() => format!("{x:.4}"),
+        _ => "n/a".to_string(),
+    }
+}
+
+impl Report {
+    /// The two tables in Markdown.
+    pub fn to_markdown(&self) -> String {
+        let mut s = String::from("# choreo evaluation\n\n");
+        s.push_str(&format!(
+            "{} generated dances vs {} ground-truth dances, {:.1} s each on average.\n\n",
+            self.generated_dances, self.ground_truth_dances, self.seconds_per_dance
+        ));
+        s.push_str("## Paper metrics (Kao & Su 2020, §5.1)\n\n");
+        s.push_str("| | Coherence↑ | Authenticity↑ | Beat P↑ | Beat R↑ | Beat F↑ | FID↓ | A-seq-D↑ | I-seq-D↑ | S-music-D↑ |\n");
+        s.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
+        for (name, r) in [("Ground truth", &self.ground_truth), ("Model", &self.model)] {
+            s.push_str(&format!(
+                "| {name} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                cell(Some(r.coherence)),
+                cell(Some(r.authenticity)),
+                cell(Some(r.beat_precision)),
+                cell(Some(r.beat_recall)),
+                cell(Some(r.beat_f)),
+                cell(r.fid),
+                cell(r.a_seq_d),
+                cell(r.i_seq_d),
+                cell(r.s_music_d),
+            ));
+        }
+        s.push_str("\n## AIST++ protocol\n\n");
+        s.push_str(
+            "| | FID_k↓ | FID_g↓ | Div_k↑ | Div_g↑ | BAS (FACT)↑ | BAS (Bailando)↑ | PFC↓ |\n",
+        );
+        s.push_str("|---|---|---|---|---|---|---|---|\n");
+        for (name, r) in [("Ground truth", &self.ground_truth), ("Model", &self.model)] {
+            s.push_str(&format!(
+                "| {name} | {} | {} | {} | {} | {} | {} | {} |\n",
+                cell(Some(r.fid_k)),
+                cell(Some(r.fid_g)),
+                cell(Some(r.div_k)),
+                cell(Some(r.div_g)),
+                cell(Some(r.bas_fact)),
+                cell(Some(r.bas_bailando)),
+                cell(Some(r.pfc)),
+            ));
+        }
+        s.push('\n');
+        match &self.classifier {
+            Some(c) => s.push_str(&format!(
+                "Style classifier ({} classes: {}): top-1 {:.1} %, top-2 {:.1} % on {} held-out windows. \
+                 FID, A-seq-D, I-seq-D and S-music-D use its penultimate features.\n\n",
+                c.classes.len(),
+                c.classes.join(", "),
+                100.0 * c.top1,
+                100.0 * c.top2,
+                c.validation_windows
+            )),
+            None => s.push_str(
+                "No style classifier was given: FID, A-seq-D, I-seq-D and S-music-D are n/a.\n\n",
+            ),
+        }
+        s.push_str(
+            "Beat P/R/F: Kim et al. motion beats of each dance against those of the ground-truth \
+             dance for the same music, ±2 frames. BAS (FACT) scores motion beats against music \
+             beats, BAS (Bailando) music beats against motion beats (σ = 3 frames @ 60 fps). \
+             FID_k/FID_g/Div use features z-scored by the ground truth. PFC ×10⁴ (EDGE).\n",
+        );
+        for n in &self.notes {
+            s.push_str(&format!("\n- {n}"));
+        }
+        if !self.notes.is_empty() {
+            s.push('\n');
+        }
+        s
+    }
+
+    /// Writes the Markdown to `markdown_path` and the JSON beside it (same stem, `.json`),
+    /// each atomically (temporary file in the same folder, then rename).
+    pub fn write(&self, markdown_path: &Path) -> Result<PathBuf, EvalError> {
+        let json_path = markdown_path.with_extension("json");
+        let json = serde_json::to_string_pretty(self).map_err(|source| EvalError::Json {
+            path: json_path.clone(),
+            source,
+        })?;
+        write_atomic(markdown_path, self.to_markdown().as_bytes())?;
+        write_atomic(&json_path, json.as_bytes())?;
+        Ok(json_path)
+    }
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EvalError> {
+    let io = |source| EvalError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "report".into());
+    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.map_err(io)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testutil::{dance, noise};
+
+    fn set(n: usize, seed: u64, make: fn(usize, u64) -> Motion) -> Vec<Sample> {
+        (0..n)
+            .map(|i| Sample {
+                key: format!("song{i}"),
+                motion: make(240, seed * 1000 + i as u64),
+                music_beats: (1..20).map(|k| k as f64 * 0.5).collect(),
+            })
+            .collect()
+    }
+
+    fn dance_at(frames: usize, seed: u64) -> Motion {
+        dance(frames, 12.0, seed)
+    }
+
+    /// A deterministic stand-in for the classifier: mean and spread of each joint coordinate.
+    struct Stats;
+    impl Embedder for Stats {
+        fn chunk_frames(&self) -> usize {
+            60
+        }
+        fn embed(&self, motions: &[&Motion]) -> Result<Vec<Vec<f64>>, EvalError> {
+            Ok(motions
+                .iter()
+                .map(|m| {
+                    let n = m.num_frames() as f64;
+                    let mut f = vec![0.0; 17 * 3];
+                    for fr in m.frames() {
+                        for (j, p) in fr.iter().enumerate() {
+                            for a in 0..3 {
+                                f[3 * j + a] += p[a] as f64 / n;
+                            }
+                        }
+                    }
+                    f
+                })
+                .collect())
+        }
+    }
+
+    #[test]
+    fn synthetic_dances_are_plausible() {
+        for seed in 0..5 {
+            let m = dance_at(240, seed);
+            let a = plausibility::authenticity_detail(&m).unwrap();
+            let c = plausibility::coherence_detail(&m).unwrap();
+            assert_eq!(a.authenticity, 1.0, "{a:?}");
+            assert_eq!(c.coherence, 1.0, "{c:?}");
+        }
+    }
+
+    #[test]
+    fn ground_truth_against_itself() {
+        let gt = set(12, 1, dance_at);
+        let mut progress_calls = 0;
+        let r = evaluate(&gt, &gt, Some(&Stats), &mut |_, _, _| progress_calls += 1).unwrap();
+        assert_eq!(r.model, r.ground_truth);
+        let g = &r.ground_truth;
+        assert_eq!(g.beat_f, 1.0);
+        assert!(
+            g.fid.unwrap() < 1e-9 && g.fid_k < 1e-9 && g.fid_g < 1e-9,
+            "{g:?}"
+        );
+        assert_eq!((g.coherence, g.authenticity), (1.0, 1.0));
+        // The dances also pause on half-beats, which FACT (motion → music) counts against them.
+        assert!(g.bas_fact > 0.3 && g.bas_bailando > 0.4, "{g:?}");
+        assert!(g.a_seq_d.unwrap() > 0.0 && g.i_seq_d.unwrap() > 0.0);
+        assert!(g.s_music_d.is_none(), "one dance per song");
+        assert_eq!(progress_calls, 24 + 3);
+    }
+
+    #[test]
+    fn noise_scores_badly_and_the_report_is_written() {
+        let gt = set(10, 1, dance_at);
+        let mut generated = set(10, 2, noise);
+        // Two noise dances per song give S-music-D.
+        for s in generated.iter_mut().skip(5) {
+            s.key = format!(
+                "song{}",
+                s.key.trim_start_matches("song").parse::<usize>().unwrap() - 5
+            );
+        }
+        let r = evaluate(&gt, &generated, Some(&Stats), &mut |_, _, _| {}).unwrap();
+        let m = &r.model;
+        assert!(m.authenticity < 0.1 && m.coherence < 0.1, "{m:?}");
+        assert!(m.fid_k > 100.0 && m.fid.unwrap() > 0.1, "{m:?}");
+        assert!(m.s_music_d.unwrap() > 0.0);
+
+        let dir = tempfile::tempdir().unwrap();
+        let md = dir.path().join("report.md");
+        let json = r.write(&md).unwrap();
+        let text = std::fs::read_to_string(&md).unwrap();
+        assert!(text.contains("| Model |") && text.contains("BAS (Bailando)"));
+        let back: Report = serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
+        assert_eq!(back.model.authenticity, r.model.authenticity);
+    }
+
+    #[test]
+    fn shifting_dances_against_their_music_lowers_beat_scores() {
+        let gt = set(6, 1, dance_at);
+        let shifted: Vec<Sample> = gt
+            .iter()
+            .map(|s| Sample {
+                motion: s.motion.slice(3..s.motion.num_frames()),
+                ..s.clone()
+            })
+            .collect();
+        let r = evaluate(&gt, &shifted, None, &mut |_, _, _| {}).unwrap();
+        let (g, m) = (&r.ground_truth, &r.model);
+        assert!(m.beat_f < 0.5, "{m:?}");
+        assert!(m.bas_fact < g.bas_fact - 0.2, "{m:?} vs {g:?}");
+        assert!(m.bas_bailando < g.bas_bailando - 0.2, "{m:?} vs {g:?}");
+        assert!(m.fid.is_none());
+    }
+
+    #[test]
+    fn errors_name_the_dance() {
+        let gt = set(3, 1, dance_at);
+        let mut generated = set(3, 2, dance_at);
+        generated[1].key = "unknown".into();
+        let e = evaluate(&gt, &generated, None, &mut |_, _, _| {}).unwrap_err();
+        assert!(e.to_string().contains("unknown"), "{e}");
+        let e = evaluate(&gt[..1], &generated, None, &mut |_, _, _| {}).unwrap_err();
+        assert!(matches!(e, EvalError::TooFew { .. }));
+    }
+}
