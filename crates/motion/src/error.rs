@@ -2,6 +2,8 @@
 
 use std::path::PathBuf;
 
+use crate::io::bvh::BvhError;
+
 #[derive(Debug, thiserror::Error)]
 pub enum MotionError {
     #[error("invalid skeleton: {0}")]
@@ -30,6 +32,12 @@ pub enum MotionError {
         what: &'static str,
         left: usize,
         right: usize,
+    },
+    #[error("{path}: {source}")]
+    Bvh {
+        path: PathBuf,
+        #[source]
+        source: BvhError,
     },
     #[error("invalid quantizer: {0}")]
     InvalidQuantizer(String),

@@ -10,6 +10,7 @@
 //! ```
 
 mod error;
+pub mod io;
 mod motion;
 pub mod pose;
 pub mod quantize;

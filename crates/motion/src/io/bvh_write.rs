@@ -1,0 +1,336 @@
+//! BVH writer: joint positions to a rotation-driven BVH that Blender, MotionBuilder, Unity and
+//! Unreal import, and that re-reads to the same positions.
+//!
+//! - Rest offsets: each bone's direction is the skeleton's rest offset (for H36M a T-pose) and
+//!   its length the median of that bone's length over the clip.
+//! - Root: 6 channels (position in metres, then `Zrotation Yrotation Xrotation`); every other
+//!   joint 3 rotation channels in the same order. Root `OFFSET` is zero so readers that add the
+//!   offset and readers that replace it agree.
+//! - Rotations are solved from bone directions. A joint with one child gets the swing that
+//!   takes the rest direction to the observed one; the twist about the bone, which positions do
+//!   not determine, is carried over from the previous frame (the minimal rotation from the last
+//!   frame's pose), so rotations and Euler angles stay continuous across frames. A joint with
+//!   several children (hip, thorax) is oriented by the TRIAD method from its first two
+//!   children, and each child hangs from a zero-offset helper joint named
+//!   `<child>`[`HELPER_SUFFIX`] whose swing places it exactly; [`super::bvh`] folds those helpers
+//!   away on reading, so positions survive a write-read round trip up to bone-length changes
+//!   within the clip (FK-derived motion has none: < 1 mm MPJPE).
+//! - Euler angles are unwrapped against the previous frame (no ±360° jumps).
+
+use std::fmt::Write as _;
+
+use glam::{DMat3, DQuat, DVec3};
+
+use super::bvh::HELPER_SUFFIX;
+use crate::{Motion, MotionError};
+
+/// One joint of the written hierarchy.
+struct OutJoint {
+    name: String,
+    parent: Option<usize>,
+    /// Rest offset (metres) in the parent's frame.
+    offset: DVec3,
+    /// Motion joint at this joint's origin.
+    source: usize,
+    /// Output children.
+    children: Vec<usize>,
+    /// Rest offset of an End Site for leaves.
+    end_site: Option<DVec3>,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn p(motion: &Motion, t: usize, j: usize) -> DVec3 {
+    DVec3::from_array(motion.frame(t)[j].map(f64::from))
+}
+
+/// Builds the written hierarchy with helper joints and median-length rest offsets.
+fn hierarchy(motion: &Motion) -> Vec<OutJoint> {
+    let sk = motion.skeleton();
+    let children = sk.children();
+    let t_count = motion.num_frames();
+    let mut out: Vec<OutJoint> = Vec::new();
+    // Motion joint -> output index of the real joint.
+    let mut real = vec![usize::MAX; sk.len()];
+    for j in 0..sk.len() {
+        let parent_out = sk.parent(j).map(|p| real[p]);
+        let (parent_out, offset) = match sk.parent(j) {
+            None => (None, DVec3::ZERO),
+            Some(pj) => {
+                let len = median(
+                    (0..t_count)
+                        .map(|t| (p(motion, t, j) - p(motion, t, pj)).length())
+                        .collect(),
+                );
+                let rest = DVec3::from_array(sk.joints()[j].offset.map(f64::from));
+                let dir = if rest.length() > 1e-9 {
+                    rest.normalize()
+                } else {
+                    (p(motion, 0, j) - p(motion, 0, pj))
+                        .try_normalize()
+                        .unwrap_or(DVec3::Y)
+                };
+                let offset = dir * len;
+                if children[pj].len() > 1 {
+                    // A zero-offset helper between the branching parent and this child.
+                    let h = out.len();
+                    out.push(OutJoint {
+                        name: format!("{}{HELPER_SUFFIX}", sk.name(j)),
+                        parent: parent_out,
+                        offset: DVec3::ZERO,
+                        source: pj,
+                        children: Vec::new(),
+                        end_site: None,
+                    });
+                    if let Some(po) = parent_out {
+                        out[po].children.push(h);
+                    }
+                    (Some(h), offset)
+                } else {
+                    (parent_out, offset)
+                }
+            }
+        };
+        real[j] = out.len();
+        let end_site = children[j].is_empty().then(|| {
+            let d = offset.try_normalize().unwrap_or(DVec3::Y);
+            d * 0.1
+        });
+        out.push(OutJoint {
+            name: sk.name(j).to_string(),
+            parent: parent_out,
+            offset,
+            source: j,
+            children: Vec::new(),
+            end_site,
+        });
+        if let Some(po) = parent_out {
+            out[po].children.push(real[j]);
+        }
+    }
+    out
+}
+
+/// Rotation taking the frame built from (a, b) at rest to the one built from (a, b) now.
+fn triad(rest_a: DVec3, rest_b: DVec3, a: DVec3, b: DVec3) -> Option<DQuat> {
+    let frame = |a: DVec3, b: DVec3| -> Option<DMat3> {
+        let x = a.try_normalize()?;
+        let z = x.cross(b).try_normalize()?;
+        Some(DMat3::from_cols(x, z.cross(x), z))
+    };
+    let r = frame(rest_a, rest_b)?;
+    let c = frame(a, b)?;
+    Some(DQuat::from_mat3(&(c * r.transpose())).normalize())
+}
+
+/// Minimal rotation update: `prev` turned so that `prev * rest` points along `target`.
+fn swing_from(prev: DQuat, rest: DVec3, target: DVec3) -> DQuat {
+    let (Some(a), Some(b)) = ((prev * rest).try_normalize(), target.try_normalize()) else {
+        return prev;
+    };
+    (DQuat::from_rotation_arc(a, b) * prev).normalize()
+}
+
+/// `q = Rz(z) · Ry(y) · Rx(x)`: returns (z, y, x) in radians.
+fn euler_zyx(q: DQuat) -> [f64; 3] {
+    let m = DMat3::from_quat(q);
+    let y = (-m.x_axis.z).clamp(-1.0, 1.0).asin();
+    let x = m.y_axis.z.atan2(m.z_axis.z);
+    let z = m.x_axis.y.atan2(m.x_axis.x);
+    [z, y, x]
+}
+
+/// The Euler triple equivalent to `e` that is closest to `prev` (both solutions, 2π shifts).
+fn unwrap_euler(e: [f64; 3], prev: [f64; 3]) -> [f64; 3] {
+    use std::f64::consts::PI;
+    let near = |a: f64, r: f64| a + (2.0 * PI) * ((r - a) / (2.0 * PI)).round();
+    let alt = [e[0] + PI, PI - e[1], e[2] + PI];
+    let mut best = e;
+    let mut best_d = f64::INFINITY;
+    for cand in [e, alt] {
+        let c = [
+            near(cand[0], prev[0]),
+            near(cand[1], prev[1]),
+            near(cand[2], prev[2]),
+        ];
+        let d: f64 = (0..3).map(|i| (c[i] - prev[i]).abs()).sum();
+        if d < best_d {
+            best_d = d;
+            best = c;
+        }
+    }
+    best
+}
+
+/// Serialises a motion as BVH text (metres, see the module docs).
+pub fn to_string(motion: &Motion) -> Result<String, MotionError> {
+    let frames = motion.num_frames();
+    if frames == 0 {
+        return Err(MotionError::Empty);
+    }
+    let joints = hierarchy(motion);
+    let n = joints.len();
+    let mut text = String::with_capacity(frames * n * 30 + 4096);
+    write_hierarchy(&joints, &mut text);
+    let _ = write!(
+        text,
+        "MOTION\nFrames: {frames}\nFrame Time: {:.9}\n",
+        1.0 / motion.fps().get()
+    );
+
+    let mut local = vec![DQuat::IDENTITY; n];
+    let mut global = vec![DQuat::IDENTITY; n];
+    let mut fk = vec![DVec3::ZERO; n];
+    let mut euler_prev = vec![[0.0f64; 3]; n];
+    for t in 0..frames {
+        for (i, j) in joints.iter().enumerate() {
+            let parent_rot = j.parent.map_or(DQuat::IDENTITY, |pp| global[pp]);
+            fk[i] = match j.parent {
+                Some(pp) => fk[pp] + global[pp] * j.offset,
+                None => p(motion, t, j.source),
+            };
+            local[i] = match j.children.as_slice() {
+                [] => DQuat::IDENTITY,
+                [c] => {
+                    let c = &joints[*c];
+                    if c.offset.length() < 1e-9 {
+                        // A helper child (zero offset) or a coincident joint: nothing to aim.
+                        if t == 0 { DQuat::IDENTITY } else { local[i] }
+                    } else {
+                        let target = p(motion, t, c.source) - fk[i];
+                        let start = if t == 0 { DQuat::IDENTITY } else { local[i] };
+                        // Solve in the parent's frame so the twist carried over is local.
+                        swing_from(start, c.offset, parent_rot.inverse() * target)
+                    }
+                }
+                [a, b, ..] => {
+                    // Branching joint: children hang from helpers; orient by the first two.
+                    // Helpers always have exactly their one real child.
+                    let first = |h: usize| joints[h].children.first().map_or(h, |&c| c);
+                    let (ja, jb) = (&joints[first(*a)], &joints[first(*b)]);
+                    let now_a = p(motion, t, ja.source) - p(motion, t, j.source);
+                    let now_b = p(motion, t, jb.source) - p(motion, t, j.source);
+                    match triad(
+                        ja.offset,
+                        jb.offset,
+                        parent_rot.inverse() * now_a,
+                        parent_rot.inverse() * now_b,
+                    ) {
+                        Some(q) => q,
+                        None if t > 0 => local[i],
+                        None => DQuat::IDENTITY,
+                    }
+                }
+            };
+            global[i] = parent_rot * local[i];
+        }
+        for (i, j) in joints.iter().enumerate() {
+            if j.parent.is_none() {
+                let r = fk[i];
+                let _ = write!(text, "{:.6} {:.6} {:.6} ", r.x, r.y, r.z);
+            }
+            let e = unwrap_euler(euler_zyx(local[i]), euler_prev[i]);
+            euler_prev[i] = e;
+            let _ = write!(
+                text,
+                "{:.6} {:.6} {:.6}{}",
+                e[0].to_degrees(),
+                e[1].to_degrees(),
+                e[2].to_degrees(),
+                if i + 1 == n { "\n" } else { " " }
+            );
+        }
+    }
+    Ok(text)
+}
+
+fn write_hierarchy(joints: &[OutJoint], text: &mut String) {
+    text.push_str("HIERARCHY\n");
+    // Iterative depth-first walk: (joint, depth, entering?).
+    let mut stack: Vec<(usize, usize, bool)> = joints
+        .iter()
+        .enumerate()
+        .filter(|(_, j)| j.parent.is_none())
+        .map(|(i, _)| (i, 0, true))
+        .collect();
+    while let Some((i, depth, enter)) = stack.pop() {
+        let pad = "\t".repeat(depth);
+        let j = &joints[i];
+        if !enter {
+            if let Some(e) = j.end_site {
+                let _ = writeln!(
+                    text,
+                    "{pad}\tEnd Site\n{pad}\t{{\n{pad}\t\tOFFSET {:.6} {:.6} {:.6}\n{pad}\t}}",
+                    e.x, e.y, e.z
+                );
+            }
+            let _ = writeln!(text, "{pad}}}");
+            continue;
+        }
+        let kw = if j.parent.is_none() { "ROOT" } else { "JOINT" };
+        let channels = if j.parent.is_none() {
+            "CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation"
+        } else {
+            "CHANNELS 3 Zrotation Yrotation Xrotation"
+        };
+        let o = j.offset;
+        let _ = writeln!(
+            text,
+            "{pad}{kw} {}\n{pad}{{\n{pad}\tOFFSET {:.6} {:.6} {:.6}\n{pad}\t{channels}",
+            j.name, o.x, o.y, o.z
+        );
+        stack.push((i, depth, false));
+        for &c in j.children.iter().rev() {
+            stack.push((c, depth + 1, true));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn euler_zyx_matches_channel_composition() {
+        let q = DQuat::from_rotation_z(0.3)
+            * DQuat::from_rotation_y(-0.7)
+            * DQuat::from_rotation_x(1.1);
+        let [z, y, x] = euler_zyx(q);
+        assert!((z - 0.3).abs() < 1e-12 && (y + 0.7).abs() < 1e-12 && (x - 1.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn unwrap_picks_the_continuous_equivalent() {
+        use std::f64::consts::PI;
+        let prev = [PI - 0.01, 0.2, -0.1];
+        let e = [-PI + 0.01, 0.2, -0.1];
+        let u = unwrap_euler(e, prev);
+        assert!((u[0] - (PI + 0.01)).abs() < 1e-12, "{u:?}");
+        let q = |e: [f64; 3]| {
+            DQuat::from_rotation_z(e[0])
+                * DQuat::from_rotation_y(e[1])
+                * DQuat::from_rotation_x(e[2])
+        };
+        assert!(q(u).dot(q(e)).abs() > 1.0 - 1e-12);
+    }
+
+    #[test]
+    fn triad_recovers_a_rotation() {
+        let r = DQuat::from_rotation_y(0.8) * DQuat::from_rotation_x(0.3);
+        let (a, b) = (DVec3::new(0.0, 1.0, 0.0), DVec3::new(1.0, 0.0, 0.2));
+        let q = triad(a, b, r * a, r * b).unwrap();
+        assert!(q.dot(r).abs() > 1.0 - 1e-12);
+        assert!(triad(a, a, a, a).is_none());
+    }
+}

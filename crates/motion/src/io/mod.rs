@@ -1,0 +1,195 @@
+//! Motion file formats, chosen by extension in one place ([`read`], [`write`]).
+//!
+//! | extension | read | write |
+//! |---|---|---|
+//! | `.bvh` | any hierarchy, FK to joint positions ([`bvh`]) | canonical skeleton with solved rotations ([`bvh_write`]) |
+//! | `.txt`, `.json` with a `"Frames"` array | DeepMimic humanoid clips ([`deepmimic`]) | — |
+//! | `.json` | choreo JSON ([`json`]) | choreo JSON |
+//! | `.npy` | `[T, J, 3]` float32/float64 ([`npy`]) | `[T, J, 3]` float32 |
+//! | `.npz` | `positions` `[T, J, 3]` plus optional skeleton arrays | the same |
+//!
+//! Every writer is atomic: it writes a temporary file in the destination folder and renames it
+//! over the destination, so a crash never leaves a half-written motion file.
+
+pub mod bvh;
+pub mod bvh_write;
+pub mod deepmimic;
+pub mod json;
+pub mod npy;
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use crate::{Motion, MotionError};
+
+/// Largest motion file read (text formats are read whole): 1 GiB.
+const MAX_FILE_BYTES: u64 = 1 << 30;
+
+fn extension(path: &Path) -> String {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase()
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> MotionError + '_ {
+    move |source| MotionError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Reads a text file whole, refusing files over 1 GiB.
+fn read_text(path: &Path) -> Result<String, MotionError> {
+    let meta = std::fs::metadata(path).map_err(io_err(path))?;
+    if meta.len() > MAX_FILE_BYTES {
+        return Err(MotionError::Format {
+            path: path.to_path_buf(),
+            message: format!("{} bytes is larger than the 1 GiB limit", meta.len()),
+        });
+    }
+    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    String::from_utf8(bytes).map_err(|e| MotionError::Format {
+        path: path.to_path_buf(),
+        message: format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
+    })
+}
+
+/// Reads a motion file; the format comes from the extension (see the module table).
+pub fn read(path: &Path) -> Result<Motion, MotionError> {
+    match extension(path).as_str() {
+        "bvh" => {
+            let text = read_text(path)?;
+            let parsed = bvh::parse(&text).map_err(|source| MotionError::Bvh {
+                path: path.to_path_buf(),
+                source,
+            })?;
+            parsed.to_motion()
+        }
+        ext @ ("txt" | "json") => {
+            let text = read_text(path)?;
+            if deepmimic::looks_like_deepmimic(&text) {
+                deepmimic::parse(&text).map_err(|message| MotionError::Format {
+                    path: path.to_path_buf(),
+                    message,
+                })
+            } else if ext == "json" {
+                json::from_str(&text).map_err(|message| MotionError::Format {
+                    path: path.to_path_buf(),
+                    message,
+                })
+            } else {
+                Err(MotionError::UnsupportedFormat {
+                    path: path.to_path_buf(),
+                })
+            }
+        }
+        "npy" => npy::read_npy(path),
+        "npz" => npy::read_npz(path),
+        _ => Err(MotionError::UnsupportedFormat {
+            path: path.to_path_buf(),
+        }),
+    }
+}
+
+/// Writes a motion file atomically; the format comes from the extension (`.bvh`, `.json`,
+/// `.npy`, `.npz`).
+pub fn write(path: &Path, motion: &Motion) -> Result<(), MotionError> {
+    match extension(path).as_str() {
+        "bvh" => {
+            let text = bvh_write::to_string(motion)?;
+            atomic_write(path, |f| f.write_all(text.as_bytes()))
+        }
+        "json" => {
+            let text = json::to_string(motion);
+            atomic_write(path, |f| f.write_all(text.as_bytes()))
+        }
+        "npy" => atomic_write(path, |f| npy::write_npy(f, motion)),
+        "npz" => atomic_write(path, |f| npy::write_npz(f, motion)),
+        _ => Err(MotionError::UnsupportedFormat {
+            path: path.to_path_buf(),
+        }),
+    }
+}
+
+/// Runs `fill` on a temporary file beside `path`, then renames it over `path`.
+pub(crate) fn atomic_write(
+    path: &Path,
+    fill: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>,
+) -> Result<(), MotionError> {
+    let dir: PathBuf = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".choreo-")
+        .suffix(".tmp")
+        .tempfile_in(&dir)
+        .map_err(io_err(path))?;
+    fill(tmp.as_file_mut()).map_err(io_err(path))?;
+    tmp.as_file_mut().sync_all().map_err(io_err(path))?;
+    tmp.persist(path).map_err(|e| MotionError::Io {
+        path: path.to_path_buf(),
+        source: e.error,
+    })?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Fps, Skeleton};
+
+    /// The H36M rest pose turning about y and rising: rigid, so every format must keep it.
+    fn sample() -> Motion {
+        let rest: Vec<[f32; 3]> = crate::h36m::REST_OFFSETS.to_vec();
+        let mut positions = Vec::new();
+        for t in 0..4 {
+            let turn = glam::Quat::from_rotation_y(0.4 * t as f32);
+            let mut acc: Vec<glam::Vec3> = Vec::new();
+            for (j, o) in rest.iter().enumerate() {
+                let base = crate::h36m::PARENTS[j].map_or(glam::Vec3::ZERO, |p: usize| acc[p]);
+                acc.push(base + glam::Vec3::from_array(*o));
+            }
+            let lift = glam::Vec3::new(0.0, 0.01 * t as f32, 0.0);
+            positions.extend(acc.iter().map(|p| (turn * *p + lift).to_array()));
+        }
+        Motion::new(Fps::new(24.0).unwrap(), Skeleton::h36m(), positions).unwrap()
+    }
+
+    #[test]
+    fn every_writable_format_reads_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let m = sample();
+        for ext in ["json", "npy", "npz", "bvh"] {
+            let p = dir.path().join(format!("m.{ext}"));
+            write(&p, &m).unwrap();
+            let back = read(&p).unwrap();
+            assert_eq!(back.num_frames(), 4, "{ext}");
+            assert!(back.skeleton().is_h36m(), "{ext}");
+            let err = back
+                .positions()
+                .iter()
+                .zip(m.positions())
+                .map(|(a, b)| (0..3).map(|c| (a[c] - b[c]).abs()).fold(0.0, f32::max))
+                .fold(0.0, f32::max);
+            assert!(err < 1e-4, "{ext}: max error {err}");
+        }
+        // No temporary files are left behind.
+        let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(names.len(), 4);
+    }
+
+    #[test]
+    fn unknown_and_missing_files_are_errors() {
+        assert!(matches!(
+            read(Path::new("x.fbx")),
+            Err(MotionError::UnsupportedFormat { .. })
+        ));
+        assert!(matches!(
+            read(Path::new("/nonexistent/x.bvh")),
+            Err(MotionError::Io { .. })
+        ));
+        assert!(write(Path::new("x.fbx"), &sample()).is_err());
+    }
+}
