@@ -22,6 +22,7 @@ pub mod beat;
 pub mod beat_eval;
 pub mod decode;
 mod error;
+pub mod export;
 pub mod features;
 pub mod loudness;
 pub mod mel;
