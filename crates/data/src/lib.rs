@@ -44,6 +44,7 @@ pub mod facing;
 pub mod graph;
 pub mod kinematic;
 pub mod music;
+pub mod prep;
 pub mod split;
 #[cfg(test)]
 mod testutil;

@@ -1,0 +1,285 @@
+//! From corpus windows to the model's arrays and back: the preprocessing that a checkpoint
+//! stores (DESIGN.md §3).
+//!
+//! - poses: root-relative H36M joints 1..17 (48 coordinates, `choreo_motion::pose`), quantized
+//!   to 300 uniform bins per coordinate over the training split's range widened by 5%
+//!   (`choreo_motion::quantize::Quantizer`);
+//! - music: the 26 MFCC + delta values standardised by the training split's mean and standard
+//!   deviation;
+//! - the global path, which TSMT does not predict: generated poses get the root height that puts
+//!   their lowest joint at the corpus's typical floor clearance, and a fixed floor position.
+//!
+//! The struct serialises to the JSON that `choreo train` hands to the model crate as the opaque
+//! `preprocessing` blob, so `choreo generate` recovers it from any checkpoint.
+
+use crate::DataError;
+use crate::corpus::{Corpus, FPS, Split, Window};
+use choreo_motion::pose::{POSE_DIMS, from_root_relative, to_root_relative};
+use choreo_motion::quantize::Quantizer;
+use choreo_motion::{Fps, Motion, Skeleton};
+use serde::{Deserialize, Serialize};
+
+/// Format tag stored in the JSON, checked on load.
+pub const FORMAT: &str = "choreo-preprocessing/1";
+/// Bins per coordinate (the paper's 300).
+pub const N_BINS: usize = 300;
+/// Range margin of the quantizer, as a fraction of each coordinate's span.
+pub const MARGIN: f32 = 0.05;
+/// Real frames kept for seeding generation.
+const SEED_FRAMES: usize = 32;
+
+/// Everything needed to turn corpus windows into model arrays and generated tokens into motion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Preprocessing {
+    pub format: String,
+    pub fps: f64,
+    pub quantizer: Quantizer,
+    /// Per-dimension mean and standard deviation of the 26 MFCC + delta features.
+    pub mfcc_mean: Vec<f32>,
+    pub mfcc_std: Vec<f32>,
+    /// Median height (m) of the lowest joint above the floor over training frames.
+    pub floor_clearance: f32,
+    /// Real root-relative poses from the training split (one per training song start), used as
+    /// the seed frame of generation.
+    pub seed_poses: Vec<Vec<f32>>,
+    /// Minutes of training and held-out music in the corpus the model was fitted on.
+    pub corpus_train_minutes: f64,
+    pub corpus_test_minutes: f64,
+}
+
+/// One window as model arrays: `tokens` T*48, `mfcc` T*26 normalised, `beats` T.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Encoded {
+    pub tokens: Vec<u16>,
+    pub mfcc: Vec<f32>,
+    pub beats: Vec<bool>,
+}
+
+fn window_motion(w: &Window) -> Result<Motion, DataError> {
+    Ok(Motion::new(
+        Fps::new(FPS)?,
+        Skeleton::h36m(),
+        w.positions.clone(),
+    )?)
+}
+
+impl Preprocessing {
+    /// Fits the quantizer, MFCC statistics, floor clearance and seed poses on the training
+    /// windows of `corpus`.
+    pub fn fit(corpus: &Corpus) -> Result<Self, DataError> {
+        let mut poses: Vec<f32> = Vec::new();
+        let mut lows: Vec<f32> = Vec::new();
+        let mut sum = [0f64; 26];
+        let mut sq = [0f64; 26];
+        let mut n = 0usize;
+        let mut seeds = Vec::new();
+        let mut last_song = String::new();
+        for w in corpus.windows(Split::Train) {
+            let (root, rel) = to_root_relative(&window_motion(w)?)?;
+            for (r, p) in root.iter().zip(&rel) {
+                poses.extend_from_slice(p);
+                let low = p.chunks_exact(3).map(|c| c[1]).fold(0f32, f32::min);
+                lows.push(r[1] + low);
+            }
+            if w.song != last_song && seeds.len() < SEED_FRAMES {
+                if let Some(p) = rel.first() {
+                    seeds.push(p.to_vec());
+                }
+                last_song.clone_from(&w.song);
+            }
+            for m in &w.mfcc {
+                for k in 0..26 {
+                    sum[k] += f64::from(m[k]);
+                    sq[k] += f64::from(m[k]).powi(2);
+                }
+                n += 1;
+            }
+        }
+        if n == 0 {
+            return Err(DataError::NoMoves(
+                "the corpus has no training window".into(),
+            ));
+        }
+        let quantizer = Quantizer::fit(&poses, POSE_DIMS, N_BINS, MARGIN)?;
+        let mean: Vec<f32> = sum.iter().map(|s| (s / n as f64) as f32).collect();
+        let std: Vec<f32> = sq
+            .iter()
+            .zip(&sum)
+            .map(|(q, s)| {
+                let m = s / n as f64;
+                ((q / n as f64 - m * m).max(0.0).sqrt() as f32).max(1e-3)
+            })
+            .collect();
+        lows.sort_by(f32::total_cmp);
+        let floor_clearance = lows[lows.len() / 2];
+        Ok(Self {
+            format: FORMAT.into(),
+            fps: FPS,
+            quantizer,
+            mfcc_mean: mean,
+            mfcc_std: std,
+            floor_clearance,
+            seed_poses: seeds,
+            corpus_train_minutes: corpus.manifest.minutes(Some(Split::Train)),
+            corpus_test_minutes: corpus.manifest.minutes(Some(Split::Test)),
+        })
+    }
+
+    /// Parses the JSON stored in a checkpoint, checking the format tag and array sizes.
+    pub fn from_json(value: &serde_json::Value) -> Result<Self, DataError> {
+        let bad = |problem: String| DataError::corrupt("preprocessing.json", problem);
+        let p: Self = serde_json::from_value(value.clone()).map_err(|e| bad(e.to_string()))?;
+        if p.format != FORMAT {
+            return Err(bad(format!("format `{}`, expected `{FORMAT}`", p.format)));
+        }
+        if p.quantizer.dims() != POSE_DIMS || p.mfcc_mean.len() != 26 || p.mfcc_std.len() != 26 {
+            return Err(bad(
+                "quantizer or MFCC statistics have the wrong size".into()
+            ));
+        }
+        if p.seed_poses.iter().any(|s| s.len() != POSE_DIMS) || p.seed_poses.is_empty() {
+            return Err(bad("seed poses missing or of the wrong size".into()));
+        }
+        Ok(p)
+    }
+
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).unwrap_or(serde_json::Value::Null)
+    }
+
+    /// Standardised MFCC, frame-major `frames * 26`.
+    pub fn normalise_mfcc(&self, mfcc: &[[f32; 26]]) -> Vec<f32> {
+        mfcc.iter()
+            .flat_map(|m| (0..26).map(move |k| (m[k] - self.mfcc_mean[k]) / self.mfcc_std[k]))
+            .collect()
+    }
+
+    /// Tokens of root-relative poses (`frames * 48`).
+    pub fn encode_poses(&self, poses: &[[f32; POSE_DIMS]]) -> Vec<u16> {
+        let mut out = vec![0u16; poses.len() * POSE_DIMS];
+        for (p, o) in poses.iter().zip(out.chunks_exact_mut(POSE_DIMS)) {
+            self.quantizer.encode(p, o);
+        }
+        out
+    }
+
+    /// A window as model arrays.
+    pub fn encode(&self, w: &Window) -> Result<Encoded, DataError> {
+        let (_, rel) = to_root_relative(&window_motion(w)?)?;
+        Ok(Encoded {
+            tokens: self.encode_poses(&rel),
+            mfcc: self.normalise_mfcc(&w.mfcc),
+            beats: w.beats.clone(),
+        })
+    }
+
+    /// Seed pose `k` (wrapping) as tokens.
+    pub fn seed_tokens(&self, k: usize) -> Vec<u16> {
+        let mut out = vec![0u16; POSE_DIMS];
+        if let Some(p) = self.seed_poses.get(k % self.seed_poses.len().max(1)) {
+            self.quantizer.encode(p, &mut out);
+        }
+        out
+    }
+
+    /// Generated tokens (`frames * 48`) to an H36M motion at 24 fps standing at floor position
+    /// `(x, z)`: each frame's root height puts its lowest joint at [`Self::floor_clearance`].
+    pub fn decode(&self, tokens: &[u16], x: f32, z: f32) -> Result<Motion, DataError> {
+        let frames = tokens.len() / POSE_DIMS;
+        let mut poses = vec![[0f32; POSE_DIMS]; frames];
+        let mut root = Vec::with_capacity(frames);
+        for (t, p) in tokens.chunks_exact(POSE_DIMS).zip(poses.iter_mut()) {
+            self.quantizer.decode(t, p);
+            let low = p.chunks_exact(3).map(|c| c[1]).fold(0f32, f32::min);
+            root.push([x, self.floor_clearance - low, z]);
+        }
+        Ok(from_root_relative(Fps::new(self.fps)?, &root, &poses)?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::choreograph::{ChoreoParams, choreograph};
+    use crate::corpus::{Music, PairedSong};
+    use crate::graph::{ClipInput, LibraryParams, MoveLibrary};
+    use crate::testutil::swing;
+    use rand::SeedableRng;
+
+    fn corpus() -> Corpus {
+        let clip = ClipInput {
+            name: "swing".into(),
+            style: "t".into(),
+            motion: swing(60.0, 6.0, 1.0),
+        };
+        let lib = MoveLibrary::new(&[clip], &LibraryParams::default()).unwrap();
+        let songs: Vec<PairedSong> = (0..3)
+            .map(|i| {
+                let beats: Vec<f64> = (0..60).map(|k| 0.2 + k as f64 * 0.5).collect();
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(i);
+                let dance = choreograph(
+                    &lib,
+                    &|_| true,
+                    &beats,
+                    30.0,
+                    &ChoreoParams::default(),
+                    &mut rng,
+                )
+                .unwrap();
+                PairedSong {
+                    name: format!("s{i}"),
+                    source: String::new(),
+                    style: "t".into(),
+                    split: if i == 2 { Split::Test } else { Split::Train },
+                    music: Music {
+                        mfcc: (0..720).map(|f| [f as f32 * 0.01 + i as f32; 26]).collect(),
+                        beat_times: beats.clone(),
+                        beat_frames: beats.iter().map(|b| (b * 24.0).round() as usize).collect(),
+                        tempo_bpm: 120.0,
+                    },
+                    dance,
+                }
+            })
+            .collect();
+        Corpus::from_songs(&songs, 0, vec![])
+    }
+
+    #[test]
+    fn fit_encode_decode_round_trip() {
+        let c = corpus();
+        let p = Preprocessing::fit(&c).unwrap();
+        assert_eq!(p.quantizer.n_bins(), 300);
+        let back = Preprocessing::from_json(&p.to_json()).unwrap();
+        assert_eq!(back, p);
+        let w = c.windows(Split::Train).next().unwrap();
+        let e = p.encode(w).unwrap();
+        assert_eq!(e.tokens.len(), 480 * 48);
+        assert!(e.tokens.iter().all(|&t| t < 300));
+        // Normalised training MFCC have ~zero mean over the training split.
+        let m = p.normalise_mfcc(&w.mfcc);
+        assert!(m.iter().all(|v| v.is_finite()));
+        let motion = p.decode(&e.tokens, 0.0, 0.0).unwrap();
+        assert_eq!(motion.num_frames(), 480);
+        // Decoded poses match the originals to within a bin; the lowest joint sits at the
+        // floor clearance.
+        let (_, rel) = to_root_relative(&window_motion(w).unwrap()).unwrap();
+        let (root2, rel2) = to_root_relative(&motion).unwrap();
+        for (a, b) in rel.iter().zip(&rel2) {
+            for d in 0..48 {
+                assert!((a[d] - b[d]).abs() <= p.quantizer.bin_width(d));
+            }
+        }
+        let low = rel2[0].chunks_exact(3).map(|c| c[1]).fold(0f32, f32::min);
+        assert!((root2[0][1] + low - p.floor_clearance).abs() < 1e-5);
+        assert_eq!(p.seed_tokens(0).len(), 48);
+    }
+
+    #[test]
+    fn bad_json_is_rejected() {
+        let p = Preprocessing::fit(&corpus()).unwrap();
+        let mut v = p.to_json();
+        v["format"] = "other".into();
+        assert!(Preprocessing::from_json(&v).is_err());
+        assert!(Preprocessing::from_json(&serde_json::json!({})).is_err());
+    }
+}
