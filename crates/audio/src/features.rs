@@ -205,6 +205,16 @@ impl FeatureExtractor {
         })
     }
 
+    /// Samples held by the STFTs right now (bounded by the window plus one pushed block).
+    pub fn buffered_samples(&self) -> usize {
+        self.feat.stft.buffered() + self.beat.as_ref().map_or(0, |b| b.stft.buffered())
+    }
+
+    /// Mel values stored so far (the only state that grows with the song's length).
+    pub fn stored_floats(&self) -> usize {
+        self.feat.mel_power.len() + self.beat.as_ref().map_or(0, |b| b.mel_power.len())
+    }
+
     /// Adds samples. Non-finite samples are an error (they would poison every later frame).
     pub fn push(&mut self, samples: &[f32]) -> Result<(), AudioError> {
         if let Some(i) = samples.iter().position(|s| !s.is_finite()) {

@@ -127,6 +127,11 @@ impl StreamingStft {
         self.next_frame
     }
 
+    /// Samples currently held (at most about `n_fft` plus the last pushed block).
+    pub fn buffered(&self) -> usize {
+        self.buf.len()
+    }
+
     /// The grid.
     pub fn grid(&self) -> FrameGrid {
         self.grid

@@ -1,0 +1,219 @@
+//! Bad and unusual input: every case gives a result or a clear error that names the file.
+//! Fixtures are synthetic, generated at test time by `tools/oracles/audio_fixtures.py`.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use choreo_audio::decode::{self, AudioStream};
+use choreo_audio::features::{FeatureConfig, FeatureExtractor};
+use choreo_audio::{AudioError, analyze_file, prepare};
+use common::*;
+
+fn fixtures() -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().to_path_buf();
+    run_oracle("audio_fixtures.py", &[p.display().to_string()]);
+    (dir, p)
+}
+
+/// Beats of a 120 BPM click train must sit on the 0.5 s grid (phase free).
+fn assert_120_bpm(path: &Path) {
+    let f = analyze_file(path, 24.0).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert!(
+        (f.tempo_bpm - 120.0).abs() < 2.0,
+        "{}: tempo {}",
+        path.display(),
+        f.tempo_bpm
+    );
+    assert!(
+        f.beat_times.len() >= 12,
+        "{}: {:?}",
+        path.display(),
+        f.beat_times
+    );
+    for w in f.beat_times.windows(2) {
+        assert!(
+            (w[1] - w[0] - 0.5).abs() <= 0.021,
+            "{}: {:?}",
+            path.display(),
+            f.beat_times
+        );
+    }
+    assert_eq!(f.num_frames, f.mfcc.len());
+    assert_eq!(
+        f.beat_flags().iter().filter(|&&b| b).count(),
+        f.beat_frames.len()
+    );
+}
+
+#[test]
+fn formats_channels_and_rates() {
+    let (_d, dir) = fixtures();
+    let cases = [
+        ("clicks_120bpm_stereo.mp3", "mp3", 44_100, 2),
+        ("clicks_120bpm_6ch.wav", "pcm_s16le", 48_000, 6),
+        ("clicks_120bpm_8k.wav", "pcm_s16le", 8_000, 1),
+        ("clicks_120bpm_96k.flac", "flac", 96_000, 2),
+        ("clicks_120bpm.aiff", "pcm_s16be", 22_050, 1),
+        ("clicks_120bpm.ogg", "vorbis", 44_100, 2),
+    ];
+    for (name, codec, rate, channels) in cases {
+        let p = dir.join(name);
+        let info = decode::probe(&p).unwrap();
+        assert_eq!(
+            (info.sample_rate, info.channels),
+            (rate, channels),
+            "{name}: {info:?}"
+        );
+        assert!(
+            info.codec.contains(codec) || codec.contains(&info.codec),
+            "{name}: codec {}",
+            info.codec
+        );
+        let a = decode::load(&p).unwrap();
+        assert!(
+            (a.duration_s() - 8.0).abs() < 0.1,
+            "{name}: {} s",
+            a.duration_s()
+        );
+        let prepared = prepare(&p).unwrap();
+        assert_eq!(prepared.sample_rate, 44_100);
+        assert!((prepared.duration_s() - a.duration_s()).abs() < 1e-3);
+        assert_120_bpm(&p);
+    }
+}
+
+#[test]
+fn six_channels_are_averaged() {
+    let (_d, dir) = fixtures();
+    let a = decode::load(&dir.join("clicks_120bpm_6ch.wav")).unwrap();
+    // Channels: 2 x click + 4 x hum (0.01 amplitude) -> the mean has the click at 1/3.
+    let peak = a.samples.iter().fold(0f32, |m, s| m.max(s.abs()));
+    assert!(peak > 0.15 && peak < 0.2, "peak {peak}");
+}
+
+#[test]
+fn silence_has_no_beats() {
+    let (_d, dir) = fixtures();
+    let f = analyze_file(&dir.join("silence.wav"), 24.0).unwrap();
+    assert!(f.beat_times.is_empty() && f.beat_frames.is_empty());
+    assert_eq!(f.tempo_bpm, 0.0);
+    assert_eq!(f.num_frames, 241);
+    assert!(f.onset.iter().all(|&v| v == 0.0));
+    assert!(f.mfcc.iter().flatten().all(|v| v.is_finite()));
+}
+
+fn assert_names_file(err: &AudioError, path: &Path) {
+    let msg = err.to_string();
+    assert!(
+        msg.contains(&path.display().to_string()),
+        "error does not name the file: {msg}"
+    );
+}
+
+#[test]
+fn empty_garbage_and_misnamed_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let empty = dir.path().join("empty.mp3");
+    std::fs::write(&empty, b"").unwrap();
+    let e = analyze_file(&empty, 24.0).unwrap_err();
+    assert!(matches!(e, AudioError::Empty { .. }), "{e}");
+    assert_names_file(&e, &empty);
+
+    let text = dir.path().join("notes.wav");
+    std::fs::write(&text, "this is not audio at all\n".repeat(100)).unwrap();
+    let e = decode::load(&text).unwrap_err();
+    assert!(matches!(e, AudioError::UnknownFormat { .. }), "{e}");
+    assert_names_file(&e, &text);
+
+    let missing = dir.path().join("missing.ogg");
+    let e = prepare(&missing).unwrap_err();
+    assert!(matches!(e, AudioError::Io { .. }), "{e}");
+    assert_names_file(&e, &missing);
+
+    // A real OGG named .mp3 still decodes: the content decides, not the extension.
+    let (_d, fx) = fixtures();
+    let renamed = dir.path().join("actually_ogg.mp3");
+    std::fs::copy(fx.join("clicks_120bpm.ogg"), &renamed).unwrap();
+    assert_eq!(decode::probe(&renamed).unwrap().codec, "vorbis");
+    assert_120_bpm(&renamed);
+}
+
+#[test]
+fn truncated_mp3_decodes_what_is_there_or_errors_clearly() {
+    let (_d, fx) = fixtures();
+    let bytes = std::fs::read(fx.join("clicks_120bpm_stereo.mp3")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    // Cut in the middle of a frame: the first ~half decodes.
+    let half = dir.path().join("half.mp3");
+    std::fs::write(&half, &bytes[..bytes.len() / 2 + 77]).unwrap();
+    let mut s = AudioStream::open(&half).unwrap();
+    let mut out = Vec::new();
+    while s.next_chunk(&mut out).unwrap() {}
+    let secs = out.len() as f64 / 44_100.0;
+    assert!(secs > 3.0 && secs < 5.0, "{secs} s decoded");
+    let f = analyze_file(&half, 24.0).unwrap();
+    assert!(f.beat_times.len() >= 4);
+    // Only a few header bytes: an error naming the file, never a panic.
+    for cut in [10usize, 200] {
+        let tiny = dir.path().join(format!("cut{cut}.mp3"));
+        std::fs::write(&tiny, &bytes[..cut]).unwrap();
+        match analyze_file(&tiny, 24.0) {
+            Ok(f) => assert!(f.num_frames > 0),
+            Err(e) => assert_names_file(&e, &tiny),
+        }
+    }
+}
+
+#[test]
+fn too_short_and_non_finite_input_are_errors() {
+    let audio = choreo_audio::Audio {
+        samples: vec![0.1; 2_000],
+        sample_rate: 44_100,
+    };
+    let e = choreo_audio::features::analyze(&audio, 24.0).unwrap_err();
+    assert!(matches!(e, AudioError::TooShort { .. }), "{e}");
+    let mut bad = vec![0.0f32; 44_100];
+    bad[1234] = f32::NAN;
+    let e = choreo_audio::features::analyze(
+        &choreo_audio::Audio {
+            samples: bad,
+            sample_rate: 44_100,
+        },
+        24.0,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("1234"), "{e}");
+    assert!(choreo_audio::features::analyze(&audio, 0.0).is_err());
+}
+
+/// A long stream (20 minutes, pushed second by second) keeps only mel frames: the extractor's
+/// memory is 128 floats per frame and grid, independent of how the samples arrive.
+#[test]
+fn long_stream_memory_is_per_frame_not_per_sample() {
+    let cfg = FeatureConfig::new(24.0);
+    let mut fx = FeatureExtractor::new(cfg, 44_100).unwrap();
+    // A 20 s song looped (pushed one second at a time) stands in for a long file.
+    let song = synthetic_song(120.0, 20.0).samples;
+    let minutes = 20;
+    for _ in 0..minutes * 3 {
+        for second in song.chunks(44_100) {
+            fx.push(second).unwrap();
+            assert!(
+                fx.buffered_samples() <= second.len() + 2 * 2048,
+                "{}",
+                fx.buffered_samples()
+            );
+        }
+    }
+    let frames = minutes * 60 * 24 + 1;
+    let beat_frames = minutes * 60 * 100 + 1;
+    // Every frame whose window is complete is stored as 128 mel floats, nothing else grows.
+    let stored = fx.stored_floats();
+    assert!(stored <= (frames + beat_frames) * 128, "{stored}");
+    assert!(stored >= (frames + beat_frames - 4) * 128, "{stored}");
+    let f = fx.finish(1.0).unwrap();
+    assert_eq!(f.num_frames, frames);
+    assert!((f.tempo_bpm - 120.0).abs() < 1.5, "{}", f.tempo_bpm);
+}
