@@ -74,7 +74,7 @@ pub fn dance(frames: usize, beat_period: f64, seed: u64) -> Motion {
             ] {
                 p[sh] = p[h36m::THORAX] + chest * DVec3::new(0.16 * sign, -0.03, 0.0);
                 // The arm hangs 60° below horizontal and swings forward with the beat.
-                let lower = DQuat::from_rotation_z(sign * -1.0 + sign * 0.8 * a * w);
+                let lower = DQuat::from_rotation_z(-sign + sign * 0.8 * a * w);
                 let fwd = DQuat::from_rotation_y(-sign * 0.6 * a * s);
                 let upper = chest * fwd * lower;
                 p[el] = p[sh] + upper * DVec3::new(0.28 * sign, 0.0, 0.0);
