@@ -18,6 +18,7 @@
 //! ```
 
 mod adam;
+pub mod bench;
 pub mod checkpoint;
 pub mod classifier;
 pub mod config;

@@ -1,0 +1,217 @@
+//! Benchmarks behind `choreo bench model`: training step time, sampling speed for one dancer and
+//! for a batch, and peak resident memory of each phase. They print figures; no test times them.
+//!
+//! Peak memory is Linux's `VmHWM` from `/proc/self/status`, reset before each phase by writing
+//! `5` to `/proc/self/clear_refs` (where that is not permitted the figure is the process peak).
+
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::adam::{Adam, AdamHyper};
+use crate::train::training_device;
+use crate::tsmt::{Batch, DropoutRng, Tsmt};
+use crate::{Checkpoint, GenerateRequest, ModelError, Sampler, TsmtConfig};
+
+/// What to measure.
+#[derive(Clone, Debug)]
+pub struct BenchOptions {
+    /// Model configuration (the targets are for [`TsmtConfig::paper`]).
+    pub config: TsmtConfig,
+    /// Windows per training batch (32).
+    pub train_batch: usize,
+    /// Frames per training window (240).
+    pub train_frames: usize,
+    /// Timed training steps (after one warm-up step).
+    pub train_steps: usize,
+    /// Frames generated per dancer (960: the first 480 fill the window, the rest slide it).
+    pub frames: usize,
+    /// Dancers of the batched sampling run (64).
+    pub dancers: usize,
+    /// Skip the training measurement.
+    pub skip_train: bool,
+}
+
+impl Default for BenchOptions {
+    fn default() -> Self {
+        BenchOptions {
+            config: TsmtConfig::paper(),
+            train_batch: 32,
+            train_frames: 240,
+            train_steps: 3,
+            frames: 960,
+            dancers: 64,
+            skip_train: false,
+        }
+    }
+}
+
+/// Measured figures.
+#[derive(Clone, Debug)]
+pub struct BenchReport {
+    /// Scalar parameters of the model.
+    pub params: usize,
+    /// Mean seconds per training step (forward + backward + Adam), if measured.
+    pub train_step_s: Option<f64>,
+    /// Peak RSS of the training phase, MiB.
+    pub train_peak_mib: Option<f64>,
+    /// Milliseconds per generated frame for one dancer, over all generated frames.
+    pub one_ms_per_frame: f64,
+    /// The same while the context fills (frames up to the window).
+    pub one_ms_per_frame_filling: f64,
+    /// Peak RSS of the one-dancer phase, MiB.
+    pub one_peak_mib: f64,
+    /// Dancer-frames per second with `dancers` sampled together.
+    pub batch_frames_per_s: f64,
+    /// Peak RSS of the batched phase, MiB.
+    pub batch_peak_mib: f64,
+}
+
+fn reset_peak() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+/// Peak resident set size (`VmHWM`) in MiB, if the platform reports it.
+pub fn peak_rss_mib() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+fn random_request(cfg: &TsmtConfig, frames: usize, dancers: usize) -> GenerateRequest {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    GenerateRequest {
+        seed_tokens: (0..cfg.pose_dims)
+            .map(|_| rng.random_range(0..cfg.n_bins as u16))
+            .collect(),
+        mfcc: (0..frames * cfg.mfcc_dims)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect(),
+        beats: (0..frames).map(|f| f % 12 == 0).collect(),
+        frames,
+        dancers,
+        temperature: 1.0,
+        top_k: None,
+        top_p: None,
+        seed: 1,
+    }
+}
+
+/// Runs the benchmark; `log` receives a line per phase as it finishes.
+pub fn run(opts: &BenchOptions, log: &mut dyn FnMut(&str)) -> Result<BenchReport, ModelError> {
+    let cfg = &opts.config;
+    cfg.validate()?;
+    let weights = crate::layout::Layout::new(cfg).init(0);
+    let ck = Checkpoint::new(cfg.clone(), serde_json::json!({}), weights)?;
+    let params = ck.num_params();
+    let sampler = Sampler::new(&ck)?;
+
+    // One dancer.
+    reset_peak();
+    let req = random_request(cfg, opts.frames.max(2), 1);
+    let window = cfg.window.min(req.frames);
+    let t0 = Instant::now();
+    let mut t_fill = None;
+    sampler.generate(&req, &mut |done| {
+        if done == window {
+            t_fill = Some(t0.elapsed().as_secs_f64());
+        }
+    })?;
+    let total = t0.elapsed().as_secs_f64();
+    let generated = (req.frames - 1) as f64;
+    let one_ms_per_frame = total * 1e3 / generated;
+    let one_ms_per_frame_filling = t_fill.unwrap_or(total) * 1e3 / (window - 1).max(1) as f64;
+    let one_peak_mib = peak_rss_mib().unwrap_or(f64::NAN);
+    log(&format!(
+        "one dancer: {one_ms_per_frame:.3} ms/frame over {} frames ({one_ms_per_frame_filling:.3} ms/frame while the {}-frame window fills), {:.0}x real time at 24 fps, peak {one_peak_mib:.0} MiB",
+        req.frames,
+        cfg.window,
+        1000.0 / 24.0 / one_ms_per_frame
+    ));
+
+    // Batched dancers.
+    reset_peak();
+    let req = random_request(cfg, opts.frames.max(2), opts.dancers.max(1));
+    let t0 = Instant::now();
+    sampler.generate(&req, &mut |_| {})?;
+    let dt = t0.elapsed().as_secs_f64();
+    let batch_frames_per_s = (req.frames - 1) as f64 * req.dancers as f64 / dt;
+    let batch_peak_mib = peak_rss_mib().unwrap_or(f64::NAN);
+    log(&format!(
+        "{} dancers: {batch_frames_per_s:.0} frames/s ({:.0} dancers in real time at 24 fps), peak {batch_peak_mib:.0} MiB",
+        req.dancers,
+        batch_frames_per_s / 24.0
+    ));
+
+    // Training step.
+    let (train_step_s, train_peak_mib) = if opts.skip_train {
+        (None, None)
+    } else {
+        reset_peak();
+        let device = training_device();
+        let mut net = Tsmt::new(cfg, 0, &device)?;
+        let mut adam = Adam::new(
+            AdamHyper {
+                beta1: 0.9,
+                beta2: 0.999,
+                eps: 1e-8,
+                weight_decay: 1e-5,
+                grad_clip: Some(0.25),
+            },
+            &net.params,
+        );
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let (b, t) = (
+            opts.train_batch.max(1),
+            opts.train_frames.clamp(2, cfg.window),
+        );
+        let batch = Batch {
+            batch: b,
+            frames: t,
+            tokens: (0..b * t * cfg.pose_dims)
+                .map(|_| rng.random_range(0..cfg.n_bins as u16))
+                .collect(),
+            mfcc: (0..b * t * cfg.mfcc_dims)
+                .map(|_| rng.random_range(-1.0..1.0))
+                .collect(),
+            beats: (0..b * t).map(|_| rng.random_bool(0.1)).collect(),
+        };
+        let mut times = Vec::new();
+        for step in 0..=opts.train_steps.max(1) {
+            let t0 = Instant::now();
+            let mut drop = DropoutRng::new(step as u64, cfg.dropout);
+            let loss = net.loss_inner(&batch, Some(&mut drop))?;
+            let grads = loss.backward();
+            let p = std::mem::take(&mut net.params);
+            let (p, _) = adam.update(p, &grads, 1e-4)?;
+            net.params = p;
+            // Reading a value forces the lazy backend to finish the step.
+            let _ = net.params[0]
+                .clone()
+                .slice([0..1, 0..1])
+                .into_scalar::<f32>();
+            if step > 0 {
+                times.push(t0.elapsed().as_secs_f64());
+            }
+        }
+        let mean = times.iter().sum::<f64>() / times.len() as f64;
+        let peak = peak_rss_mib().unwrap_or(f64::NAN);
+        log(&format!(
+            "training: {mean:.3} s/step for batch {b} x {t} frames ({:.0} frames/s), peak {peak:.0} MiB",
+            (b * (t - 1)) as f64 / mean
+        ));
+        (Some(mean), Some(peak))
+    };
+    Ok(BenchReport {
+        params,
+        train_step_s,
+        train_peak_mib,
+        one_ms_per_frame,
+        one_ms_per_frame_filling,
+        one_peak_mib,
+        batch_frames_per_s,
+        batch_peak_mib,
+    })
+}
