@@ -13,8 +13,9 @@
 //! | `right_elbow`, `left_elbow` | revolute | lower 0, upper 3.14 | lateral axis (z) |
 //! | `chest`, `neck`, `*_hip`, `*_ankle`, `*_shoulder` | spherical | none | — |
 //!
-//! So the knees may only fold backwards (flexion 0..180°; 10° of hyperextension is tolerated
-//! because lifted or captured positions put a straight knee a few degrees either side of 0), and
+//! So the knees may only fold backwards (flexion 0..180°; 15° of hyperextension is tolerated
+//! because captured or lifted positions put a straight knee a few degrees either side of 0:
+//! the real clips reach −12.7°), and
 //! the elbows 0..180°, which an unsigned angle from positions always satisfies (the sign needs
 //! the humerus twist, which 17 positions do not observe). The spherical joints carry no limit in
 //! the URDF (pybullet treats them as ±π per axis), so their rows are the normal human range of
@@ -24,9 +25,9 @@
 //! # Angular-speed limits
 //! The largest joint angular speed a real performer reaches, measured on the real mocap in
 //! `.data` (15 DeepMimic clips incl. backflip, spin-kick, cartwheel and two dances, 3 CMU BVH
-//! clips), retargeted to H36M and resampled to 24 fps, then widened by 25 %:
-//! `cargo run -p choreo-eval --example mocap_ranges` prints the per-joint maxima and 99.9th
-//! percentiles these rows were taken from.
+//! clips), retargeted to H36M and resampled to 24 fps: 1.5 × the 99.9th percentile (see
+//! [`ANGULAR_SPEED_LIMITS`]). `cargo run -p choreo-eval --example mocap_ranges` prints the
+//! percentiles and maxima of every rotation and speed, and each clip's scores.
 
 use crate::kinematics::JointAngles;
 
@@ -74,7 +75,7 @@ pub struct RotationLimit {
     pub source: &'static str,
 }
 
-const URDF_KNEE: &str = "humanoid.urdf revolute knee [-3.14, 0] rad, -10 deg noise tolerance";
+const URDF_KNEE: &str = "humanoid.urdf revolute knee [-3.14, 0] rad, -15 deg noise tolerance";
 const ROM: &str = "spherical in humanoid.urdf (no limit): AAOS range widened for dance";
 
 /// The rotation limits of the humanoid (see the module docs for their derivation).
@@ -82,14 +83,14 @@ pub const ROTATION_LIMITS: [RotationLimit; 15] = [
     RotationLimit {
         name: "right knee flexion",
         rotation: Rotation::KneeFlexion(0),
-        min_deg: -10.0,
+        min_deg: -15.0,
         max_deg: 180.0,
         source: URDF_KNEE,
     },
     RotationLimit {
         name: "left knee flexion",
         rotation: Rotation::KneeFlexion(1),
-        min_deg: -10.0,
+        min_deg: -15.0,
         max_deg: 180.0,
         source: URDF_KNEE,
     },
@@ -189,8 +190,25 @@ pub const ROTATION_LIMITS: [RotationLimit; 15] = [
 ];
 
 /// The largest realistic angular speed of each joint of [`crate::kinematics::SPEED_JOINTS`], rad/s.
+///
+/// Rule: 1.5 × the 99.9th percentile over all frames of the real clips (left and right pooled
+/// by taking the larger side), rounded up to 0.5 rad/s. Measured p99.9 (rad/s): root 10.26,
+/// chest 8.64, neck 7.78, hips 11.42 / 10.04, knees 14.16 / 12.11, shoulders 16.70 / 15.79,
+/// elbows 22.04 / 18.48. The maxima are much higher (root 42.6 in a spin, left elbow 56.9 in a
+/// CMU capture glitch) and are deliberately not used: a limit that admits glitches would not
+/// catch twitching either.
 pub const ANGULAR_SPEED_LIMITS: [f64; 11] = [
-    20.0, 20.0, 20.0, 20.0, 30.0, 20.0, 30.0, 25.0, 35.0, 25.0, 35.0,
+    15.5, // root
+    13.0, // chest
+    12.0, // neck
+    17.5, // right hip
+    21.5, // right knee
+    17.5, // left hip
+    21.5, // left knee
+    25.5, // right shoulder
+    33.5, // right elbow
+    25.5, // left shoulder
+    33.5, // left elbow
 ];
 
 impl RotationLimit {
