@@ -10,10 +10,13 @@
 //! ```
 
 mod error;
+pub mod filter;
 pub mod io;
 mod motion;
 pub mod pose;
 pub mod quantize;
+pub mod resample;
+pub mod retarget;
 mod skeleton;
 
 pub use error::MotionError;

@@ -119,8 +119,6 @@ pub enum BvhError {
         declared: usize,
         found: usize,
     },
-    #[error("line {line}: more frame lines than the {declared} declared")]
-    ExtraFrames { line: usize, declared: usize },
     #[error("line {line}: {message}")]
     Invalid { line: usize, message: String },
 }
@@ -277,7 +275,9 @@ pub fn parse(text: &str) -> Result<Bvh, BvhError> {
             continue;
         }
         if found == declared {
-            return Err(BvhError::ExtraFrames { line, declared });
+            // Real files have more frame lines than declared (Boxing_Toes: one extra);
+            // like Assimp, read the declared count and ignore the rest.
+            break;
         }
         let before = values.len();
         for s in l.split_whitespace() {
@@ -752,10 +752,7 @@ mod tests {
         let bad_num = TINY.replace("OFFSET 0 -10 0\r\n    CH", "OFFSET 0 x 0\r\n    CH");
         assert!(matches!(err(&bad_num), BvhError::BadNumber { line: 7, .. }));
         let extra = format!("{TINY}1 1 1 1 1 1 1 1 1\n");
-        assert!(matches!(
-            err(&extra),
-            BvhError::ExtraFrames { line: 20, .. }
-        ));
+        assert_eq!(parse(&extra).unwrap().num_frames(), 2);
         assert!(matches!(err(""), BvhError::UnexpectedEof { .. }));
         let huge = TINY.replace("Frames: 2", "Frames: 99999999999999");
         assert!(matches!(err(&huge), BvhError::Truncated { .. }));

@@ -185,7 +185,7 @@ pub fn to_string(motion: &Motion) -> Result<String, MotionError> {
     write_hierarchy(&joints, &mut text);
     let _ = write!(
         text,
-        "MOTION\nFrames: {frames}\nFrame Time: {:.9}\n",
+        "MOTION\nFrames: {frames}\nFrame Time: {}\n",
         1.0 / motion.fps().get()
     );
 
