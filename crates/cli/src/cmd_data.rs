@@ -1,8 +1,151 @@
-//! `choreo data ...` (owned by its issue; replaced when that lands).
+//! `choreo data build` and `choreo data info`: the paired music-dance corpus (`choreo_data`).
+
+use anyhow::Context;
+use choreo_data::build::{BuildConfig, BuildEvent, build, default_sources};
+use choreo_data::{Corpus, Split};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use std::time::Instant;
 
 #[derive(clap::Subcommand)]
-pub enum Command {}
+pub enum Command {
+    /// Build the training corpus: real mocap retimed onto real music.
+    ///
+    /// Every song (nexuiz OGG tracks, rendered openMSX MIDI songs, tiled sonic-pi loops) gets its
+    /// own dance, made by cutting the real motion clips (DeepMimic, CMU, boxing) at their motion
+    /// beats and time-warping the moves (0.5x-2x) so every motion beat lands on a music beat
+    /// (Kim et al. 2003). Output: DIR/manifest.json (provenance of every window) and
+    /// DIR/windows.npz (480-frame windows, 50% overlap, 24 fps), 80/20 split by song.
+    /// Analysed music is cached in DIR/cache, so rebuilding takes seconds.
+    ///
+    /// Example: `scripts/fetch-corpus-sources && choreo data build --out corpus`
+    Build(BuildArgs),
+    /// Print a corpus's size, split and styles.
+    Info {
+        /// Corpus folder (with manifest.json).
+        dir: PathBuf,
+    },
+}
+
+#[derive(clap::Args)]
+pub struct BuildArgs {
+    /// Output folder.
+    #[arg(long, short)]
+    out: PathBuf,
+    /// Folder with the fetched sources (default: $CHOREO_DATA_DIR or ./.data).
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Seed of every random choice (split, styles, moves).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Use at most this many songs of each source (nexuiz, openmsx, loops); for quick tests.
+    #[arg(long)]
+    songs_per_source: Option<usize>,
+    /// Cut songs to this many seconds.
+    #[arg(long)]
+    max_seconds: Option<f64>,
+    /// Cache folder for analysed music (default: OUT/cache).
+    #[arg(long)]
+    cache: Option<PathBuf>,
+}
 
 pub fn run(cmd: Command) -> anyhow::Result<()> {
-    match cmd {}
+    match cmd {
+        Command::Build(args) => build_cmd(args),
+        Command::Info { dir } => {
+            let corpus = Corpus::load(&dir)?;
+            print_summary(&corpus);
+            Ok(())
+        }
+    }
+}
+
+fn build_cmd(args: BuildArgs) -> anyhow::Result<()> {
+    let data = args.data.unwrap_or_else(|| {
+        std::env::var_os("CHOREO_DATA_DIR")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| PathBuf::from(".data"))
+    });
+    let mut sources = default_sources(&data)
+        .with_context(|| format!("looking for corpus sources in {}", data.display()))?;
+    if let Some(n) = args.songs_per_source {
+        let mut seen = std::collections::HashMap::<String, usize>::new();
+        sources.songs.retain(|s| {
+            let count = seen.entry(s.group.clone()).or_insert(0);
+            *count += 1;
+            *count <= n
+        });
+    }
+    let cfg = BuildConfig {
+        seed: args.seed,
+        max_song_seconds: args.max_seconds,
+        cache_dir: Some(args.cache.unwrap_or_else(|| args.out.join("cache"))),
+        ..BuildConfig::default()
+    };
+    let started = Instant::now();
+    let bar = ProgressBar::new(sources.songs.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let mut on_event = |e: &BuildEvent| match e {
+        BuildEvent::ClipLoaded { name, seconds } => {
+            bar.set_message(format!("clip {name} ({seconds:.1} s)"));
+        }
+        BuildEvent::ClipSkipped { name, reason } => {
+            bar.println(format!("skipped clip {name}: {reason}"));
+        }
+        BuildEvent::SongDone { name, cached, .. } => {
+            bar.inc(1);
+            bar.set_message(format!("{name}{}", if *cached { " (cached)" } else { "" }));
+        }
+        BuildEvent::SongSkipped { name, reason } => {
+            bar.inc(1);
+            bar.println(format!("skipped {name}: {reason}"));
+        }
+    };
+    let corpus = build(&sources, &cfg, &mut on_event)?;
+    bar.finish_and_clear();
+    corpus
+        .save(&args.out)
+        .with_context(|| format!("writing the corpus to {}", args.out.display()))?;
+    println!(
+        "wrote {} in {:.0} s",
+        args.out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    print_summary(&corpus);
+    Ok(())
+}
+
+fn print_summary(corpus: &Corpus) {
+    let m = &corpus.manifest;
+    let count = |s| corpus.windows(s).count();
+    println!(
+        "corpus: {:.1} min of music-dance pairs ({:.1} min train, {:.1} min test), {} songs, \
+         {} windows ({} train, {} test) of {} frames at {} fps",
+        m.minutes(None),
+        m.minutes(Some(Split::Train)),
+        m.minutes(Some(Split::Test)),
+        m.songs.len(),
+        m.windows.len(),
+        count(Split::Train),
+        count(Split::Test),
+        m.window,
+        m.fps
+    );
+    let source_s: f64 = m.clips.iter().map(|c| c.seconds).sum();
+    println!(
+        "motion: {} real clips, {:.0} s of source mocap; skipped songs: {}",
+        m.clips.len(),
+        source_s,
+        m.skipped.len()
+    );
+    let mut styles: Vec<&str> = m.songs.iter().map(|s| s.style.as_str()).collect();
+    styles.sort_unstable();
+    styles.dedup();
+    for style in styles {
+        let n = m.songs.iter().filter(|s| s.style == style).count();
+        println!("  style {style}: {n} songs");
+    }
 }

@@ -34,6 +34,12 @@ pub struct ChoreoParams {
     /// beats on off-beats and cost [`ChoreoParams::offbeat_penalty`].
     pub steps: Vec<usize>,
     pub offbeat_penalty: f64,
+    /// Added to a candidate's cost (metres) for each of the last [`ChoreoParams::memory`] moves
+    /// taken from the same clip variant (default 0.03 m), so one clip's seamless continuation
+    /// does not win every time and the dance visits the whole pool.
+    pub repeat_penalty_m: f64,
+    /// How many recent moves the repeat penalty looks at (default 6).
+    pub memory: usize,
 }
 
 impl Default for ChoreoParams {
@@ -46,6 +52,8 @@ impl Default for ChoreoParams {
             temperature_m: 0.05,
             steps: vec![2, 4, 1, 6, 8],
             offbeat_penalty: 0.5,
+            repeat_penalty_m: 0.03,
+            memory: 6,
         }
     }
 }
@@ -160,11 +168,12 @@ pub fn choreograph(
     let mut end_pose: Option<Vec<[f32; 3]>> = None;
     let mut heading = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
     let mut last_move: Option<usize> = None;
+    let mut recent: Vec<usize> = Vec::new(); // variants of the latest moves, newest last
     let mut cursor = 0usize;
     let frame_of = |t: f64| ((t * fps).ceil().max(0.0) as usize).min(frames);
 
     while cursor + 1 < grid.len() && frame_of(grid[cursor]) < frames {
-        let fits = feasible(library, &pool, &grid, cursor, last_move, params);
+        let fits = feasible(library, &pool, &grid, cursor, last_move, &recent, params);
         let chosen = pick(&fits, params, rng);
         let Some(fit) = chosen else {
             // Hold the pose for one beat: nothing can be warped onto this stretch of beats.
@@ -239,6 +248,10 @@ pub fn choreograph(
             join_cost_m: fit.join,
         });
         last_move = Some(fit.mv);
+        recent.push(mv.variant);
+        if recent.len() > params.memory {
+            recent.remove(0);
+        }
         cursor += fit.intervals * fit.step;
     }
     positions.truncate(frames * JOINTS);
@@ -267,6 +280,7 @@ fn feasible(
     grid: &[f64],
     cursor: usize,
     last_move: Option<usize>,
+    recent: &[usize],
     params: &ChoreoParams,
 ) -> Vec<Fit> {
     let mut fits = Vec::new();
@@ -276,6 +290,7 @@ fn feasible(
         }
         let mv = &library.moves[m];
         let join = last_move.map_or(0.0, |l| library.transition_cost(l, m));
+        let repeats = recent.iter().filter(|&&v| v == mv.variant).count() as f64;
         let intervals = mv.beats.len() - 1;
         let mut best: Option<(usize, f64)> = None;
         for &step in &params.steps {
@@ -303,7 +318,7 @@ fn feasible(
                 mv: m,
                 step,
                 intervals,
-                cost: join + 0.1 * timing,
+                cost: join + 0.1 * timing + params.repeat_penalty_m * repeats,
                 join,
             });
         }

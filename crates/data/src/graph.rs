@@ -9,7 +9,7 @@
 
 use crate::DataError;
 use crate::facing::{canonical, mirror_positions, pose_distance};
-use crate::kinematic::{BeatParams, motion_beats};
+use crate::kinematic::{BeatParams, gaussian_smooth, joint_speed, motion_beats};
 use choreo_motion::{Motion, h36m};
 
 /// How clips are cut into moves.
@@ -20,6 +20,9 @@ pub struct LibraryParams {
     pub max_intervals: usize,
     /// Also add every clip mirrored left/right (default true).
     pub mirror: bool,
+    /// Count the first and last frame as beats when the dancer moves slower there than the
+    /// clip's median speed (default true): one-shot clips such as a kick start and end at rest.
+    pub boundary_beats: bool,
 }
 
 impl Default for LibraryParams {
@@ -28,6 +31,7 @@ impl Default for LibraryParams {
             beats: BeatParams::default(),
             max_intervals: 4,
             mirror: true,
+            boundary_beats: true,
         }
     }
 }
@@ -96,11 +100,7 @@ impl MoveLibrary {
                 versions.push((true, mirrored));
             }
             for (mirrored, motion) in versions {
-                let fps = motion.fps().get();
-                let beats = motion_beats(&motion, &params.beats)
-                    .into_iter()
-                    .map(|f| f as f64 / fps)
-                    .collect();
+                let beats = clip_beats(&motion, params);
                 variants.push(Variant {
                     clip: clip.name.clone(),
                     style: clip.style.clone(),
@@ -152,6 +152,28 @@ impl MoveLibrary {
             .map(|v| v.motion.duration_seconds())
             .sum()
     }
+}
+
+/// Motion beats of a clip in seconds, with the slow boundary frames of
+/// [`LibraryParams::boundary_beats`].
+fn clip_beats(motion: &Motion, params: &LibraryParams) -> Vec<f64> {
+    let fps = motion.fps().get();
+    let mut frames = motion_beats(motion, &params.beats);
+    let n = motion.num_frames();
+    if params.boundary_beats && n >= 2 {
+        let speed = gaussian_smooth(&joint_speed(motion), params.beats.smooth_seconds * fps);
+        let mut sorted = speed.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted[sorted.len() / 2];
+        let gap = (params.beats.min_interval_seconds * fps).round() as usize;
+        for end in [0, n - 1] {
+            if speed[end] < median && frames.iter().all(|&f| f.abs_diff(end) >= gap) {
+                frames.push(end);
+            }
+        }
+        frames.sort_unstable();
+    }
+    frames.into_iter().map(|f| f as f64 / fps).collect()
 }
 
 /// The frame nearest to `seconds` (clamped), for poses at beats.

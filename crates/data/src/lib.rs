@@ -37,6 +37,7 @@
 //! assert_eq!(dance.positions.len(), 240 * 17);
 //! ```
 
+pub mod build;
 pub mod choreograph;
 pub mod corpus;
 mod error;

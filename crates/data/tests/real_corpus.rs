@@ -1,0 +1,172 @@
+//! End-to-end corpus build on the real fetched data (a small, fast subset): real DeepMimic and
+//! CMU clips, real nexuiz tracks, rendered openMSX MIDI and a tiled sonic-pi loop.
+
+use choreo_data::build::{BuildConfig, ClipSource, SongSource, Sources, build, load_clip};
+use choreo_data::kinematic::{BeatParams, motion_beats};
+use choreo_data::music::MusicSource;
+use choreo_data::{Corpus, Split, Window};
+use choreo_motion::{Fps, Motion, Skeleton};
+use std::collections::HashMap;
+
+fn sources() -> Sources {
+    let clip = |p: &str| ClipSource {
+        path: choreo_testdata::path(p),
+    };
+    let nexuiz = choreo_testdata::files("music/nexuiz", "ogg");
+    let midi = choreo_testdata::files("music/openmsx", "mid");
+    let soundfont = choreo_testdata::path("music/TimGM6mb.sf2");
+    let mut songs: Vec<SongSource> = nexuiz
+        .iter()
+        .take(3)
+        .map(|p| SongSource {
+            source: MusicSource::File(p.clone()),
+            group: "nexuiz".into(),
+        })
+        .collect();
+    songs.extend(midi.iter().take(3).map(|m| SongSource {
+        source: MusicSource::Midi {
+            midi: m.clone(),
+            soundfont: soundfont.clone(),
+        },
+        group: "openmsx".into(),
+    }));
+    songs.push(SongSource {
+        source: MusicSource::Loop {
+            path: choreo_testdata::path("loops/loop_amen_full.flac"),
+            min_seconds: 30.0,
+        },
+        group: "loops".into(),
+    });
+    Sources {
+        clips: vec![
+            clip("deepmimic/humanoid3d_dance_a.txt"),
+            clip("deepmimic/humanoid3d_dance_b.txt"),
+            clip("deepmimic/humanoid3d_spin.txt"),
+            clip("deepmimic/humanoid3d_punch.txt"),
+            clip("deepmimic/humanoid3d_kick.txt"),
+            clip("deepmimic/humanoid3d_jump.txt"),
+            clip("bvh/01_01.bvh"),
+        ],
+        songs,
+    }
+}
+
+fn small_corpus(cache: &std::path::Path) -> Corpus {
+    let cfg = BuildConfig {
+        seed: 11,
+        max_song_seconds: Some(45.0),
+        cache_dir: Some(cache.to_path_buf()),
+        ..BuildConfig::default()
+    };
+    build(&sources(), &cfg, &mut |_| {}).expect("corpus builds from real data")
+}
+
+/// Fraction of the window's motion beats within `tol` frames of a music beat.
+fn on_beat_fraction(w: &Window, beats: &[bool], tol: f64) -> (f64, usize) {
+    let motion = Motion::new(
+        Fps::new(24.0).unwrap(),
+        Skeleton::h36m(),
+        w.positions.clone(),
+    )
+    .unwrap();
+    let detected = motion_beats(&motion, &BeatParams::default());
+    let music: Vec<f64> = beats
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| **b)
+        .map(|(f, _)| f as f64)
+        .collect();
+    let near = detected
+        .iter()
+        .filter(|&&f| music.iter().any(|&g| (g - f as f64).abs() <= tol))
+        .count();
+    (near as f64 / detected.len().max(1) as f64, detected.len())
+}
+
+#[test]
+fn real_corpus_is_split_by_song_warped_within_limits_and_on_the_beat() {
+    let dir = tempfile::tempdir().unwrap();
+    let corpus = small_corpus(&dir.path().join("cache"));
+    let m = &corpus.manifest;
+    assert_eq!(m.songs.len(), 7, "skipped: {:?}", m.skipped);
+    assert!(m.minutes(None) > 4.0, "{} min", m.minutes(None));
+
+    // Split by song: every window's split is its song's, and no song is on both sides.
+    let split_of: HashMap<&str, Split> =
+        m.songs.iter().map(|s| (s.name.as_str(), s.split)).collect();
+    for w in corpus.all_windows() {
+        assert_eq!(split_of[w.song.as_str()], w.split);
+    }
+    let train: Vec<&str> = corpus
+        .windows(Split::Train)
+        .map(|w| w.song.as_str())
+        .collect();
+    assert!(
+        corpus
+            .windows(Split::Test)
+            .all(|w| !train.contains(&w.song.as_str()))
+    );
+    assert!(corpus.windows(Split::Test).count() > 0 && !train.is_empty());
+
+    // Warp factors within 0.5x..2x for every placed move, and windows record them.
+    for s in &m.songs {
+        for p in &s.placements {
+            assert!(
+                p.warp_factors.iter().all(|f| (0.5..=2.0).contains(f)),
+                "{p:?}"
+            );
+        }
+    }
+    assert!(
+        m.windows
+            .iter()
+            .all(|w| w.warp_min >= 0.5 && w.warp_max <= 2.0)
+    );
+
+    // Motion beats detected again in the synthesised dance land on the song's beats far more
+    // often than on another song's beats (the shuffled-music control).
+    let windows: Vec<&Window> = corpus.all_windows().iter().collect();
+    let (mut own, mut other, mut n) = (0.0, 0.0, 0);
+    for (i, w) in windows.iter().enumerate() {
+        let j = (i + windows.len() / 2) % windows.len();
+        if windows[j].song == w.song {
+            continue;
+        }
+        own += on_beat_fraction(w, &w.beats, 1.0).0;
+        other += on_beat_fraction(w, &windows[j].beats, 1.0).0;
+        n += 1;
+    }
+    let (own, other) = (own / n as f64, other / n as f64);
+    eprintln!(
+        "motion beats within 1 frame of a music beat: own music {own:.2}, other music {other:.2}"
+    );
+    assert!(
+        own > 0.6 && own > other + 0.2,
+        "own {own:.2} vs shuffled {other:.2}"
+    );
+
+    // Saved and reloaded intact; a second build reuses the cached features and is identical.
+    corpus.save(&dir.path().join("corpus")).unwrap();
+    let back = Corpus::load(&dir.path().join("corpus")).unwrap();
+    assert_eq!(back.all_windows(), corpus.all_windows());
+    assert_eq!(back.manifest.windows.len(), corpus.manifest.windows.len());
+    let again = small_corpus(&dir.path().join("cache"));
+    assert_eq!(again.all_windows(), corpus.all_windows());
+}
+
+#[test]
+fn real_clips_load_on_the_floor() {
+    for p in ["deepmimic/humanoid3d_dance_a.txt", "bvh/01_03.bvh"] {
+        let m = load_clip(&choreo_testdata::path(p)).unwrap();
+        assert!(m.skeleton().is_h36m());
+        let lowest = m
+            .positions()
+            .iter()
+            .map(|q| q[1])
+            .fold(f32::INFINITY, f32::min);
+        assert!(
+            (-0.3..0.2).contains(&lowest),
+            "{p}: lowest joint at {lowest} m"
+        );
+    }
+}
