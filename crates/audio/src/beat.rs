@@ -72,7 +72,7 @@ pub fn track_with_tempo(
     trim: bool,
 ) -> Vec<usize> {
     let n = env.len();
-    if n == 0 || !(bpm > 0.0) || !bpm.is_finite() {
+    if n == 0 || bpm.is_nan() || bpm <= 0.0 || !bpm.is_finite() {
         return Vec::new();
     }
     let fpb = (frame_rate * 60.0 / bpm).round_ties_even().max(1.0);
@@ -253,7 +253,7 @@ mod tests {
         let period = (frame_rate * 60.0 / bpm) as usize;
         (0..n)
             .map(|i| {
-                if i >= offset && (i - offset) % period == 0 {
+                if i >= offset && (i - offset).is_multiple_of(period) {
                     1.0
                 } else {
                     0.01

@@ -23,11 +23,11 @@
 use crate::AudioError;
 use crate::beat::{BeatConfig, beat_track};
 use crate::decode::Audio;
-use crate::mel::{MelFilterbank, apply_top_db, db};
+use crate::mel::{MelFilterbank, apply_top_db, db_f32};
 use crate::mfcc::{Dct, delta};
 use crate::onset::{Aggregate, onset_strength};
 use crate::resample::TARGET_RATE;
-use crate::stft::{FrameGrid, StreamingStft};
+use crate::stft::{FrameGrid, Precision, StreamingStft};
 
 /// MFCC coefficients per frame (the paper's 13).
 pub const N_MFCC: usize = 13;
@@ -47,6 +47,9 @@ pub struct FeatureConfig {
     pub delta_width: usize,
     /// Onset-envelope rate for beat tracking (frames/s). Default 100.
     pub beat_fps: f64,
+    /// FFT arithmetic on the beat grid (default f32: 2.5x faster, onsets unaffected; see
+    /// [`Precision`]). The feature grid always uses f64.
+    pub beat_precision: Precision,
     /// Tracker settings.
     pub beat: BeatConfig,
 }
@@ -61,6 +64,7 @@ impl FeatureConfig {
             top_db: 80.0,
             delta_width: 9,
             beat_fps: 100.0,
+            beat_precision: Precision::F32,
             beat: BeatConfig::default(),
         }
     }
@@ -128,9 +132,9 @@ struct GridState {
 }
 
 impl GridState {
-    fn new(grid: FrameGrid, n_fft: usize) -> Result<Self, AudioError> {
+    fn new(grid: FrameGrid, n_fft: usize, precision: Precision) -> Result<Self, AudioError> {
         Ok(Self {
-            stft: StreamingStft::new(grid, n_fft)?,
+            stft: StreamingStft::with_precision(grid, n_fft, precision)?,
             mel_power: Vec::new(),
         })
     }
@@ -152,11 +156,18 @@ impl GridState {
     }
 
     /// Converts the stored power (times `gain^2`) to clamped dB in place.
-    fn to_db(&mut self, gain: f64, top_db: f64) -> Vec<f32> {
-        let g2 = gain * gain;
+    fn take_db(&mut self, gain: f64, top_db: f64) -> Vec<f32> {
+        let g2 = (gain * gain) as f32;
         let mut v = std::mem::take(&mut self.mel_power);
-        for x in v.iter_mut() {
-            *x = db(f64::from(*x) * g2) as f32;
+        // librosa's power_to_db runs in float32 on a float32 spectrogram; so do we.
+        if g2 == 1.0 {
+            for x in v.iter_mut() {
+                *x = db_f32(*x);
+            }
+        } else {
+            for x in v.iter_mut() {
+                *x = db_f32(*x * g2);
+            }
         }
         apply_top_db(&mut v, top_db);
         v
@@ -171,6 +182,7 @@ pub struct FeatureExtractor {
     feat: GridState,
     beat: Option<GridState>,
     tmp: Vec<f64>,
+    tmp_beat: Vec<f64>,
     pushed: u64,
 }
 
@@ -192,11 +204,12 @@ impl FeatureExtractor {
         let beat = if cfg.beat_fps == cfg.fps {
             None
         } else {
-            Some(GridState::new(beat_grid, cfg.n_fft)?)
+            Some(GridState::new(beat_grid, cfg.n_fft, cfg.beat_precision)?)
         };
         Ok(Self {
             tmp: vec![0.0; cfg.n_mels],
-            feat: GridState::new(feat_grid, cfg.n_fft)?,
+            tmp_beat: vec![0.0; cfg.n_mels],
+            feat: GridState::new(feat_grid, cfg.n_fft, Precision::F64)?,
             beat,
             fb,
             cfg,
@@ -225,9 +238,25 @@ impl FeatureExtractor {
             });
         }
         self.pushed += samples.len() as u64;
-        self.feat.push(&self.fb, samples, &mut self.tmp)?;
-        if let Some(b) = self.beat.as_mut() {
-            b.push(&self.fb, samples, &mut self.tmp)?;
+        let (fb, feat, tmp) = (&self.fb, &mut self.feat, &mut self.tmp);
+        match self.beat.as_mut() {
+            // The two grids are independent: analyse them on two threads when the block is
+            // big enough to pay for the spawn (~20 us).
+            Some(beat) if samples.len() >= 8_192 => {
+                let tmp_beat = &mut self.tmp_beat;
+                let (a, b) = std::thread::scope(|s| {
+                    let h = s.spawn(|| beat.push(fb, samples, tmp_beat));
+                    let a = feat.push(fb, samples, tmp);
+                    (a, h.join())
+                });
+                a?;
+                b.map_err(|_| AudioError::InvalidParameter("beat-grid worker panicked".into()))??;
+            }
+            Some(beat) => {
+                feat.push(fb, samples, tmp)?;
+                beat.push(fb, samples, &mut self.tmp_beat)?;
+            }
+            None => feat.push(fb, samples, tmp)?,
         }
         Ok(())
     }
@@ -252,35 +281,62 @@ impl FeatureExtractor {
         let cfg = self.cfg;
         let n_mels = cfg.n_mels;
         let num_frames = self.feat.finish(&self.fb, &mut self.tmp)?;
-        let mel_db = self.feat.to_db(gain, cfg.top_db);
-        let dct = Dct::new(n_mels, N_MFCC);
-        let mfcc: Vec<[f32; N_MFCC]> = mel_db
-            .chunks_exact(n_mels)
-            .map(|frame| {
-                let mut c = [0f32; N_MFCC];
-                dct.apply(frame, &mut c);
-                c
-            })
-            .collect();
-        let mfcc_delta = delta(&mfcc, cfg.delta_width)?;
         let feat_hop = f64::from(self.sample_rate) / cfg.fps;
-        let onset = onset_strength(&mel_db, n_mels, cfg.n_fft, feat_hop, Aggregate::Mean);
-
         let beat_hop = f64::from(self.sample_rate) / cfg.beat_fps;
-        let beat_onset = match self.beat.as_mut() {
-            Some(b) => {
-                b.finish(&self.fb, &mut self.tmp)?;
-                let beat_db = b.to_db(gain, cfg.top_db);
-                onset_strength(&beat_db, n_mels, cfg.n_fft, beat_hop, Aggregate::Median)
-            }
-            None => onset_strength(&mel_db, n_mels, cfg.n_fft, beat_hop, Aggregate::Median),
+        let sample_rate = self.sample_rate;
+        if let Some(b) = self.beat.as_mut() {
+            b.finish(&self.fb, &mut self.tmp_beat)?;
+        }
+        let (feat, beat) = (&mut self.feat, self.beat.as_mut());
+        // The feature grid (MFCC, delta, onset) and the beat grid (onset, tempo, DP) finish on
+        // two threads.
+        let beat_work = move |mel_db: Option<&[f32]>| -> (Vec<f32>, crate::beat::Beats) {
+            let env = match (beat, mel_db) {
+                (Some(b), _) => {
+                    let beat_db = b.take_db(gain, cfg.top_db);
+                    onset_strength(&beat_db, n_mels, cfg.n_fft, beat_hop, Aggregate::Median)
+                }
+                (None, Some(db)) => {
+                    onset_strength(db, n_mels, cfg.n_fft, beat_hop, Aggregate::Median)
+                }
+                (None, None) => Vec::new(),
+            };
+            let beats = beat_track(&env, sample_rate, beat_hop, &cfg.beat);
+            (env, beats)
         };
-        let beats = beat_track(&beat_onset, self.sample_rate, beat_hop, &cfg.beat);
+        let mut feat_work = move || {
+            let mel_db = feat.take_db(gain, cfg.top_db);
+            let dct = Dct::new(n_mels, N_MFCC);
+            let mfcc: Vec<[f32; N_MFCC]> = mel_db
+                .chunks_exact(n_mels)
+                .map(|frame| {
+                    let mut c = [0f32; N_MFCC];
+                    dct.apply(frame, &mut c);
+                    c
+                })
+                .collect();
+            let onset = onset_strength(&mel_db, n_mels, cfg.n_fft, feat_hop, Aggregate::Mean);
+            (mel_db, mfcc, onset)
+        };
+        let ((mel_db, mfcc, onset), (beat_onset, beats)) = if cfg.beat_fps != cfg.fps {
+            let (f, b) = std::thread::scope(|s| {
+                let h = s.spawn(move || beat_work(None));
+                (feat_work(), h.join())
+            });
+            let b =
+                b.map_err(|_| AudioError::InvalidParameter("beat-grid worker panicked".into()))?;
+            (f, b)
+        } else {
+            let f = feat_work();
+            let b = beat_work(Some(&f.0));
+            (f, b)
+        };
+        let mfcc_delta = delta(&mfcc, cfg.delta_width)?;
         // librosa.frames_to_time: frame * hop / sr.
         let beat_times: Vec<f64> = beats
             .frames
             .iter()
-            .map(|&f| f as f64 * beat_hop / f64::from(self.sample_rate))
+            .map(|&f| f as f64 * beat_hop / f64::from(sample_rate))
             .collect();
         let mut beat_frames: Vec<usize> = beat_times
             .iter()

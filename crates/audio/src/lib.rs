@@ -124,7 +124,6 @@ pub fn analyze_file_with(
     }
     rs.finish(&mut out)?;
     feed(&mut out)?;
-    drop(feed);
     if stream.decoded_frames() == 0 {
         return Err(AudioError::NoSamples {
             path: path.to_path_buf(),

@@ -102,6 +102,11 @@ pub fn db(x: f64) -> f64 {
     10.0 * x.max(AMIN).log10()
 }
 
+/// [`db`] in float32 arithmetic, as librosa computes it on a float32 spectrogram.
+pub fn db_f32(x: f32) -> f32 {
+    10.0 * x.max(AMIN as f32).log10()
+}
+
 /// `librosa.power_to_db(S, ref=1.0, amin=1e-10, top_db)` in place on dB values that were
 /// already converted with [`db`]: clamps everything to at least `max - top_db`, the maximum being
 /// taken over the whole array (the whole song), as librosa does.

@@ -58,7 +58,7 @@ pub fn delta<const D: usize>(
     frames: &[[f32; D]],
     width: usize,
 ) -> Result<Vec<[f32; D]>, AudioError> {
-    if width < 3 || width % 2 == 0 {
+    if width < 3 || width.is_multiple_of(2) {
         return Err(AudioError::InvalidParameter(format!(
             "delta width must be odd and >= 3, got {width}"
         )));

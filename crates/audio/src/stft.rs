@@ -77,16 +77,41 @@ pub fn hann_periodic(n: usize) -> Vec<f64> {
         .collect()
 }
 
+/// Arithmetic of the FFT. `F64` reproduces librosa (whose FFT runs in float64) to ~1e-6 dB
+/// even 80 dB below the loudest frame; `F32` is ~2.5x faster and errs by up to ~1e-2 dB in such
+/// quiet bands, which is harmless for onset detection (used on the beat grid).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Precision {
+    /// float64 FFT (librosa-exact).
+    F64,
+    /// float32 FFT (fast).
+    F32,
+}
+
+enum Fft {
+    F64 {
+        fft: Arc<dyn RealToComplex<f64>>,
+        input: Vec<f64>,
+        spectrum: Vec<Complex<f64>>,
+        scratch: Vec<Complex<f64>>,
+    },
+    F32 {
+        fft: Arc<dyn RealToComplex<f32>>,
+        input: Vec<f32>,
+        spectrum: Vec<Complex<f32>>,
+        scratch: Vec<Complex<f32>>,
+    },
+}
+
 /// Streaming power spectrogram: push samples, receive `|STFT|^2` frames (`n_fft / 2 + 1` bins,
 /// squared magnitude of the unnormalised DFT, as `np.abs(librosa.stft(...))**2`) in order.
 pub struct StreamingStft {
     grid: FrameGrid,
     n_fft: usize,
     window: Vec<f64>,
-    fft: Arc<dyn RealToComplex<f64>>,
-    input: Vec<f64>,
-    spectrum: Vec<Complex<f64>>,
-    scratch: Vec<Complex<f64>>,
+    window32: Vec<f32>,
+    fft: Fft,
+    frame: Vec<f32>,
     power: Vec<f64>,
     /// Samples kept, starting at absolute sample `buf_start`.
     buf: Vec<f32>,
@@ -96,23 +121,49 @@ pub struct StreamingStft {
 }
 
 impl StreamingStft {
-    /// A streaming STFT with an `n_fft`-point periodic Hann window on `grid`.
+    /// A streaming STFT with an `n_fft`-point periodic Hann window on `grid` (float64 FFT).
     pub fn new(grid: FrameGrid, n_fft: usize) -> Result<Self, AudioError> {
-        if n_fft < 2 || n_fft % 2 != 0 {
+        Self::with_precision(grid, n_fft, Precision::F64)
+    }
+
+    /// [`Self::new`] with a choice of FFT arithmetic.
+    pub fn with_precision(
+        grid: FrameGrid,
+        n_fft: usize,
+        precision: Precision,
+    ) -> Result<Self, AudioError> {
+        if n_fft < 2 || !n_fft.is_multiple_of(2) {
             return Err(AudioError::InvalidParameter(format!(
                 "n_fft must be even and >= 2, got {n_fft}"
             )));
         }
-        let fft = RealFftPlanner::<f64>::new().plan_fft_forward(n_fft);
-        let spectrum = fft.make_output_vec();
-        let scratch = fft.make_scratch_vec();
+        let fft = match precision {
+            Precision::F64 => {
+                let fft = RealFftPlanner::<f64>::new().plan_fft_forward(n_fft);
+                Fft::F64 {
+                    input: fft.make_input_vec(),
+                    spectrum: fft.make_output_vec(),
+                    scratch: fft.make_scratch_vec(),
+                    fft,
+                }
+            }
+            Precision::F32 => {
+                let fft = RealFftPlanner::<f32>::new().plan_fft_forward(n_fft);
+                Fft::F32 {
+                    input: fft.make_input_vec(),
+                    spectrum: fft.make_output_vec(),
+                    scratch: fft.make_scratch_vec(),
+                    fft,
+                }
+            }
+        };
+        let window = hann_periodic(n_fft);
         Ok(Self {
             grid,
             n_fft,
-            window: hann_periodic(n_fft),
-            input: vec![0.0; n_fft],
-            spectrum,
-            scratch,
+            window32: window.iter().map(|&w| w as f32).collect(),
+            window,
+            frame: vec![0.0; n_fft],
             power: vec![0.0; n_fft / 2 + 1],
             fft,
             buf: Vec::new(),
@@ -143,21 +194,55 @@ impl StreamingStft {
 
     fn emit(&mut self, k: usize, sink: &mut dyn FnMut(usize, &[f64])) -> Result<(), AudioError> {
         let start = self.frame_start(k);
-        for (j, (x, w)) in self.input.iter_mut().zip(&self.window).enumerate() {
-            let abs = start + j as i64;
-            let rel = abs - self.buf_start;
-            let s = if abs < 0 || rel < 0 {
-                0.0
-            } else {
-                self.buf.get(rel as usize).copied().unwrap_or(0.0)
-            };
-            *x = f64::from(s) * w;
+        let rel = start - self.buf_start;
+        // Fast path: the whole window lies in the buffer (every frame but the first and last few).
+        let inside = start >= 0 && rel >= 0 && (rel as usize + self.n_fft) <= self.buf.len();
+        if inside {
+            let r = rel as usize;
+            self.frame.copy_from_slice(&self.buf[r..r + self.n_fft]);
+        } else {
+            for (j, x) in self.frame.iter_mut().enumerate() {
+                let abs = start + j as i64;
+                let rel = abs - self.buf_start;
+                *x = if abs < 0 || rel < 0 {
+                    0.0
+                } else {
+                    self.buf.get(rel as usize).copied().unwrap_or(0.0)
+                };
+            }
         }
-        self.fft
-            .process_with_scratch(&mut self.input, &mut self.spectrum, &mut self.scratch)
-            .map_err(|e| AudioError::InvalidParameter(format!("FFT failed: {e}")))?;
-        for (p, c) in self.power.iter_mut().zip(&self.spectrum) {
-            *p = c.norm_sqr();
+        let fail = |e: realfft::FftError| AudioError::InvalidParameter(format!("FFT failed: {e}"));
+        match &mut self.fft {
+            Fft::F64 {
+                fft,
+                input,
+                spectrum,
+                scratch,
+            } => {
+                for ((x, s), w) in input.iter_mut().zip(&self.frame).zip(&self.window) {
+                    *x = f64::from(*s) * w;
+                }
+                fft.process_with_scratch(input, spectrum, scratch)
+                    .map_err(fail)?;
+                for (p, c) in self.power.iter_mut().zip(spectrum.iter()) {
+                    *p = c.re * c.re + c.im * c.im;
+                }
+            }
+            Fft::F32 {
+                fft,
+                input,
+                spectrum,
+                scratch,
+            } => {
+                for ((x, s), w) in input.iter_mut().zip(&self.frame).zip(&self.window32) {
+                    *x = s * w;
+                }
+                fft.process_with_scratch(input, spectrum, scratch)
+                    .map_err(fail)?;
+                for (p, c) in self.power.iter_mut().zip(spectrum.iter()) {
+                    *p = f64::from(c.re * c.re + c.im * c.im);
+                }
+            }
         }
         sink(k, &self.power);
         Ok(())

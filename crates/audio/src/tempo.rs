@@ -44,65 +44,76 @@ impl Default for TempoConfig {
 }
 
 /// Mean normalised autocorrelation tempogram over the whole envelope (`win` lags).
+///
+/// Each frame's autocorrelation is computed by FFT (size `2 win`, enough for the linear
+/// autocorrelation of `win` samples) in float32 — the result only feeds an argmax, and librosa
+/// runs its float32 envelope through the FFT too — and the frames are split over two threads.
 pub fn mean_tempogram(env: &[f32], win: usize) -> Vec<f64> {
     let n = env.len();
     if win == 0 || n == 0 {
         return vec![0.0; win];
     }
     let half = win / 2;
-    let padded: Vec<f64> = {
+    let padded: Vec<f32> = {
         let mut p = Vec::with_capacity(n + 2 * half);
         let first = f64::from(env[0]);
         let last = f64::from(env[n - 1]);
-        p.extend((0..half).map(|i| first * i as f64 / half as f64));
-        p.extend(env.iter().map(|&v| f64::from(v)));
-        p.extend((0..half).map(|j| last * (half - 1 - j) as f64 / half as f64));
+        p.extend((0..half).map(|i| (first * i as f64 / half as f64) as f32));
+        p.extend_from_slice(env);
+        p.extend((0..half).map(|j| (last * (half - 1 - j) as f64 / half as f64) as f32));
         p
     };
-    let window = hann_periodic(win);
-    let nfft = (2 * win - 1).next_power_of_two();
-    let mut planner = RealFftPlanner::<f64>::new();
-    let fwd: Arc<dyn RealToComplex<f64>> = planner.plan_fft_forward(nfft);
-    let inv: Arc<dyn ComplexToReal<f64>> = planner.plan_fft_inverse(nfft);
-    let mut buf = vec![0.0; nfft];
-    let mut spec: Vec<Complex<f64>> = fwd.make_output_vec();
-    let mut acc = vec![0.0f64; win];
-    let mut ac = vec![0.0f64; nfft];
-    for t in 0..n {
-        let frame = padded.get(t..t + win).unwrap_or(&[]);
-        if frame.len() < win {
-            break;
+    let window: Vec<f32> = hann_periodic(win).iter().map(|&w| w as f32).collect();
+    let nfft = 2 * win;
+    let mut planner = RealFftPlanner::<f32>::new();
+    let fwd: Arc<dyn RealToComplex<f32>> = planner.plan_fft_forward(nfft);
+    let inv: Arc<dyn ComplexToReal<f32>> = planner.plan_fft_inverse(nfft);
+    let part = |frames: std::ops::Range<usize>| -> Vec<f64> {
+        let mut buf = vec![0.0f32; nfft];
+        let mut spec: Vec<Complex<f32>> = fwd.make_output_vec();
+        let mut ac = vec![0.0f32; nfft];
+        let mut acc = vec![0.0f64; win];
+        for t in frames {
+            let Some(frame) = padded.get(t..t + win) else {
+                break;
+            };
+            if frame.iter().all(|&v| v == 0.0) {
+                continue;
+            }
+            for (b, (x, w)) in buf.iter_mut().zip(frame.iter().zip(&window)) {
+                *b = x * w;
+            }
+            buf[win..].fill(0.0);
+            if fwd.process(&mut buf, &mut spec).is_err() {
+                continue;
+            }
+            for c in spec.iter_mut() {
+                *c = Complex::new(c.norm_sqr(), 0.0);
+            }
+            if inv.process(&mut spec, &mut ac).is_err() {
+                continue;
+            }
+            // |r(l)| <= r(0) for an autocorrelation, but take the max as librosa does.
+            let max = ac[..win].iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            let scale = if max > f32::MIN_POSITIVE {
+                1.0 / f64::from(max)
+            } else {
+                1.0
+            };
+            for (a, v) in acc.iter_mut().zip(&ac[..win]) {
+                *a += f64::from(*v) * scale;
+            }
         }
-        if frame.iter().all(|&v| v == 0.0) {
-            continue;
-        }
-        for (b, (x, w)) in buf.iter_mut().zip(frame.iter().zip(&window)) {
-            *b = x * w;
-        }
-        buf[win..].fill(0.0);
-        if fwd.process(&mut buf, &mut spec).is_err() {
-            continue;
-        }
-        for c in spec.iter_mut() {
-            *c = Complex::new(c.norm_sqr(), 0.0);
-        }
-        if inv.process(&mut spec, &mut ac).is_err() {
-            continue;
-        }
-        let max = ac[..win].iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let scale = if max > f64::MIN_POSITIVE {
-            1.0 / max
-        } else {
-            1.0
-        };
-        for (a, v) in acc.iter_mut().zip(&ac[..win]) {
-            *a += v * scale;
-        }
-    }
-    for a in acc.iter_mut() {
-        *a /= n as f64;
-    }
-    acc
+        acc
+    };
+    let mid = n / 2;
+    let (a, b) = std::thread::scope(|s| {
+        let h = s.spawn(|| part(mid..n));
+        let a = part(0..mid);
+        (a, h.join())
+    });
+    let b = b.unwrap_or_else(|_| part(mid..n));
+    a.iter().zip(&b).map(|(x, y)| (x + y) / n as f64).collect()
 }
 
 /// Window length in frames for `ac_size` seconds: `floor(floor(ac_size * sr) / hop)`.

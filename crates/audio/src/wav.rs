@@ -76,7 +76,7 @@ pub fn add_clicks(audio: &mut Audio, times_s: &[f64], level: f32) {
     let len = (0.03 * sr) as usize;
     for &t in times_s {
         let start = (t * sr).round();
-        if !(start >= 0.0) {
+        if start.is_nan() || start < 0.0 {
             continue;
         }
         let start = start as usize;
