@@ -324,7 +324,7 @@ impl Report {
             "{} generated dances vs {} ground-truth dances, {:.1} s each on average.\n\n",
             self.generated_dances, self.ground_truth_dances, self.seconds_per_dance
         ));
-        s.push_str("## Paper metrics (Kao & Su 2020, §5.1)\n\n");
+        s.push_str("## Paper metrics (Li et al. 2020, \"Learning to Generate Diverse Dance Motions with Transformer\", §5.1)\n\n");
         s.push_str("| | Coherence↑ | Authenticity↑ | Beat P↑ | Beat R↑ | Beat F↑ | FID↓ | A-seq-D↑ | I-seq-D↑ | S-music-D↑ |\n");
         s.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
         for (name, r) in [("Ground truth", &self.ground_truth), ("Model", &self.model)] {
@@ -379,6 +379,15 @@ impl Report {
              beats, BAS (Bailando) music beats against motion beats (σ = 3 frames @ 60 fps). \
              FID_k/FID_g/Div use features z-scored by the ground truth. PFC ×10⁴ (EDGE).\n",
         );
+        if self.ground_truth_dances <= crate::kinetic::KINETIC_DIMS {
+            s.push_str(&format!(
+                "\nCaution: {} ground-truth dances for {} kinetic and {} geometric dimensions: the \
+                 covariances behind FID_k/FID_g are rank-deficient and those FIDs are unreliable.\n",
+                self.ground_truth_dances,
+                crate::kinetic::KINETIC_DIMS,
+                crate::geometric::GEOMETRIC_DIMS
+            ));
+        }
         for n in &self.notes {
             s.push_str(&format!("\n- {n}"));
         }
