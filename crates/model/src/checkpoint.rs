@@ -35,6 +35,9 @@ pub struct TrainState {
     pub val_losses: Vec<f32>,
 }
 
+/// Adam first moments, second moments (layout order) and step count.
+pub(crate) type OptimizerState = (Vec<Vec<f32>>, Vec<Vec<f32>>, u64);
+
 /// A saved model: configuration, preprocessing blob, weights, and optional training state.
 #[derive(Clone, Debug)]
 pub struct Checkpoint {
@@ -47,7 +50,7 @@ pub struct Checkpoint {
     /// Training state (present in checkpoints written by the training loop).
     pub train_state: Option<TrainState>,
     /// Adam first and second moments in layout order, with the Adam step count.
-    pub(crate) optimizer: Option<(Vec<Vec<f32>>, Vec<Vec<f32>>, u64)>,
+    pub(crate) optimizer: Option<OptimizerState>,
 }
 
 const CONFIG: &str = "config.json";

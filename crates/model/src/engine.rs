@@ -13,7 +13,7 @@
 use rayon::prelude::*;
 
 use crate::config::TsmtConfig;
-use crate::kernels::{dot, fast_exp, layer_norm_rows, matmul};
+use crate::kernels::{dot, fast_exp, layer_norm_rows, madd, matmul, multiversion};
 use crate::layout::{Head, Layout, Stream, sinusoid_table};
 
 /// First frame of the context used to predict frame `t` (see the module docs).
@@ -192,29 +192,10 @@ impl Engine {
             let l = len + 1;
             let (qkv, kc, vc) = (&st.qkv, &cache.k, &cache.v);
             let attend = |b: usize, out: &mut [f32], scores: &mut [f32]| {
-                for hh in 0..h {
-                    let q = &qkv[b * 3 * hd + hh * dk..b * 3 * hd + (hh + 1) * dk];
-                    let base = (b * h + hh) * cap * dk;
-                    let sc = &mut scores[hh * cap..hh * cap + l];
-                    let mut max = f32::NEG_INFINITY;
-                    for (j, s) in sc.iter_mut().enumerate() {
-                        *s = dot(q, &kc[base + j * dk..base + (j + 1) * dk]) * scale;
-                        max = max.max(*s);
-                    }
-                    let mut sum = 0.0;
-                    for s in sc.iter_mut() {
-                        *s = fast_exp(*s - max);
-                        sum += *s;
-                    }
-                    let o = &mut out[hh * dk..(hh + 1) * dk];
-                    o.fill(0.0);
-                    let inv = 1.0 / sum;
-                    for (j, &p) in sc.iter().enumerate() {
-                        let p = p * inv;
-                        let v = &vc[base + j * dk..base + (j + 1) * dk];
-                        o.iter_mut().zip(v).for_each(|(o, v)| *o += p * v);
-                    }
-                }
+                let q = &qkv[b * 3 * hd..b * 3 * hd + hd];
+                let span = h * cap * dk;
+                let (kb, vb) = (&kc[b * span..(b + 1) * span], &vc[b * span..(b + 1) * span]);
+                attend_row(q, kb, vb, h, dk, cap, l, scale, out, scores);
             };
             if n > 1 && n * h * l * dk >= 1 << 16 {
                 st.att
@@ -267,6 +248,48 @@ impl Engine {
             layer_norm_rows(&mut st.x, d, self.w(blk.ln2.g), self.w(blk.ln2.b), eps);
         }
         st.len += 1;
+    }
+}
+
+multiversion! {
+    /// Causal attention of one sequence's new query (`q`: `[h * dk]`) over its `l` cached keys
+    /// and values (`[h, cap, dk]`), softmax(q k / sqrt(dk)) v per head, into `out` (`[h * dk]`).
+    #[allow(clippy::too_many_arguments)]
+    fn attend_row(
+        q: &[f32],
+        kc: &[f32],
+        vc: &[f32],
+        h: usize,
+        dk: usize,
+        cap: usize,
+        l: usize,
+        scale: f32,
+        out: &mut [f32],
+        scores: &mut [f32],
+    ) {
+        for hh in 0..h {
+            let q = &q[hh * dk..(hh + 1) * dk];
+            let base = hh * cap * dk;
+            let sc = &mut scores[hh * cap..hh * cap + l];
+            let mut max = f32::NEG_INFINITY;
+            for (j, s) in sc.iter_mut().enumerate() {
+                *s = dot::<FMA>(q, &kc[base + j * dk..base + (j + 1) * dk]) * scale;
+                max = max.max(*s);
+            }
+            let mut sum = 0.0;
+            for s in sc.iter_mut() {
+                *s = fast_exp(*s - max);
+                sum += *s;
+            }
+            let o = &mut out[hh * dk..(hh + 1) * dk];
+            o.fill(0.0);
+            let inv = 1.0 / sum;
+            for (j, &p) in sc.iter().enumerate() {
+                let p = p * inv;
+                let v = &vc[base + j * dk..base + (j + 1) * dk];
+                o.iter_mut().zip(v).for_each(|(o, v)| *o = madd::<FMA>(p, *v, *o));
+            }
+        }
     }
 }
 

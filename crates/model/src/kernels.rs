@@ -4,6 +4,49 @@
 
 use rayon::prelude::*;
 
+/// Whether this CPU runs AVX2 + FMA code (checked once).
+#[cfg(target_arch = "x86_64")]
+pub(crate) fn has_avx2_fma() -> bool {
+    use std::sync::OnceLock;
+    static HAS: OnceLock<bool> = OnceLock::new();
+    *HAS.get_or_init(|| is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"))
+}
+
+/// Defines `fn name(args) -> ret` whose body is compiled twice: once for AVX2 + FMA (chosen at
+/// run time when the CPU has them) and once for the baseline target. The body sees a const
+/// `FMA: bool` and uses [`madd`] so the fast copy fuses multiply-adds. Everything the body calls
+/// must be `#[inline(always)]` to be compiled for the same features.
+macro_rules! multiversion {
+    ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
+        $(#[$m])*
+        $vis fn $name($($arg: $ty),*) $(-> $ret)? {
+            #[inline(always)]
+            #[allow(clippy::too_many_arguments)]
+            fn inner<const FMA: bool>($($arg: $ty),*) $(-> $ret)? $body
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx2,fma")]
+                #[allow(clippy::too_many_arguments)]
+                unsafe fn fast($($arg: $ty),*) $(-> $ret)? {
+                    inner::<true>($($arg),*)
+                }
+                if $crate::kernels::has_avx2_fma() {
+                    // SAFETY: the CPU supports the features `fast` is compiled for.
+                    return unsafe { fast($($arg),*) };
+                }
+            }
+            inner::<false>($($arg),*)
+        }
+    };
+}
+pub(crate) use multiversion;
+
+/// `a * b + c`, fused into one instruction in the AVX2 + FMA copy of a kernel.
+#[inline(always)]
+pub(crate) fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
+    if FMA { a.mul_add(b, c) } else { a * b + c }
+}
+
 /// Work (multiply-adds) below which splitting over threads costs more than it saves.
 const PARALLEL_WORK: usize = 1 << 17;
 /// Output columns per tile of the one-row product (a 4 KiB accumulator stays in L1).
@@ -11,6 +54,7 @@ const TILE: usize = 1024;
 
 /// `out[m, n] (+)= x[m, k] @ w[k, n] (+ bias[n])`, all row-major. With `accumulate` the product
 /// is added to `out` (bias is then added too if given).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn matmul(
     x: &[f32],
     m: usize,
@@ -70,48 +114,53 @@ pub(crate) fn matmul(
     }
 }
 
-/// `out[n] += x[k] @ w[k, n]`, tiled over output columns and split over threads when large.
-fn vecmat(x: &[f32], w: &[f32], n: usize, out: &mut [f32]) {
-    let k = x.len();
-    let tile = |c0: usize, y: &mut [f32]| {
-        let c1 = c0 + y.len();
-        for (i, &xi) in x.iter().enumerate() {
-            let row = &w[i * n + c0..i * n + c1];
-            y.iter_mut().zip(row).for_each(|(y, w)| *y += xi * w);
+multiversion! {
+    /// `out[n] += x[k] @ w[k, n]`, tiled over output columns and split over threads when large.
+    fn vecmat(x: &[f32], w: &[f32], n: usize, out: &mut [f32]) {
+        let k = x.len();
+        let tile = |c0: usize, y: &mut [f32]| {
+            let c1 = c0 + y.len();
+            for (i, &xi) in x.iter().enumerate() {
+                let row = &w[i * n + c0..i * n + c1];
+                y.iter_mut().zip(row).for_each(|(y, w)| *y = madd::<FMA>(xi, *w, *y));
+            }
+        };
+        if k * n >= PARALLEL_WORK && n > TILE {
+            out.par_chunks_mut(TILE)
+                .enumerate()
+                .for_each(|(t, y)| tile(t * TILE, y));
+        } else {
+            out.chunks_mut(TILE)
+                .enumerate()
+                .for_each(|(t, y)| tile(t * TILE, y));
         }
-    };
-    if k * n >= PARALLEL_WORK && n > TILE {
-        out.par_chunks_mut(TILE)
-            .enumerate()
-            .for_each(|(t, y)| tile(t * TILE, y));
-    } else {
-        out.chunks_mut(TILE)
-            .enumerate()
-            .for_each(|(t, y)| tile(t * TILE, y));
     }
 }
 
-/// In-place LayerNorm of each `d`-wide row: `(x - mean) / sqrt(var + eps) * g + b` (biased var).
-pub(crate) fn layer_norm_rows(x: &mut [f32], d: usize, g: &[f32], b: &[f32], eps: f32) {
-    for row in x.chunks_exact_mut(d) {
-        let mean = row.iter().sum::<f32>() / d as f32;
-        let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d as f32;
-        let inv = 1.0 / (var + eps).sqrt();
-        for ((v, g), b) in row.iter_mut().zip(g).zip(b) {
-            *v = (*v - mean) * inv * g + b;
+multiversion! {
+    /// In-place LayerNorm of each `d`-wide row: `(x - mean) / sqrt(var + eps) * g + b`
+    /// (biased variance, as `torch.nn.LayerNorm`).
+    pub(crate) fn layer_norm_rows(x: &mut [f32], d: usize, g: &[f32], b: &[f32], eps: f32) {
+        for row in x.chunks_exact_mut(d) {
+            let mean = row.iter().sum::<f32>() / d as f32;
+            let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d as f32;
+            let inv = 1.0 / (var + eps).sqrt();
+            for ((v, g), b) in row.iter_mut().zip(g).zip(b) {
+                *v = madd::<FMA>((*v - mean) * inv, *g, *b);
+            }
         }
     }
 }
 
 /// Dot product.
-#[inline]
-pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
+#[inline(always)]
+pub(crate) fn dot<const FMA: bool>(a: &[f32], b: &[f32]) -> f32 {
     // Eight independent accumulators let the compiler keep a SIMD register of partial sums.
     let mut acc = [0.0f32; 8];
     let chunks = a.len() / 8;
     for c in 0..chunks {
         for l in 0..8 {
-            acc[l] += a[c * 8 + l] * b[c * 8 + l];
+            acc[l] = madd::<FMA>(a[c * 8 + l], b[c * 8 + l], acc[l]);
         }
     }
     let mut s: f32 = acc.iter().sum();
@@ -121,19 +170,23 @@ pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
     s
 }
 
-/// `e^x` for `x <= 0` (clamped below at -87), relative error below 2e-7: `2^(x log2 e)` split
-/// into an integer power (exponent bits) and a degree-6 polynomial on [-0.5, 0.5]. Branch-free so
-/// loops over it vectorise.
+/// `e^x` for `x <= 0` (clamped below at -87), relative error below 3e-7: Cody-Waite reduction
+/// `x = n ln2 + r` with |r| <= ln2 / 2 (ln2 split in two parts so `r` stays exact), a degree-7
+/// Taylor polynomial for `e^r`, and `2^n` built from exponent bits. Branch-free so loops over it
+/// vectorise.
 #[inline(always)]
 pub(crate) fn fast_exp(x: f32) -> f32 {
-    let t = x.max(-87.0) * std::f32::consts::LOG2_E;
-    let n = (t + 0.5).floor();
-    let f = t - n;
+    const LN2_HI: f32 = 0.693_145_75;
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    let x = x.max(-87.0);
+    let n = (x * std::f32::consts::LOG2_E + 0.5).floor();
+    let r = x - n * LN2_HI - n * LN2_LO;
     let p = 1.0
-        + f * (0.693_147_2
-            + f * (0.240_226_5
-                + f * (0.055_504_11
-                    + f * (0.009_618_129 + f * (0.001_333_356 + f * 0.000_154_035_3)))));
+        + r * (1.0
+            + r * (0.5
+                + r * (1.0 / 6.0
+                    + r * (1.0 / 24.0
+                        + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
     let bits = ((n as i32 + 127) as u32) << 23;
     p * f32::from_bits(bits)
 }

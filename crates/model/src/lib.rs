@@ -24,6 +24,8 @@ pub mod classifier;
 pub mod config;
 mod engine;
 mod error;
+#[cfg(test)]
+mod gradcheck;
 mod kernels;
 pub(crate) mod layout;
 pub mod sample;

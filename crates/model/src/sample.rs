@@ -35,6 +35,8 @@ pub struct GenerateRequest {
     pub seed: u64,
 }
 
+type DancerSampler = (TokenSampler, ChaCha8Rng);
+
 /// A loaded model ready to sample.
 pub struct Sampler {
     engine: Engine,
@@ -63,7 +65,7 @@ impl Sampler {
         let c = &self.engine.cfg;
         let bad = |m: String| Err(ModelError::Input(m));
         let p = c.pose_dims;
-        if req.seed_tokens.is_empty() || req.seed_tokens.len() % p != 0 {
+        if req.seed_tokens.is_empty() || !req.seed_tokens.len().is_multiple_of(p) {
             return bad(format!(
                 "seed_tokens must hold k >= 1 frames of {p} tokens (got {} values)",
                 req.seed_tokens.len()
@@ -136,7 +138,7 @@ impl Sampler {
             top_k: req.top_k,
             top_p: req.top_p,
         };
-        let mut samplers: Vec<(TokenSampler, ChaCha8Rng)> = (0..n)
+        let mut samplers: Vec<DancerSampler> = (0..n)
             .map(|d| {
                 let mut rng = ChaCha8Rng::seed_from_u64(req.seed);
                 rng.set_stream(d as u64);
@@ -148,12 +150,11 @@ impl Sampler {
             let logits = dec.step(t, &hist);
             let (_, rest) = hist.split_at_mut(t * n * p);
             let frame = &mut rest[..n * p];
-            let draw =
-                |((out, lg), (s, rng)): ((&mut [u16], &[f32]), &mut (TokenSampler, ChaCha8Rng))| {
-                    for (o, l) in out.iter_mut().zip(lg.chunks_exact(nb)) {
-                        *o = s.sample(l, rng);
-                    }
-                };
+            let draw = |((out, lg), (s, rng)): ((&mut [u16], &[f32]), &mut DancerSampler)| {
+                for (o, l) in out.iter_mut().zip(lg.chunks_exact(nb)) {
+                    *o = s.sample(l, rng);
+                }
+            };
             if n > 1 {
                 frame
                     .par_chunks_mut(p)

@@ -89,9 +89,8 @@ impl TrainConfig {
         if self.hop == Some(0) {
             return bad("hop must be positive".into());
         }
-        if !(self.lr > 0.0 && self.lr.is_finite())
-            || !(self.lr_decay > 0.0 && self.lr_decay.is_finite())
-        {
+        let positive = |v: f32| v > 0.0 && v.is_finite();
+        if !positive(self.lr) || !positive(self.lr_decay) {
             return bad("lr and lr_decay must be positive".into());
         }
         if self.decay_every_epochs == 0 || self.checkpoint_every_steps == 0 {
