@@ -1,0 +1,111 @@
+//! Speed of the evaluation suite: 1000 dances of 20 s (480 frames at 24 fps) against 200
+//! ground-truth dances, every metric, including style-classifier features (a classifier trained
+//! briefly here; its accuracy is irrelevant to the timing). Generation is not included.
+//!
+//! `cargo run -p choreo-eval --example bench_eval` (dev profile; add `--release` for the
+//! shipped binary's speed). Dances are 480-frame windows of the real CMU and boxing clips in
+//! `.data` at varied offsets, retargeted to H36M.
+
+use std::time::Instant;
+
+use choreo_eval::EvalError;
+use choreo_eval::report::{Embedder, Sample, evaluate};
+use choreo_model::classifier::{ClassifierConfig, LabeledPoses, StyleClassifier};
+use choreo_motion::{Fps, Motion, io, pose, resample, retarget};
+
+struct Clf(StyleClassifier);
+
+fn flat(m: &Motion) -> Result<Vec<f32>, EvalError> {
+    let (_, rel) = pose::to_root_relative(m).map_err(|e| EvalError::Invalid {
+        what: "bench".into(),
+        message: e.to_string(),
+    })?;
+    Ok(rel.iter().flatten().copied().collect())
+}
+
+impl Embedder for Clf {
+    fn chunk_frames(&self) -> usize {
+        self.0.window()
+    }
+    fn embed(&self, motions: &[&Motion]) -> Result<Vec<Vec<f64>>, EvalError> {
+        motions
+            .iter()
+            .map(|m| {
+                let e = self.0.embed(&flat(m)?).map_err(|e| EvalError::Invalid {
+                    what: "bench".into(),
+                    message: e.to_string(),
+                })?;
+                Ok(e.into_iter().map(f64::from).collect())
+            })
+            .collect()
+    }
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let fps = Fps::new(24.0)?;
+    let clips: Vec<Motion> = ["bvh/01_01.bvh", "bvh/01_03.bvh", "bvh/Boxing_Toes.bvh"]
+        .iter()
+        .map(|p| {
+            let m = io::read(&choreo_testdata::path(p))?;
+            Ok(resample::resample(&retarget::to_h36m(&m)?, fps))
+        })
+        .collect::<Result<_, Box<dyn std::error::Error>>>()?;
+    let window = |i: usize| -> Motion {
+        let c = &clips[i % clips.len()];
+        let span = c.num_frames().saturating_sub(480).max(1);
+        let start = (i * 37) % span;
+        c.slice(start..start + 480)
+    };
+    let sample = |i: usize| Sample {
+        key: format!("piece{}", i % 200),
+        motion: window(i),
+        music_beats: (0..40).map(|k| 0.25 + k as f64 * 0.5).collect(),
+    };
+    let ground_truth: Vec<Sample> = (0..200).map(sample).collect();
+    let generated: Vec<Sample> = (0..1000).map(|i| sample(i + 7)).collect();
+
+    let train: Vec<LabeledPoses> = (0..30)
+        .map(|i| {
+            Ok(LabeledPoses {
+                poses: flat(&window(i))?,
+                label: i % clips.len(),
+            })
+        })
+        .collect::<Result<_, EvalError>>()?;
+    let cfg = ClassifierConfig {
+        steps: 20,
+        ..ClassifierConfig::default()
+    };
+    let names = (0..clips.len()).map(|c| format!("clip{c}")).collect();
+    let clf = Clf(StyleClassifier::train(
+        &cfg,
+        names,
+        &train,
+        &[],
+        &mut |_| {},
+    )?);
+
+    let t0 = Instant::now();
+    let report = evaluate(&ground_truth, &generated, None, &mut |_, _, _| {})?;
+    let metrics_s = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let full = evaluate(&ground_truth, &generated, Some(&clf), &mut |_, _, _| {})?;
+    let full_s = t1.elapsed().as_secs_f64();
+    println!(
+        "{} generated + {} ground-truth dances of 20 s: metrics without classifier {:.1} s, \
+         all metrics incl. style features {:.1} s ({:.0} dances/s)",
+        generated.len(),
+        ground_truth.len(),
+        metrics_s,
+        full_s,
+        (generated.len() + ground_truth.len()) as f64 / full_s
+    );
+    println!(
+        "(model row: coherence {:.4}, authenticity {:.4}, FID {:.3}, FID_k {:.3})",
+        full.model.coherence,
+        full.model.authenticity,
+        full.model.fid.unwrap_or(f64::NAN),
+        report.model.fid_k
+    );
+    Ok(())
+}
