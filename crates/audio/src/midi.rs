@@ -18,6 +18,9 @@ use crate::decode::Audio;
 /// Seconds of release tail rendered after the last MIDI event.
 const TAIL_S: f64 = 1.0;
 
+/// Longest song accepted (s): a corrupt delta time must not make us render for days.
+const MAX_LENGTH_S: f64 = 6.0 * 3600.0;
+
 fn midi_err(path: &Path, reason: impl std::fmt::Display) -> AudioError {
     AudioError::Midi {
         path: path.to_path_buf(),
@@ -74,6 +77,12 @@ pub fn beat_times(midi: &Path) -> Result<Vec<f64>, AudioError> {
     let mut k = 0u64;
     while k * tpb <= end_tick {
         let tick = k * tpb;
+        if beats.last().is_some_and(|&t: &f64| t > MAX_LENGTH_S) {
+            return Err(midi_err(
+                midi,
+                format!("longer than {MAX_LENGTH_S} s: corrupt timing?"),
+            ));
+        }
         while let Some(&(t, us)) = tempos.get(next) {
             if t > tick {
                 break;
@@ -112,6 +121,9 @@ pub fn render(
         .map_err(|e| midi_err(soundfont, format!("synthesiser: {e}")))?;
     let file = Arc::new(file);
     let length_s = file.get_length();
+    if !length_s.is_finite() || !(0.0..=MAX_LENGTH_S).contains(&length_s) {
+        return Err(midi_err(midi, format!("implausible length {length_s} s")));
+    }
     let mut seq = MidiFileSequencer::new(synth);
     seq.play(&file, false);
     let total = ((length_s + TAIL_S) * f64::from(sample_rate)).ceil() as usize;

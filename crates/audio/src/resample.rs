@@ -14,6 +14,10 @@ use rubato::{FftFixedInOut, Resampler};
 use crate::AudioError;
 use crate::decode::Audio;
 
+/// Highest sample rate accepted (Hz); a corrupt header claiming more would make the resampler
+/// allocate absurd chunks.
+pub const MAX_RATE: u32 = 768_000;
+
 /// The paper's analysis rate (Hz).
 pub const TARGET_RATE: u32 = 44_100;
 
@@ -36,9 +40,9 @@ pub struct StreamResampler {
 impl StreamResampler {
     /// A resampler from `from` Hz to `to` Hz (identity when equal).
     pub fn new(from: u32, to: u32) -> Result<Self, AudioError> {
-        if from == 0 || to == 0 {
+        if from == 0 || to == 0 || from > MAX_RATE || to > MAX_RATE {
             return Err(AudioError::InvalidParameter(format!(
-                "sample rates must be positive (got {from} Hz -> {to} Hz)"
+                "sample rates must be in 1..={MAX_RATE} Hz (got {from} Hz -> {to} Hz)"
             )));
         }
         let (inner, to_skip, out_len) = if from == to {
