@@ -1,0 +1,202 @@
+//! End-to-end `choreo generate` with the embedded default model: the CC0 sample song to a BVH
+//! that choreo_motion reads back, several dancers, and bad inputs (corrupt file, 0.5 s clip,
+//! silence) that end in a clear message or a sensible dance, never a panic or a damaged output.
+
+use choreo_audio::{Audio, wav::write_wav};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn choreo(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_choreo"))
+        .args(args)
+        .current_dir(cwd)
+        .env_remove("CHOREO_MODEL")
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .expect("choreo runs")
+}
+
+fn sample_song() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/sample-song.flac")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+#[test]
+fn sample_song_to_bvh_from_any_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let song = sample_song();
+    // Run from an unrelated folder: the default model is inside the binary.
+    let out = choreo(
+        &[
+            "generate",
+            song.to_str().unwrap(),
+            "-o",
+            "dance.bvh",
+            "--seconds",
+            "10",
+            "--seed",
+            "3",
+        ],
+        dir.path(),
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let said = text(&out);
+    assert!(
+        said.contains("dance.bvh") && said.contains("240 frames"),
+        "{said}"
+    );
+    assert!(said.contains("BPM"), "{said}");
+    let motion = choreo_motion::io::read(&dir.path().join("dance.bvh")).unwrap();
+    assert_eq!(motion.num_frames(), 240);
+    assert!((motion.fps().get() - 24.0).abs() < 1e-6);
+    let h36m = choreo_motion::retarget::to_h36m(&motion).unwrap();
+    // A standing dancer: head above hips above ankles, feet near the floor.
+    let f = h36m.frame(100);
+    let (hip, head, ankle) = (f[0][1], f[10][1], f[3][1].min(f[6][1]));
+    assert!(
+        head > hip && hip > ankle,
+        "head {head} hip {hip} ankle {ankle}"
+    );
+    assert!(ankle.abs() < 0.4, "ankle at {ankle} m");
+
+    // Same seed, same dance; another seed, another dance.
+    let again = choreo(
+        &[
+            "generate",
+            song.to_str().unwrap(),
+            "-o",
+            "again.bvh",
+            "--seconds",
+            "10",
+            "--seed",
+            "3",
+        ],
+        dir.path(),
+    );
+    assert!(again.status.success(), "{}", text(&again));
+    assert_eq!(
+        std::fs::read(dir.path().join("dance.bvh")).unwrap(),
+        std::fs::read(dir.path().join("again.bvh")).unwrap()
+    );
+}
+
+#[test]
+fn several_dancers_in_npz() {
+    let dir = tempfile::tempdir().unwrap();
+    let song = sample_song();
+    let out = choreo(
+        &[
+            "generate",
+            song.to_str().unwrap(),
+            "-o",
+            "crowd",
+            "--format",
+            "npz",
+            "--dancers",
+            "3",
+            "--seconds",
+            "4",
+        ],
+        dir.path(),
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let a = choreo_motion::io::read(&dir.path().join("crowd_01.npz")).unwrap();
+    let c = choreo_motion::io::read(&dir.path().join("crowd_03.npz")).unwrap();
+    assert_eq!(a.num_frames(), 96);
+    // Dancers stand apart on the floor and dance differently.
+    let (ra, rc) = (a.frame(0)[0], c.frame(0)[0]);
+    assert!(((ra[0] - rc[0]).powi(2) + (ra[2] - rc[2]).powi(2)).sqrt() > 1.0);
+    assert_ne!(a.positions()[17 * 50 + 13], c.positions()[17 * 50 + 13]);
+}
+
+#[test]
+fn bad_music_fails_cleanly_and_keeps_the_old_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let junk = dir.path().join("broken.mp3");
+    std::fs::write(&junk, b"ID3\x03\x00\x00\x00 definitely not audio").unwrap();
+    let existing = dir.path().join("keep.bvh");
+    std::fs::write(&existing, b"previous dance").unwrap();
+    let out = choreo(&["generate", "broken.mp3", "-o", "keep.bvh"], dir.path());
+    assert!(!out.status.success());
+    let said = text(&out);
+    assert!(
+        said.contains("broken.mp3") && !said.contains("panicked"),
+        "{said}"
+    );
+    assert_eq!(std::fs::read(&existing).unwrap(), b"previous dance");
+    let missing = choreo(&["generate", "nope.ogg", "-o", "x.bvh"], dir.path());
+    assert!(!missing.status.success() && text(&missing).contains("nope.ogg"));
+}
+
+#[test]
+fn half_second_clip_and_silence_give_short_and_still_dances() {
+    let dir = tempfile::tempdir().unwrap();
+    let rate = 44_100;
+    let tone: Vec<f32> = (0..rate / 2)
+        .map(|i| (i as f32 * 440.0 * std::f32::consts::TAU / rate as f32).sin() * 0.3)
+        .collect();
+    write_wav(
+        &dir.path().join("short.wav"),
+        &Audio {
+            samples: tone,
+            sample_rate: rate,
+        },
+    )
+    .unwrap();
+    write_wav(
+        &dir.path().join("silence.wav"),
+        &Audio {
+            samples: vec![0.0; rate as usize * 5],
+            sample_rate: rate,
+        },
+    )
+    .unwrap();
+    for (song, frames) in [("short.wav", 12), ("silence.wav", 120)] {
+        let out = choreo(&["generate", song, "-o", "d.json"], dir.path());
+        let said = text(&out);
+        assert!(!said.contains("panicked"), "{song}: {said}");
+        if out.status.success() {
+            let m = choreo_motion::io::read(&dir.path().join("d.json")).unwrap();
+            assert!(
+                m.num_frames().abs_diff(frames) <= 1,
+                "{song}: {} frames",
+                m.num_frames()
+            );
+        } else {
+            assert!(said.contains(song), "{song}: {said}");
+        }
+    }
+}
+
+#[test]
+fn bad_arguments_are_explained() {
+    let dir = tempfile::tempdir().unwrap();
+    let song = sample_song();
+    let s = song.to_str().unwrap();
+    for (args, needle) in [
+        (vec!["generate", s, "-o", "x.mp4"], ".mp4"),
+        (
+            vec!["generate", s, "-o", "x.bvh", "--dancers", "0"],
+            "--dancers",
+        ),
+        (
+            vec!["generate", s, "-o", "x.bvh", "--seconds", "0"],
+            "--seconds",
+        ),
+        (
+            vec!["generate", s, "-o", "x.bvh", "--model", "no-model-here"],
+            "no-model-here",
+        ),
+    ] {
+        let out = choreo(&args, dir.path());
+        assert!(!out.status.success(), "{args:?}");
+        assert!(text(&out).contains(needle), "{args:?}: {}", text(&out));
+    }
+}
