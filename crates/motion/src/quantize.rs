@@ -159,34 +159,42 @@ impl Quantizer {
         self.lo.len()
     }
 
-    /// Range `[lo, hi]` of dimension `dim`.
+    /// Range `[lo, hi]` of dimension `dim` (panics when `dim >= dims()`).
     pub fn range(&self, dim: usize) -> (f32, f32) {
         (self.lo[dim], self.hi[dim])
     }
 
     /// Width of one bin of dimension `dim` (data unit); the worst-case round-trip error inside
-    /// the range is half of it.
+    /// the range is half of it. Panics when `dim >= dims()`.
     pub fn bin_width(&self, dim: usize) -> f32 {
         (self.hi[dim] - self.lo[dim]) / self.n_bins as f32
     }
 
-    /// Encodes one frame (`frame.len() == out.len() == dims`; extra entries are ignored).
+    /// Encodes one frame (`frame.len() == out.len() == dims`; entries beyond the shortest of
+    /// `frame`, `out` and `dims` are left alone).
     /// Values outside the range clamp to the first or last bin; NaN maps to bin 0.
     pub fn encode(&self, frame: &[f32], out: &mut [u16]) {
         let last = (self.n_bins - 1) as f32;
-        for (d, (&v, o)) in frame.iter().zip(out.iter_mut()).enumerate() {
-            let (lo, hi) = (self.lo[d], self.hi[d]);
-            let x = (v - lo) / (hi - lo) * self.n_bins as f32;
+        let bins = self.n_bins as f32;
+        for (((&v, o), &lo), &hi) in frame.iter().zip(out.iter_mut()).zip(&self.lo).zip(&self.hi) {
+            let x = (v - lo) / (hi - lo) * bins;
             // `as` saturates and maps NaN to 0, so the cast itself is total.
             *o = x.floor().clamp(0.0, last) as u16;
         }
     }
 
-    /// Decodes one frame of tokens to bin midpoints; tokens `>= n_bins` decode as the last bin.
+    /// Decodes one frame of tokens to bin midpoints; tokens `>= n_bins` decode as the last bin
+    /// (lengths as in [`Self::encode`]).
     pub fn decode(&self, tokens: &[u16], out: &mut [f32]) {
-        for (d, (&t, o)) in tokens.iter().zip(out.iter_mut()).enumerate() {
+        let bins = self.n_bins as f32;
+        for (((&t, o), &lo), &hi) in tokens
+            .iter()
+            .zip(out.iter_mut())
+            .zip(&self.lo)
+            .zip(&self.hi)
+        {
             let k = usize::from(t).min(self.n_bins - 1);
-            *o = self.lo[d] + (k as f32 + 0.5) * self.bin_width(d);
+            *o = lo + (k as f32 + 0.5) * (hi - lo) / bins;
         }
     }
 
@@ -314,6 +322,17 @@ mod tests {
             q.decode(&[tok], &mut out);
             assert!((out[0] - mid).abs() < 1e-6);
         }
+    }
+
+    #[test]
+    fn mismatched_lengths_do_not_panic() {
+        let q = Quantizer::from_ranges(vec![0.0, 0.0], vec![1.0, 1.0], 10).unwrap();
+        let mut t = [7u16; 4];
+        q.encode(&[0.05, 0.95, 0.5, 0.5], &mut t);
+        assert_eq!(t, [0, 9, 7, 7]);
+        let mut f = [0.0f32; 1];
+        q.decode(&[3, 3, 3], &mut f);
+        assert!((f[0] - 0.35).abs() < 1e-6);
     }
 
     #[test]
