@@ -122,6 +122,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )
     .with_context(|| format!("reading the song {}", args.music.display()))?;
     let feats = analysis.features;
+    let analysed_s = started.elapsed().as_secs_f64();
     let mut frames = feats.num_frames;
     if let Some(s) = args.seconds {
         frames = frames.min((s * FPS).round() as usize);
@@ -150,7 +151,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     bar.set_message("dancing");
     bar.set_length(frames as u64);
     bar.set_position(0);
+    let sampling = Instant::now();
     let tokens = sampler.generate(&request, &mut |done| bar.set_position(done as u64))?;
+    let sampled_s = sampling.elapsed().as_secs_f64();
     bar.set_message("writing");
     let cols = (args.dancers as f64).sqrt().ceil() as usize;
     for (d, (tok, path)) in tokens.iter().zip(&outputs).enumerate() {
@@ -175,7 +178,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         )
     };
     println!(
-        "{} dancer{} x {frames} frames at {FPS} fps ({:.1} s), {beat_note}; {:.1} s wall",
+        "{} dancer{} x {frames} frames at {FPS} fps ({:.1} s), {beat_note}; {:.1} s wall \
+         (music {analysed_s:.1} s, sampling {sampled_s:.1} s)",
         args.dancers,
         if args.dancers == 1 { "" } else { "s" },
         frames as f64 / FPS,
