@@ -30,7 +30,7 @@ struct MotionRepr {
 }
 
 /// Serialises a motion as choreo JSON.
-pub fn to_string(motion: &Motion) -> String {
+pub fn to_string(motion: &Motion) -> Result<String, String> {
     let repr = MotionRepr {
         format: FORMAT.into(),
         version: 1,
@@ -47,9 +47,7 @@ pub fn to_string(motion: &Motion) -> String {
             .collect(),
         frames: motion.frames().map(<[_]>::to_vec).collect(),
     };
-    // Plain structs of numbers and strings always serialise; fall back to an empty object
-    // rather than panic if serde_json ever refuses (e.g. a future non-finite check).
-    serde_json::to_string(&repr).unwrap_or_else(|_| "{}".into())
+    serde_json::to_string(&repr).map_err(|e| format!("cannot serialise motion: {e}"))
 }
 
 /// Parses choreo JSON; the message says what is wrong.

@@ -101,7 +101,10 @@ pub fn write(path: &Path, motion: &Motion) -> Result<(), MotionError> {
             atomic_write(path, |f| f.write_all(text.as_bytes()))
         }
         "json" => {
-            let text = json::to_string(motion);
+            let text = json::to_string(motion).map_err(|message| MotionError::Format {
+                path: path.to_path_buf(),
+                message,
+            })?;
             atomic_write(path, |f| f.write_all(text.as_bytes()))
         }
         "npy" => atomic_write(path, |f| npy::write_npy(f, motion)),

@@ -1,0 +1,48 @@
+//! BVH forward kinematics versus an independent implementation (numpy + scipy rotations):
+//! `tools/oracles/bvh_fk.py`, run by this test, on the real CMU and Boxing files.
+
+use std::process::Command;
+
+use choreo_motion::io::bvh;
+
+#[derive(serde::Deserialize)]
+struct Oracle {
+    joints: Vec<String>,
+    frames: std::collections::BTreeMap<String, Vec<[f64; 3]>>,
+}
+
+#[test]
+fn fk_matches_scipy_on_real_files() {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tools/oracles/bvh_fk.py");
+    for name in ["01_01.bvh", "Boxing_Toes.bvh"] {
+        let path = choreo_testdata::path(&format!("bvh/{name}"));
+        let parsed = bvh::parse(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        let frames = [0, 1, 777, parsed.num_frames() - 1];
+        let out = Command::new("python3")
+            .arg(script)
+            .arg(&path)
+            .args(frames.iter().map(|f| f.to_string()))
+            .output()
+            .expect("python3 must be installed (scripts/test installs the oracles)");
+        assert!(
+            out.status.success(),
+            "oracle failed (pip install -r tools/oracles/requirements.txt): {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let oracle: Oracle = serde_json::from_slice(&out.stdout).unwrap();
+        let names: Vec<&str> = parsed.joints.iter().map(|j| j.name.as_str()).collect();
+        assert_eq!(oracle.joints, names);
+        let nc = parsed.num_channels();
+        let mut ours = Vec::new();
+        let mut worst = 0.0f64;
+        for f in frames {
+            parsed.forward_kinematics(&parsed.values[f * nc..(f + 1) * nc], &mut ours);
+            for (a, b) in ours.iter().zip(&oracle.frames[&f.to_string()]) {
+                let d = (*a - glam::DVec3::from_array(*b)).length();
+                worst = worst.max(d);
+            }
+        }
+        eprintln!("{name}: FK max difference to scipy {worst:e} file units");
+        assert!(worst < 1e-9, "{name}: {worst}");
+    }
+}
