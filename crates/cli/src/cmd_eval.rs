@@ -9,7 +9,7 @@ use anyhow::{Context, bail};
 use choreo_data::prep::Preprocessing;
 use choreo_data::{Corpus, Split, Window};
 use choreo_eval::EvalError;
-use choreo_eval::report::{ClassifierInfo, Embedder, Sample, Stage, evaluate};
+use choreo_eval::report::{ClassifierInfo, Embedder, Sample, Stage, WithChunks, evaluate};
 use choreo_model::classifier::{ClassifierConfig, LabeledPoses, StyleClassifier};
 use choreo_model::{Checkpoint, GenerateRequest, Sampler};
 use choreo_motion::{Fps, Motion, Skeleton, pose};
@@ -121,6 +121,38 @@ impl Embedder for ClassifierEmbedder {
                 Ok(e.into_iter().map(f64::from).collect())
             })
             .collect()
+    }
+
+    /// One classifier pass per dance: its windows are the I-seq-D chunks and their mean is the
+    /// dance's feature (the quantity `embed` computes, averaged in f64).
+    fn embed_with_chunks(&self, motions: &[&Motion]) -> Result<WithChunks, EvalError> {
+        let mut whole = Vec::with_capacity(motions.len());
+        let mut chunks = Vec::with_capacity(motions.len());
+        for (i, m) in motions.iter().enumerate() {
+            let invalid = |message: String| EvalError::Invalid {
+                what: format!("style features of dance {i}"),
+                message,
+            };
+            let poses = flat_poses(m).map_err(|e| invalid(e.to_string()))?;
+            let w = self
+                .clf
+                .embed_windows(&poses)
+                .map_err(|e| invalid(e.to_string()))?;
+            let d = self.clf.embed_dim();
+            let mut mean = vec![0f64; d];
+            for row in &w {
+                for (o, v) in mean.iter_mut().zip(row) {
+                    *o += f64::from(*v) / w.len() as f64;
+                }
+            }
+            whole.push(mean);
+            chunks.push(
+                w.into_iter()
+                    .map(|r| r.into_iter().map(f64::from).collect())
+                    .collect(),
+            );
+        }
+        Ok((whole, chunks))
     }
 
     fn accuracy(&self) -> Option<ClassifierInfo> {

@@ -9,7 +9,7 @@
 use std::time::Instant;
 
 use choreo_eval::EvalError;
-use choreo_eval::report::{Embedder, Sample, evaluate};
+use choreo_eval::report::{Embedder, Sample, WithChunks, evaluate};
 use choreo_model::classifier::{ClassifierConfig, LabeledPoses, StyleClassifier};
 use choreo_motion::{Fps, Motion, io, pose, resample, retarget};
 
@@ -38,6 +38,32 @@ impl Embedder for Clf {
                 Ok(e.into_iter().map(f64::from).collect())
             })
             .collect()
+    }
+    // As `choreo eval` does: one classifier pass gives the chunks and their mean.
+    fn embed_with_chunks(&self, motions: &[&Motion]) -> Result<WithChunks, EvalError> {
+        let mut whole = Vec::new();
+        let mut chunks = Vec::new();
+        for m in motions {
+            let w = self
+                .0
+                .embed_windows(&flat(m)?)
+                .map_err(|e| EvalError::Invalid {
+                    what: "bench".into(),
+                    message: e.to_string(),
+                })?;
+            let rows: Vec<Vec<f64>> = w
+                .iter()
+                .map(|r| r.iter().map(|v| f64::from(*v)).collect())
+                .collect();
+            let n = rows.len() as f64;
+            whole.push(
+                (0..self.0.embed_dim())
+                    .map(|k| rows.iter().map(|r| r[k]).sum::<f64>() / n)
+                    .collect(),
+            );
+            chunks.push(rows);
+        }
+        Ok((whole, chunks))
     }
 }
 

@@ -38,11 +38,44 @@ pub trait Embedder {
     fn chunk_frames(&self) -> usize;
     /// One feature vector per motion, all of the same length.
     fn embed(&self, motions: &[&Motion]) -> Result<Vec<Vec<f64>>, EvalError>;
+    /// Features of whole dances and of their consecutive `chunk_frames()` chunks (for I-seq-D).
+    /// The default embeds the dances and then every chunk; an embedder whose whole-dance
+    /// feature is a function of its chunks' features can do both in one pass.
+    fn embed_with_chunks(&self, motions: &[&Motion]) -> Result<WithChunks, EvalError> {
+        let whole = self.embed(motions)?;
+        let len = self.chunk_frames().max(2);
+        let mut chunk_motions = Vec::new();
+        let mut owner = Vec::new();
+        for (i, m) in motions.iter().enumerate() {
+            let mut start = 0;
+            while start + len <= m.num_frames() {
+                chunk_motions.push(m.slice(start..start + len));
+                owner.push(i);
+                start += len;
+            }
+        }
+        let refs: Vec<&Motion> = chunk_motions.iter().collect();
+        let feats = if refs.is_empty() {
+            Vec::new()
+        } else {
+            self.embed(&refs)?
+        };
+        let mut chunks = vec![Vec::new(); motions.len()];
+        for (f, o) in feats.into_iter().zip(owner) {
+            if let Some(c) = chunks.get_mut(o) {
+                c.push(f);
+            }
+        }
+        Ok((whole, chunks))
+    }
     /// Held-out top-1 and top-2 accuracy of the classifier, and its class names, for the report.
     fn accuracy(&self) -> Option<ClassifierInfo> {
         None
     }
 }
+
+/// Whole-dance features and, per dance, the features of its chunks.
+pub type WithChunks = (Vec<Vec<f64>>, Vec<Vec<Vec<f64>>>);
 
 /// What the report says about the style classifier.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -155,30 +188,17 @@ struct Embedded {
 
 fn embed_set(embedder: &dyn Embedder, samples: &[Sample]) -> Result<Embedded, EvalError> {
     let motions: Vec<&Motion> = samples.iter().map(|s| &s.motion).collect();
-    let whole = embedder.embed(&motions)?;
-    let len = embedder.chunk_frames().max(2);
-    let mut chunk_motions = Vec::new();
-    let mut owner = Vec::new();
-    for (i, s) in samples.iter().enumerate() {
-        let n = s.motion.num_frames();
-        let mut start = 0;
-        while start + len <= n {
-            chunk_motions.push(s.motion.slice(start..start + len));
-            owner.push(i);
-            start += len;
-        }
-    }
-    let refs: Vec<&Motion> = chunk_motions.iter().collect();
-    let feats = if refs.is_empty() {
-        Vec::new()
-    } else {
-        embedder.embed(&refs)?
-    };
-    let mut chunks = vec![Vec::new(); samples.len()];
-    for (f, o) in feats.into_iter().zip(owner) {
-        if let Some(c) = chunks.get_mut(o) {
-            c.push(f);
-        }
+    let (whole, chunks) = embedder.embed_with_chunks(&motions)?;
+    if whole.len() != samples.len() || chunks.len() != samples.len() {
+        return Err(EvalError::Invalid {
+            what: "style features".into(),
+            message: format!(
+                "the embedder returned {} / {} feature sets for {} dances",
+                whole.len(),
+                chunks.len(),
+                samples.len()
+            ),
+        });
     }
     Ok(Embedded { whole, chunks })
 }

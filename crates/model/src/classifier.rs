@@ -391,16 +391,25 @@ impl StyleClassifier {
     /// Penultimate features of a pose sequence (`T * pose_dims`, T ≥ window): the mean over its
     /// consecutive windows.
     pub fn embed(&self, poses: &[f32]) -> Result<Vec<f32>, ModelError> {
-        let (emb, _) = self.windows_forward(poses)?;
+        let windows = self.embed_windows(poses)?;
         let d = self.embed_dim();
-        let rows = emb.len() / d;
         let mut out = vec![0f32; d];
-        for row in emb.chunks_exact(d) {
+        for row in &windows {
             for (o, v) in out.iter_mut().zip(row) {
-                *o += v / rows as f32;
+                *o += v / windows.len() as f32;
             }
         }
         Ok(out)
+    }
+
+    /// Penultimate features of each consecutive `window`-frame window of `poses` (a trailing
+    /// partial window is dropped); [`StyleClassifier::embed`] is their mean.
+    pub fn embed_windows(&self, poses: &[f32]) -> Result<Vec<Vec<f32>>, ModelError> {
+        let (emb, _) = self.windows_forward(poses)?;
+        Ok(emb
+            .chunks_exact(self.embed_dim())
+            .map(<[f32]>::to_vec)
+            .collect())
     }
 
     /// Embeddings and logits (flattened, one row per window) of the consecutive windows of `poses`.
@@ -635,6 +644,12 @@ mod tests {
         assert_eq!(acc.windows, 16);
         let e = clf.embed(&val[0].poses).unwrap();
         assert_eq!(e.len(), 8);
+        let w = clf.embed_windows(&val[0].poses).unwrap();
+        assert_eq!(w.len(), 4);
+        for k in 0..8 {
+            let mean = w.iter().map(|r| r[k]).sum::<f32>() / 4.0;
+            assert!((mean - e[k]).abs() < 1e-6);
+        }
 
         let dir = std::env::temp_dir().join(format!("choreo-classifier-{}", std::process::id()));
         clf.save(&dir).unwrap();
