@@ -91,6 +91,27 @@ fn bounding_box(m: &Motion) -> ([f32; 3], [f32; 3]) {
     (lo, hi)
 }
 
+/// The text `info` prints for a motion (without the joint list).
+fn summary(file: &std::path::Path, m: &Motion) -> String {
+    let (lo, hi) = bounding_box(m);
+    format!(
+        "file:     {}\nskeleton: {}\njoints:   {}\nframes:   {}\nfps:      {:.3}\nduration: {:.2} s\n\
+         bbox:     x {:.3}..{:.3}  y {:.3}..{:.3}  z {:.3}..{:.3} m (y up)\n",
+        file.display(),
+        skeleton_label(m),
+        m.num_joints(),
+        m.num_frames(),
+        m.fps().get(),
+        m.duration_seconds(),
+        lo[0],
+        hi[0],
+        lo[1],
+        hi[1],
+        lo[2],
+        hi[2]
+    )
+}
+
 fn info(args: InfoArgs) -> anyhow::Result<()> {
     let m = io::read(&args.file).with_context(|| format!("reading {}", args.file.display()))?;
     let (lo, hi) = bounding_box(&m);
@@ -120,16 +141,7 @@ fn info(args: InfoArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(());
     }
-    println!("file:     {}", args.file.display());
-    println!("skeleton: {}", skeleton_label(&m));
-    println!("joints:   {}", sk.len());
-    println!("frames:   {}", m.num_frames());
-    println!("fps:      {:.3}", m.fps().get());
-    println!("duration: {:.2} s", m.duration_seconds());
-    println!(
-        "bbox:     x {:.3}..{:.3}  y {:.3}..{:.3}  z {:.3}..{:.3} m (y up)",
-        lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]
-    );
+    print!("{}", summary(&args.file, &m));
     if args.joints {
         println!(
             "{:>3}  {:<20} {:<20} {:>8}",
@@ -204,4 +216,61 @@ fn convert(args: ConvertArgs) -> anyhow::Result<()> {
         m.duration_seconds()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn data(rel: &str) -> PathBuf {
+        let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../../.data")
+            .join(rel);
+        assert!(
+            p.exists(),
+            "{} missing: run scripts/fetch-test-data",
+            p.display()
+        );
+        p
+    }
+
+    #[test]
+    fn info_and_convert_on_cmu_01_01() {
+        let input = data("bvh/01_01.bvh");
+        let m = io::read(&input).unwrap();
+        let text = summary(&input, &m);
+        for want in [
+            "joints:   31\n",
+            "frames:   2752\n",
+            "fps:      120.000\n",
+            "duration: 22.93 s",
+            "CMU 31-joint",
+        ] {
+            assert!(text.contains(want), "{want:?} not in\n{text}");
+        }
+        let dir = std::env::temp_dir().join(format!("choreo-cli-motion-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let output = dir.join("01_01.npz");
+        convert(ConvertArgs {
+            input,
+            output: output.clone(),
+            fps: Some(24.0),
+            hp_lambda: Some(1.0),
+            skeleton: SkeletonChoice::H36m,
+        })
+        .unwrap();
+        let back = io::read(&output).unwrap();
+        assert_eq!((back.num_frames(), back.num_joints()), (551, 17));
+        let thigh = retarget::median_bone_lengths(&back)[choreo_motion::h36m::LKNEE];
+        assert!((0.37..0.43).contains(&thigh), "thigh {thigh}");
+        let bad = convert(ConvertArgs {
+            input: output.clone(),
+            output: dir.join("x.fbx"),
+            fps: Some(-1.0),
+            hp_lambda: None,
+            skeleton: SkeletonChoice::Source,
+        });
+        assert!(bad.is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
