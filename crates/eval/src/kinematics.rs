@@ -409,5 +409,23 @@ mod tests {
             motion_angular_speeds(&m),
             Err(EvalError::TooShort { .. })
         ));
+        let joint = |name: &str, parent| choreo_motion::Joint {
+            name: name.into(),
+            parent,
+            offset: [0.0, 0.1, 0.0],
+        };
+        let sk =
+            choreo_motion::Skeleton::new(vec![joint("root", None), joint("tip", Some(0))]).unwrap();
+        let two = choreo_motion::Motion::new(
+            choreo_motion::Fps::new(24.0).unwrap(),
+            sk,
+            vec![[0.0; 3]; 6],
+        )
+        .unwrap();
+        let e = crate::plausibility::authenticity(&two).unwrap_err();
+        assert!(e.to_string().contains("17-joint"), "{e}");
+        assert!(crate::bas::bas_fact(&two, &[1.0]).is_err());
+        assert!(crate::kinetic::kinetic_features(&two).is_err());
+        assert!(crate::pfc::pfc_sequence(&two).is_err());
     }
 }

@@ -46,9 +46,21 @@ fn close(a: f64, b: f64, tol: f64, what: &str) {
     );
 }
 
+/// Synthetic dances, noise, and 150-frame stretches of two real clips (CMU walk, DeepMimic
+/// dance) retargeted to H36M at 24 fps.
 fn motions() -> Vec<Motion> {
     let mut v: Vec<Motion> = (0..4).map(|s| dance(150, 10.0 + s as f64, s)).collect();
     v.push(noise(60, 9));
+    for (rel, start) in [
+        ("bvh/01_01.bvh", 100),
+        ("deepmimic/humanoid3d_dance_b.txt", 0),
+    ] {
+        let m = choreo_motion::io::read(&choreo_testdata::path(rel)).unwrap();
+        let m = choreo_motion::retarget::to_h36m(&m).unwrap();
+        let m = choreo_motion::resample::resample(&m, choreo_motion::Fps::new(24.0).unwrap());
+        let end = (start + 150).min(m.num_frames());
+        v.push(m.slice(start..end));
+    }
     v
 }
 
