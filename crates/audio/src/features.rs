@@ -12,11 +12,14 @@
 //! - the **beat grid** at `beat_fps` (default 100, hop 441 at 44.1 kHz, an integer hop so the
 //!   tracker is exactly `librosa.beat.beat_track(y=y, sr=44100, hop_length=441)`; a 24 fps
 //!   onset envelope is too coarse for a 70 ms beat tolerance). Beat times are then snapped to
-//!   the nearest feature frame for [`SongFeatures::beat_frames`].
+//!   the nearest feature frame for [`SongFeatures::beat_frames`]. The beat grid's FFT runs in
+//!   float32 by default ([`FeatureConfig::beat_precision`]): its onset envelope still
+//!   correlates with librosa's at r > 0.99999 and every beat matched on the parity set.
 //!
 //! Memory: only mel power (128 x f32 per frame and grid) is kept, never the STFT or the
 //! samples: about 44 MB per hour of audio at 24 fps plus 184 MB per hour on the 100 fps beat
-//! grid. The dB conversion needs the song's global maximum (librosa's `top_db`), so it runs
+//! grid (measured: a 2-hour 48 kHz stereo WAV peaks at 468 MB RSS in `choreo audio features`,
+//! against 1.3 GB for its decoded mono samples alone). The dB conversion needs the song's global maximum (librosa's `top_db`), so it runs
 //! once all frames are in; the loudness gain is applied there too (mel power scales by
 //! `gain^2`), which lets [`crate::analyze_file`] measure and analyse in a single decode.
 
