@@ -19,6 +19,12 @@
 //! [`report::Embedder`] trait, which the CLI implements with the classifier of
 //! `choreo_model::classifier`, so this crate stays free of the ML framework.
 //!
+//! Checking: every formula is compared with an independent numpy/scipy/mir_eval version of the
+//! published reference code (`tools/oracles/eval_{fid,bas,features}.py`, run by the unit tests
+//! on synthetic and real motion), and `tests/real_mocap.rs` runs the metrics on the real clips
+//! in `.data`. `cargo run -p choreo-eval --example mocap_ranges` prints the real-mocap ranges
+//! behind [`limits`]; `cargo run -p choreo-eval --example bench_eval` times 1000 dances of 20 s.
+//!
 //! ```
 //! use choreo_motion::{Fps, Motion, Skeleton, h36m};
 //! # fn rest() -> Vec<[f32; 3]> {
