@@ -147,12 +147,12 @@ fn info(args: InfoArgs) -> anyhow::Result<()> {
             "{:>3}  {:<20} {:<20} {:>8}",
             "#", "joint", "parent", "bone m"
         );
-        for j in 0..sk.len() {
+        for (j, len) in lengths.iter().enumerate() {
             println!(
                 "{j:>3}  {:<20} {:<20} {:>8.3}",
                 sk.name(j),
                 sk.parent(j).map_or("-", |p| sk.name(p)),
-                lengths[j]
+                len
             );
         }
     }
