@@ -281,3 +281,51 @@ pub fn write_npz<W: Write + Seek>(w: &mut W, motion: &Motion) -> std::io::Result
     npz.zip_writer().finish()?;
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reads_float64_npy_and_gives_bare_arrays_a_skeleton() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.npy");
+        let values: Vec<f64> = (0..2 * 5 * 3).map(|i| i as f64 * 0.1).collect();
+        let mut f = std::fs::File::create(&p).unwrap();
+        let mut w = npyz::WriteOptions::new()
+            .default_dtype()
+            .shape(&[2, 5, 3])
+            .writer(&mut f)
+            .begin_nd()
+            .unwrap();
+        w.extend(values.iter().copied()).unwrap();
+        w.finish().unwrap();
+        let m = read_npy(&p).unwrap();
+        assert_eq!((m.num_frames(), m.num_joints()), (2, 5));
+        assert_eq!(m.fps().get(), DEFAULT_FPS);
+        assert_eq!(m.skeleton().parent(4), Some(0));
+        assert!((m.frame(1)[4][2] - 2.9).abs() < 1e-6);
+    }
+
+    #[test]
+    fn wrong_shapes_and_garbage_are_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.npy");
+        let mut f = std::fs::File::create(&p).unwrap();
+        let mut w = npyz::WriteOptions::new()
+            .default_dtype()
+            .shape(&[4, 2])
+            .writer(&mut f)
+            .begin_nd()
+            .unwrap();
+        w.extend([0f32; 8]).unwrap();
+        w.finish().unwrap();
+        let e = read_npy(&p).unwrap_err().to_string();
+        assert!(e.contains("[T, J, 3]"), "{e}");
+        std::fs::write(&p, b"not numpy").unwrap();
+        assert!(read_npy(&p).is_err());
+        let z = dir.path().join("m.npz");
+        std::fs::write(&z, b"PK garbage").unwrap();
+        assert!(read_npz(&z).is_err());
+    }
+}
