@@ -46,3 +46,44 @@ fn fk_matches_scipy_on_real_files() {
         assert!(worst < 1e-9, "{name}: {worst}");
     }
 }
+
+#[test]
+fn written_bvh_means_the_same_to_the_independent_reader() {
+    // choreo's writer output, read by the scipy oracle, gives back the H36M positions: the
+    // file follows standard BVH semantics, not just choreo's own reader.
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tools/oracles/bvh_fk.py");
+    let cmu = choreo_motion::io::read(&choreo_testdata::path("bvh/01_01.bvh")).unwrap();
+    let h = choreo_motion::retarget::to_h36m(&cmu)
+        .unwrap()
+        .slice(0..400);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("h36m.bvh");
+    choreo_motion::io::write(&path, &h).unwrap();
+    let frames = [0usize, 137, 399];
+    let out = Command::new("python3")
+        .arg(script)
+        .arg(&path)
+        .args(frames.iter().map(|f| f.to_string()))
+        .output()
+        .expect("python3 must be installed");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let oracle: Oracle = serde_json::from_slice(&out.stdout).unwrap();
+    let mut worst = 0.0f64;
+    for f in frames {
+        let theirs = &oracle.frames[&f.to_string()];
+        for (j, name) in choreo_motion::h36m::NAMES.iter().enumerate() {
+            let k = oracle.joints.iter().position(|n| n == name).unwrap();
+            let ours = glam::DVec3::from_array(h.frame(f)[j].map(f64::from));
+            worst = worst.max((ours - glam::DVec3::from_array(theirs[k])).length());
+        }
+    }
+    eprintln!(
+        "choreo BVH read by the scipy oracle: max joint error {:.4} mm",
+        worst * 1e3
+    );
+    assert!(worst < 1e-3, "{worst} m");
+}
