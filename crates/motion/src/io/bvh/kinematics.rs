@@ -203,4 +203,22 @@ mod tests {
         assert!((p[0] + 1.0).abs() < 1e-6 && p[1].abs() < 1e-6, "{p:?}");
         assert!((m.fps().get() - 25.0).abs() < 1e-9);
     }
+
+    #[test]
+    fn six_channel_child_joint_translates_from_its_offset() {
+        // A non-root joint with position channels: translation = OFFSET + channels, in the
+        // parent's rotated frame (root turned 90° about z maps +x to +y).
+        let text = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 1 Zrotation\nJOINT c\n{\nOFFSET 1 0 0\nCHANNELS 6 Zrotation Xposition Yposition Zposition Xrotation Yrotation\nEnd Site\n{\nOFFSET 0 0 1\n}\n}\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n90 0 2 0 0 0 0\n";
+        let b = parse(text).unwrap();
+        assert_eq!(b.num_channels(), 7);
+        let mut out = Vec::new();
+        b.forward_kinematics(&b.values, &mut out);
+        assert!(
+            (out[1] - DVec3::new(0.0, 3.0, 0.0)).length() < 1e-9,
+            "{out:?}"
+        );
+        let m = b.to_motion_scaled(1.0).unwrap();
+        assert_eq!(m.num_joints(), 2);
+        assert!((m.fps().get() - 10.0).abs() < 1e-9);
+    }
 }
