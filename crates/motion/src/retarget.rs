@@ -4,7 +4,7 @@
 //! point between two source joints. Source joints were chosen so that every H36M bone joins
 //! two points fixed in one source segment, i.e. bone lengths stay constant over a clip:
 //!
-//! | H36M | CMU 31-joint BVH | DeepMimic humanoid | Boxing_Toes BVH (17 joints) |
+//! | H36M | CMU 31-joint BVH | DeepMimic humanoid | Boxing_Toes BVH (21 joints) |
 //! |---|---|---|---|
 //! | hip | Hips | root | Hips |
 //! | r/l hip, knee, ankle | Right/LeftUpLeg, Leg, Foot | right/left_hip, knee, ankle | Right/LeftHip, Knee, Ankle |
@@ -82,7 +82,7 @@ pub const TABLES: &[Table] = &[
         ],
     },
     Table {
-        skeleton: "Boxing_Toes BVH (17 joints)",
+        skeleton: "Boxing_Toes BVH (21 joints)",
         joints: [
             J("Hips"),
             J("RightHip"),
