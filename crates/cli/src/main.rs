@@ -1,6 +1,8 @@
 //! `choreo`: music in, 3D dance out. A thin binary: every subcommand parses its arguments and
 //! calls a library function of the workspace crates.
 
+use std::process::ExitCode;
+
 use clap::{Parser, Subcommand};
 
 mod cmd_audio;
@@ -52,8 +54,18 @@ enum BenchCommand {
     Model(cmd_model::BenchArgs),
 }
 
-fn main() -> anyhow::Result<()> {
-    let cli = Cli::parse();
+fn main() -> ExitCode {
+    // Print the error chain ourselves: users need "what and where", not a backtrace.
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Generate(args) => cmd_generate::run(args),
         Command::Motion(cmd) => cmd_motion::run(cmd),

@@ -14,7 +14,7 @@ pub enum MotionError {
     ShapeMismatch { values: usize, joints: usize },
     #[error("non-finite position at frame {frame}, joint {joint}")]
     NonFinite { frame: usize, joint: usize },
-    #[error("{path}: {source}")]
+    #[error("cannot access {}", path.display())]
     Io {
         path: PathBuf,
         #[source]
