@@ -557,6 +557,12 @@ mod tests {
         assert!(text.contains("| Model |") && text.contains("BAS (Bailando)"));
         let back: Report = serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
         assert_eq!(back.model.authenticity, r.model.authenticity);
+        // No temporary files are left behind, and a missing folder is an error naming the file.
+        let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(names.len(), 2);
+        let missing = dir.path().join("no/such/folder/report.md");
+        let e = r.write(&missing).unwrap_err();
+        assert!(e.to_string().contains("no/such/folder/report.md"), "{e}");
     }
 
     #[test]
