@@ -68,6 +68,24 @@ pub struct BenchReport {
     pub batch_peak_mib: f64,
 }
 
+/// User + system CPU seconds of this process (`/proc/self/stat`, 100 ticks/s): less sensitive
+/// than wall time to other processes competing for the cores.
+pub fn cpu_seconds() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = s.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
+fn cpu_since(start: Option<f64>) -> f64 {
+    match (start, cpu_seconds()) {
+        (Some(a), Some(b)) => b - a,
+        _ => f64::NAN,
+    }
+}
+
 fn reset_peak() {
     let _ = std::fs::write("/proc/self/clear_refs", "5");
 }
@@ -112,6 +130,7 @@ pub fn run(opts: &BenchOptions, log: &mut dyn FnMut(&str)) -> Result<BenchReport
     reset_peak();
     let req = random_request(cfg, opts.frames.max(2), 1);
     let window = cfg.window.min(req.frames);
+    let c0 = cpu_seconds();
     let t0 = Instant::now();
     let mut t_fill = None;
     sampler.generate(&req, &mut |done| {
@@ -123,9 +142,10 @@ pub fn run(opts: &BenchOptions, log: &mut dyn FnMut(&str)) -> Result<BenchReport
     let generated = (req.frames - 1) as f64;
     let one_ms_per_frame = total * 1e3 / generated;
     let one_ms_per_frame_filling = t_fill.unwrap_or(total) * 1e3 / (window - 1).max(1) as f64;
+    let one_cpu_ms = cpu_since(c0) * 1e3 / generated;
     let one_peak_mib = peak_rss_mib().unwrap_or(f64::NAN);
     log(&format!(
-        "one dancer: {one_ms_per_frame:.3} ms/frame over {} frames ({one_ms_per_frame_filling:.3} ms/frame while the {}-frame window fills), {:.0}x real time at 24 fps, peak {one_peak_mib:.0} MiB",
+        "one dancer: {one_ms_per_frame:.3} ms/frame over {} frames ({one_ms_per_frame_filling:.3} ms/frame while the {}-frame window fills), {:.0}x real time at 24 fps; CPU {one_cpu_ms:.3} ms/frame; peak {one_peak_mib:.0} MiB",
         req.frames,
         cfg.window,
         1000.0 / 24.0 / one_ms_per_frame
@@ -134,13 +154,16 @@ pub fn run(opts: &BenchOptions, log: &mut dyn FnMut(&str)) -> Result<BenchReport
     // Batched dancers.
     reset_peak();
     let req = random_request(cfg, opts.frames.max(2), opts.dancers.max(1));
+    let c0 = cpu_seconds();
     let t0 = Instant::now();
     sampler.generate(&req, &mut |_| {})?;
     let dt = t0.elapsed().as_secs_f64();
-    let batch_frames_per_s = (req.frames - 1) as f64 * req.dancers as f64 / dt;
+    let dancer_frames = (req.frames - 1) as f64 * req.dancers as f64;
+    let batch_frames_per_s = dancer_frames / dt;
+    let batch_cpu_per_s = dancer_frames / cpu_since(c0);
     let batch_peak_mib = peak_rss_mib().unwrap_or(f64::NAN);
     log(&format!(
-        "{} dancers: {batch_frames_per_s:.0} frames/s ({:.0} dancers in real time at 24 fps), peak {batch_peak_mib:.0} MiB",
+        "{} dancers: {batch_frames_per_s:.0} frames/s ({:.0} dancers in real time at 24 fps); {batch_cpu_per_s:.0} frames per CPU-second; peak {batch_peak_mib:.0} MiB",
         req.dancers,
         batch_frames_per_s / 24.0
     ));
@@ -179,7 +202,9 @@ pub fn run(opts: &BenchOptions, log: &mut dyn FnMut(&str)) -> Result<BenchReport
             beats: (0..b * t).map(|_| rng.random_bool(0.1)).collect(),
         };
         let mut times = Vec::new();
+        let mut cpu = 0.0;
         for step in 0..=opts.train_steps.max(1) {
+            let c0 = cpu_seconds();
             let t0 = Instant::now();
             let mut drop = DropoutRng::new(step as u64, cfg.dropout);
             let loss = net.loss_inner(&batch, Some(&mut drop))?;
@@ -194,13 +219,15 @@ pub fn run(opts: &BenchOptions, log: &mut dyn FnMut(&str)) -> Result<BenchReport
                 .into_scalar::<f32>();
             if step > 0 {
                 times.push(t0.elapsed().as_secs_f64());
+                cpu += cpu_since(c0);
             }
         }
         let mean = times.iter().sum::<f64>() / times.len() as f64;
         let peak = peak_rss_mib().unwrap_or(f64::NAN);
         log(&format!(
-            "training: {mean:.3} s/step for batch {b} x {t} frames ({:.0} frames/s), peak {peak:.0} MiB",
-            (b * (t - 1)) as f64 / mean
+            "training: {mean:.3} s/step for batch {b} x {t} frames ({:.0} frames/s); CPU {:.3} s/step; peak {peak:.0} MiB",
+            (b * (t - 1)) as f64 / mean,
+            cpu / times.len() as f64
         ));
         (Some(mean), Some(peak))
     };

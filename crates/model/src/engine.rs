@@ -287,7 +287,9 @@ multiversion! {
             for (j, &p) in sc.iter().enumerate() {
                 let p = p * inv;
                 let v = &vc[base + j * dk..base + (j + 1) * dk];
-                o.iter_mut().zip(v).for_each(|(o, v)| *o = madd::<FMA>(p, *v, *o));
+                for (o, v) in o.iter_mut().zip(v) {
+                    *o = madd::<FMA>(p, *v, *o);
+                }
             }
         }
     }

@@ -114,25 +114,39 @@ pub(crate) fn matmul(
     }
 }
 
+/// `out[n] += x[k] @ w[k, n]`, tiled over output columns. Large products are split into one
+/// balanced column block per thread: a single row is bound by reading `w`, and every core adds
+/// memory bandwidth.
+fn vecmat(x: &[f32], w: &[f32], n: usize, out: &mut [f32]) {
+    let threads = rayon::current_num_threads();
+    if x.len() * n >= PARALLEL_WORK && threads > 1 && n >= 16 * threads {
+        // Blocks of a multiple of 8 columns keep SIMD lanes full.
+        let block = n.div_ceil(threads).div_ceil(8) * 8;
+        out.par_chunks_mut(block)
+            .enumerate()
+            .for_each(|(b, y)| vecmat_block(x, w, n, b * block, y));
+    } else {
+        vecmat_block(x, w, n, 0, out);
+    }
+}
+
+/// Columns `c0 .. c0 + y.len()` of `y += x @ w`, in tiles of at most [`TILE`] columns.
+fn vecmat_block(x: &[f32], w: &[f32], n: usize, c0: usize, y: &mut [f32]) {
+    for (t, yt) in y.chunks_mut(TILE).enumerate() {
+        vecmat_tile(x, w, n, c0 + t * TILE, yt);
+    }
+}
+
 multiversion! {
-    /// `out[n] += x[k] @ w[k, n]`, tiled over output columns and split over threads when large.
-    fn vecmat(x: &[f32], w: &[f32], n: usize, out: &mut [f32]) {
-        let k = x.len();
-        let tile = |c0: usize, y: &mut [f32]| {
-            let c1 = c0 + y.len();
-            for (i, &xi) in x.iter().enumerate() {
-                let row = &w[i * n + c0..i * n + c1];
-                y.iter_mut().zip(row).for_each(|(y, w)| *y = madd::<FMA>(xi, *w, *y));
+    /// Columns `c0 .. c0 + y.len()` of `y += x @ w` (`w`: `[x.len(), n]`). No closures inside:
+    /// they would not inherit the fast copy's target features.
+    fn vecmat_tile(x: &[f32], w: &[f32], n: usize, c0: usize, y: &mut [f32]) {
+        let c1 = c0 + y.len();
+        for (i, &xi) in x.iter().enumerate() {
+            let row = &w[i * n + c0..i * n + c1];
+            for (yj, wj) in y.iter_mut().zip(row) {
+                *yj = madd::<FMA>(xi, *wj, *yj);
             }
-        };
-        if k * n >= PARALLEL_WORK && n > TILE {
-            out.par_chunks_mut(TILE)
-                .enumerate()
-                .for_each(|(t, y)| tile(t * TILE, y));
-        } else {
-            out.chunks_mut(TILE)
-                .enumerate()
-                .for_each(|(t, y)| tile(t * TILE, y));
         }
     }
 }
@@ -155,17 +169,19 @@ multiversion! {
 /// Dot product.
 #[inline(always)]
 pub(crate) fn dot<const FMA: bool>(a: &[f32], b: &[f32]) -> f32 {
-    // Eight independent accumulators let the compiler keep a SIMD register of partial sums.
+    // Eight independent accumulators let the compiler keep a SIMD register of partial sums;
+    // `chunks_exact` removes the bounds checks that would block vectorisation.
     let mut acc = [0.0f32; 8];
-    let chunks = a.len() / 8;
-    for c in 0..chunks {
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
         for l in 0..8 {
-            acc[l] = madd::<FMA>(a[c * 8 + l], b[c * 8 + l], acc[l]);
+            acc[l] = madd::<FMA>(x[l], y[l], acc[l]);
         }
     }
     let mut s: f32 = acc.iter().sum();
-    for i in chunks * 8..a.len() {
-        s += a[i] * b[i];
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
     }
     s
 }

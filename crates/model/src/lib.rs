@@ -6,6 +6,16 @@
 //! burn (the `flex` CPU backend by default, `cuda`/`wgpu` behind features) trains the model; a
 //! fused plain-Rust engine with a KV cache samples from it.
 //!
+//! Modules, one concept each:
+//! - [`config`]: [`TsmtConfig`] and its presets (`paper`, `official`, `tiny`) and ablation variants;
+//! - `layout`: the named parameters of a configuration, shared by training and inference;
+//! - [`tsmt`]: the burn model (forward, loss) used for training and as the reference forward;
+//! - [`train`]: the resumable training loop (`adam`: its optimiser);
+//! - [`checkpoint`]: atomic checkpoint folders (safetensors + JSON);
+//! - `engine` + `kernels`: the fused KV-cached decode step; `token_sampler`: per-coordinate draws;
+//! - [`sample`]: [`Sampler`], N dancers per song with a sliding window;
+//! - [`bench`]: the figures behind `choreo bench model`.
+//!
 //! ```no_run
 //! use choreo_model::{Sequence, TsmtConfig, train::{train, TrainConfig}};
 //! # fn main() -> Result<(), choreo_model::ModelError> {

@@ -1,8 +1,8 @@
 //! Drawing one token per coordinate from its logits, fused: the softmax is never written out.
 //!
-//! Plain temperature sampling takes two passes over the `n_bins` logits: the normaliser
-//! `sum exp((l - max) / T)`, then a running sum (recomputing the exponentials 16 at a time)
-//! until it passes `u * normaliser`. Top-k and nucleus (top-p) need an order, so they sort a
+//! Plain temperature sampling takes one vectorised pass over the `n_bins` logits computing
+//! `exp((l - max) / T)` into a stack buffer and its sum, then a scan until the running sum passes
+//! `u * sum`; no probability tensor is ever formed. Top-k and nucleus (top-p) need an order, so they sort a
 //! reusable `(logit, bin)` scratch (top-k first narrows it with a selection).
 
 use rand::Rng;
@@ -45,7 +45,7 @@ impl TokenSampler {
         let inv_t = 1.0 / p.temperature;
         let max = max_of(logits);
         let u: f32 = rng.random();
-        if p.top_k.is_none() && p.top_p.is_none() {
+        if p.top_k.is_none() && p.top_p.is_none() && logits.len() <= MAX_BINS {
             return draw_full(logits, max, inv_t, u) as u16;
         }
         let s = &mut self.scratch;
@@ -104,35 +104,35 @@ multiversion! {
     }
 }
 
+/// Bins handled by the one-pass draw (larger vocabularies take the sorted path).
+const MAX_BINS: usize = 1024;
+
 multiversion! {
-    /// Inverse-CDF draw from softmax(logits / T) with `u` in [0, 1): normaliser first, then a
-    /// running sum over chunks of 16 recomputed exponentials.
+    /// Inverse-CDF draw from softmax(logits / T) with `u` in [0, 1): one vectorised pass writes
+    /// the unnormalised weights to a stack buffer (L1-resident, never a tensor) and sums them,
+    /// a scan then finds the bin where the running sum passes `u * total`.
     fn draw_full(logits: &[f32], max: f32, inv_t: f32, u: f32) -> usize {
         let _ = FMA;
-        let total: f32 = logits.iter().map(|&l| fast_exp((l - max) * inv_t)).sum();
+        let n = logits.len().min(MAX_BINS);
+        let mut w = [0.0f32; MAX_BINS];
+        let mut lanes = [0.0f32; CHUNK];
+        for (wc, lc) in w[..n].chunks_mut(CHUNK).zip(logits.chunks(CHUNK)) {
+            for ((wi, &l), a) in wc.iter_mut().zip(lc).zip(lanes.iter_mut()) {
+                *wi = fast_exp((l - max) * inv_t);
+                *a += *wi;
+            }
+        }
+        let total: f32 = lanes.iter().sum();
         let target = u * total;
         let mut acc = 0.0f32;
-        for (ci, chunk) in logits.chunks(CHUNK).enumerate() {
-            let mut w = [0.0f32; CHUNK];
-            for (w, &l) in w.iter_mut().zip(chunk) {
-                *w = fast_exp((l - max) * inv_t);
+        for (i, &wi) in w[..n].iter().enumerate() {
+            acc += wi;
+            if acc > target {
+                return i;
             }
-            let cs: f32 = w.iter().sum();
-            if acc + cs > target {
-                for (j, &wj) in w.iter().enumerate().take(chunk.len()) {
-                    acc += wj;
-                    if acc > target {
-                        return ci * CHUNK + j;
-                    }
-                }
-            }
-            acc += cs;
         }
         // Rounding left the target just above the sum: the last bin with weight wins.
-        logits
-            .iter()
-            .rposition(|&l| fast_exp((l - max) * inv_t) > 0.0)
-            .unwrap_or(0)
+        w[..n].iter().rposition(|&x| x > 0.0).unwrap_or(0)
     }
 }
 
