@@ -254,3 +254,59 @@ mod erased {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny_checkpoint() -> Checkpoint {
+        let cfg = TsmtConfig::tiny();
+        let w = Layout::new(&cfg).init(1);
+        Checkpoint::new(cfg, serde_json::json!({"quantizer": [1, 2]}), w).unwrap()
+    }
+
+    fn temp(tag: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("choreo-ckpt-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    #[test]
+    fn save_load_round_trip_and_replacement_leave_no_temporaries() {
+        let root = temp("rt");
+        let dir = root.join("checkpoint");
+        let ck = tiny_checkpoint();
+        ck.save_final(&dir).unwrap();
+        ck.save_final(&dir).unwrap(); // replaces the first one
+        let back = Checkpoint::load(&root).unwrap(); // a run folder resolves to checkpoint/
+        assert_eq!(back.config, ck.config);
+        assert_eq!(back.preprocessing, ck.preprocessing);
+        assert_eq!(back.weights, ck.weights);
+        assert!(back.train_state.is_none());
+        let names: Vec<_> = std::fs::read_dir(&root)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("checkpoint")]);
+        // A kill between the two renames leaves only `checkpoint.old`: loading falls back to it.
+        std::fs::rename(&dir, root.join("checkpoint.old")).unwrap();
+        assert_eq!(Checkpoint::load(&dir).unwrap().weights, ck.weights);
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
+    #[test]
+    fn corrupt_files_give_errors_naming_the_file() {
+        let dir = temp("bad");
+        tiny_checkpoint().save_final(&dir).unwrap();
+        let w = dir.join(WEIGHTS);
+        let bytes = std::fs::read(&w).unwrap();
+        std::fs::write(&w, &bytes[..bytes.len() / 2]).unwrap();
+        let e = Checkpoint::load(&dir).unwrap_err().to_string();
+        assert!(e.contains("weights.safetensors"), "{e}");
+        std::fs::write(dir.join(CONFIG), "{ not json").unwrap();
+        let e = Checkpoint::load(&dir).unwrap_err().to_string();
+        assert!(e.contains("config.json"), "{e}");
+        assert!(Checkpoint::load(&dir.join("missing")).is_err());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

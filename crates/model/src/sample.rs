@@ -198,3 +198,93 @@ impl Sampler {
 pub fn window_start(t: usize, window: usize) -> usize {
     crate::engine::window_start(t, window, crate::engine::keep_frames(window))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::layout::Layout;
+
+    fn sampler() -> Sampler {
+        let cfg = TsmtConfig {
+            window: 16,
+            ..TsmtConfig::tiny()
+        };
+        let w = Layout::new(&cfg).init(4);
+        Sampler::new(&Checkpoint::new(cfg, serde_json::json!({}), w).unwrap()).unwrap()
+    }
+
+    fn request(frames: usize, dancers: usize, seed: u64) -> GenerateRequest {
+        GenerateRequest {
+            seed_tokens: (0..48).map(|i| (i * 5) as u16).collect(),
+            mfcc: (0..frames * 26).map(|i| (i as f32 * 0.1).sin()).collect(),
+            beats: (0..frames).map(|f| f % 6 == 0).collect(),
+            frames,
+            dancers,
+            temperature: 1.0,
+            top_k: None,
+            top_p: Some(0.95),
+            seed,
+        }
+    }
+
+    #[test]
+    fn generation_is_deterministic_per_seed_and_dancers_differ() {
+        let s = sampler();
+        let mut done = 0;
+        let a = s.generate(&request(40, 3, 7), &mut |f| done = f).unwrap();
+        assert_eq!(done, 40);
+        assert_eq!(a.len(), 3);
+        assert!(
+            a.iter()
+                .all(|d| d.len() == 40 * 48 && d[..48] == request(1, 1, 0).seed_tokens[..])
+        );
+        assert_eq!(a, s.generate(&request(40, 3, 7), &mut |_| {}).unwrap());
+        assert_ne!(a[0], a[1], "dancers must get their own random streams");
+        assert_ne!(a, s.generate(&request(40, 3, 8), &mut |_| {}).unwrap());
+    }
+
+    #[test]
+    fn bad_requests_are_errors() {
+        let s = sampler();
+        let bad = [
+            GenerateRequest {
+                seed_tokens: vec![],
+                ..request(10, 1, 0)
+            },
+            GenerateRequest {
+                seed_tokens: vec![300; 48],
+                ..request(10, 1, 0)
+            },
+            GenerateRequest {
+                frames: 20,
+                ..request(10, 1, 0)
+            },
+            GenerateRequest {
+                dancers: 0,
+                ..request(10, 1, 0)
+            },
+            GenerateRequest {
+                temperature: f32::NAN,
+                ..request(10, 1, 0)
+            },
+            GenerateRequest {
+                top_p: Some(0.0),
+                ..request(10, 1, 0)
+            },
+            GenerateRequest {
+                top_k: Some(0),
+                ..request(10, 1, 0)
+            },
+            GenerateRequest {
+                mfcc: vec![f32::NAN; 260],
+                ..request(10, 1, 0)
+            },
+        ];
+        for r in bad {
+            assert!(matches!(
+                s.generate(&r, &mut |_| {}),
+                Err(ModelError::Input(_))
+            ));
+        }
+    }
+}
