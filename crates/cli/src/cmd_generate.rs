@@ -49,8 +49,10 @@ pub struct Args {
     /// Seed of all randomness: the same song, model and seed give the same dance.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Sampling temperature (1.0 = the model's distribution, lower = calmer and more repetitive).
-    #[arg(long, default_value_t = 1.0)]
+    /// Sampling temperature: 1.0 samples the model's distribution (the paper's setting), lower
+    /// is calmer and smoother. The default 0.7 suits the shipped model, which is still
+    /// undertrained (see models/default/README.md: less jitter, better authenticity).
+    #[arg(long, default_value_t = 0.7)]
     temperature: f32,
     /// Keep only the k most likely bins per coordinate.
     #[arg(long)]
