@@ -14,7 +14,7 @@
 //! - [`checkpoint`]: atomic checkpoint folders (safetensors + JSON);
 //! - `engine` + `kernels`: the fused KV-cached decode step; `token_sampler`: per-coordinate draws;
 //! - [`sample`]: [`Sampler`], N dancers per song with a sliding window;
-//! - [`bench`]: the figures behind `choreo bench model`.
+//! - [`bench`](mod@bench): the figures behind `choreo bench model`.
 //!
 //! ```no_run
 //! use choreo_model::{Sequence, TsmtConfig, train::{train, TrainConfig}};

@@ -1,5 +1,5 @@
 //! Generation: autoregressive sampling of N dancers for one song with the fused engine
-//! ([`crate::engine`]): KV-cached incremental decoding, a sliding window for songs longer than
+//! (the private `engine` module): KV-cached incremental decoding, a sliding window for songs longer than
 //! the training window, temperature / top-k / nucleus sampling, seed frames, and one ChaCha8
 //! stream per dancer keyed by `(seed, dancer)`, so a request is reproducible.
 
