@@ -1,0 +1,87 @@
+//! End-to-end `choreo data build` -> `choreo train` (with a resume) -> `--export-only` ->
+//! `choreo generate --model` on a small real corpus and the tiny model preset.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn choreo(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_choreo"))
+        .args(args)
+        .current_dir(cwd)
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .expect("choreo runs")
+}
+
+fn ok(o: &Output) -> String {
+    let t = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(o.status.success(), "{t}");
+    t
+}
+
+#[test]
+fn build_train_resume_export_generate() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = choreo_testdata::root();
+    let built = ok(&choreo(
+        &[
+            "data",
+            "build",
+            "--out",
+            "corpus",
+            "--data",
+            data.to_str().unwrap(),
+            "--songs-per-source",
+            "1",
+            "--max-seconds",
+            "30",
+        ],
+        dir.path(),
+    ));
+    assert!(
+        built.contains("corpus:") && built.contains("min of music-dance pairs"),
+        "{built}"
+    );
+    let info = ok(&choreo(&["data", "info", "corpus"], dir.path()));
+    assert!(info.contains("3 songs"), "{info}");
+
+    let config = "corpus = 'corpus'\nrun_dir = 'run'\nexport = 'model'\npreset = 'tiny'\n\
+                  [train]\nepochs = 1\nbatch_size = 2\nwindow = 64\nmax_steps = 2\n\
+                  checkpoint_every_steps = 1\n";
+    std::fs::write(dir.path().join("train.toml"), config).unwrap();
+    let first = ok(&choreo(&["train", "--config", "train.toml"], dir.path()));
+    assert!(first.contains("trained 2 steps"), "{first}");
+    // Resume with a larger step budget: continues from step 2 instead of starting over.
+    let more = config.replace("max_steps = 2", "max_steps = 3");
+    std::fs::write(dir.path().join("train.toml"), more).unwrap();
+    let resumed = ok(&choreo(
+        &["train", "--config", "train.toml", "--resume"],
+        dir.path(),
+    ));
+    assert!(resumed.contains("trained 3 steps"), "{resumed}");
+    let log = std::fs::read_to_string(dir.path().join("run/progress.csv")).unwrap();
+    assert_eq!(log.lines().count(), 1 + 3, "{log}");
+    assert!(dir.path().join("model/weights.safetensors").is_file());
+
+    let song = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/sample-song.flac");
+    let generated = ok(&choreo(
+        &[
+            "generate",
+            song.to_str().unwrap(),
+            "-o",
+            "d.bvh",
+            "--model",
+            "model",
+            "--seconds",
+            "3",
+        ],
+        dir.path(),
+    ));
+    assert!(generated.contains("72 frames"), "{generated}");
+    let m = choreo_motion::io::read(&dir.path().join("d.bvh")).unwrap();
+    assert_eq!(m.num_frames(), 72);
+}
