@@ -88,6 +88,9 @@ pub enum Precision {
     F32,
 }
 
+/// Samples [`StreamingStft::push`] buffers at a time (the rest of a longer push waits).
+const PUSH_BLOCK: usize = 1 << 15;
+
 enum Fft {
     F64 {
         fft: Arc<dyn RealToComplex<f64>>,
@@ -197,9 +200,11 @@ impl StreamingStft {
         let rel = start - self.buf_start;
         // Fast path: the whole window lies in the buffer (every frame but the first and last few).
         let inside = start >= 0 && rel >= 0 && (rel as usize + self.n_fft) <= self.buf.len();
-        if inside {
+        // Fast path windows straight from the buffer; only edge frames are assembled (with
+        // zero padding) in `frame` first.
+        let samples: &[f32] = if inside {
             let r = rel as usize;
-            self.frame.copy_from_slice(&self.buf[r..r + self.n_fft]);
+            &self.buf[r..r + self.n_fft]
         } else {
             for (j, x) in self.frame.iter_mut().enumerate() {
                 let abs = start + j as i64;
@@ -210,7 +215,8 @@ impl StreamingStft {
                     self.buf.get(rel as usize).copied().unwrap_or(0.0)
                 };
             }
-        }
+            &self.frame
+        };
         let fail = |e: realfft::FftError| AudioError::InvalidParameter(format!("FFT failed: {e}"));
         match &mut self.fft {
             Fft::F64 {
@@ -219,7 +225,7 @@ impl StreamingStft {
                 spectrum,
                 scratch,
             } => {
-                for ((x, s), w) in input.iter_mut().zip(&self.frame).zip(&self.window) {
+                for ((x, s), w) in input.iter_mut().zip(samples).zip(&self.window) {
                     *x = f64::from(*s) * w;
                 }
                 fft.process_with_scratch(input, spectrum, scratch)
@@ -234,7 +240,7 @@ impl StreamingStft {
                 spectrum,
                 scratch,
             } => {
-                for ((x, s), w) in input.iter_mut().zip(&self.frame).zip(&self.window32) {
+                for ((x, s), w) in input.iter_mut().zip(samples).zip(&self.window32) {
                     *x = s * w;
                 }
                 fft.process_with_scratch(input, spectrum, scratch)
@@ -259,6 +265,20 @@ impl StreamingStft {
 
     /// Adds samples; calls `sink(frame_index, power)` for every frame whose window is complete.
     pub fn push(
+        &mut self,
+        samples: &[f32],
+        sink: &mut dyn FnMut(usize, &[f64]),
+    ) -> Result<(), AudioError> {
+        // A whole song pushed at once would be copied into `buf` in one piece (tens of MB of
+        // fresh pages); feeding it in blocks keeps the buffer about one block long and hot in
+        // cache.
+        for block in samples.chunks(PUSH_BLOCK) {
+            self.push_block(block, sink)?;
+        }
+        Ok(())
+    }
+
+    fn push_block(
         &mut self,
         samples: &[f32],
         sink: &mut dyn FnMut(usize, &[f64]),

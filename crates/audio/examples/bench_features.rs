@@ -1,0 +1,107 @@
+//! Times choreo's features + beats on one song, stage by stage, without building the CLI (and
+//! burn): `cargo run --release -p choreo-audio --example bench_features -- SONG [REPEAT]`.
+//! `choreo bench audio --librosa` prints the librosa comparison; this example exists so the
+//! audio crate's speed can be measured in a release build in about a minute.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use choreo_audio::features::{FeatureConfig, FeatureExtractor};
+use choreo_audio::mel::MelFilterbank;
+use choreo_audio::stft::{FrameGrid, Precision, StreamingStft};
+
+fn best<T>(repeat: usize, mut f: impl FnMut() -> T) -> (f64, T) {
+    let mut best = f64::INFINITY;
+    let mut out = None;
+    for _ in 0..repeat.max(1) {
+        let t = Instant::now();
+        let v = f();
+        best = best.min(t.elapsed().as_secs_f64());
+        out = Some(v);
+    }
+    (best, out.unwrap_or_else(|| unreachable!()))
+}
+
+fn stft_mel(samples: &[f32], fps: f64, precision: Precision) -> usize {
+    let grid = FrameGrid::new(44_100, fps).unwrap_or_else(|e| panic!("{e}"));
+    let fb = MelFilterbank::slaney(44_100, 2048, 128, 0.0, 22_050.0);
+    let mut stft =
+        StreamingStft::with_precision(grid, 2048, precision).unwrap_or_else(|e| panic!("{e}"));
+    let mut mel = vec![0.0; 128];
+    let mut n = 0;
+    let mut sink = |_: usize, p: &[f64]| {
+        fb.apply(p, &mut mel);
+        n += 1;
+    };
+    for c in samples.chunks(1 << 14) {
+        stft.push(c, &mut sink).unwrap_or_else(|e| panic!("{e}"));
+    }
+    stft.finish(&mut sink).unwrap_or_else(|e| panic!("{e}"));
+    n
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut args = std::env::args().skip(1);
+    let path = PathBuf::from(args.next().ok_or("usage: bench_features SONG [REPEAT]")?);
+    let repeat: usize = args.next().map_or(Ok(3), |s| s.parse())?;
+    let (t_prep, audio) = best(1, || choreo_audio::prepare(&path));
+    let audio = audio?;
+    let secs = audio.duration_s();
+    println!(
+        "song: {} ({secs:.1} s), prepare {t_prep:.3} s",
+        path.display()
+    );
+    let cfg = FeatureConfig::new(24.0);
+    let (t_feat, f) = best(repeat, || -> Result<_, choreo_audio::AudioError> {
+        let mut fx = FeatureExtractor::new(cfg, audio.sample_rate)?;
+        for c in audio.samples.chunks(1 << 14) {
+            fx.push(c)?;
+        }
+        fx.finish(1.0)
+    });
+    let f = f?;
+    println!(
+        "features+beats (in memory): {t_feat:.3} s, {} frames, {:.1} BPM, {} beats",
+        f.num_frames,
+        f.tempo_bpm,
+        f.beat_times.len()
+    );
+    let (t, n) = best(repeat, || stft_mel(&audio.samples, 24.0, Precision::F64));
+    println!("  stage: 24 fps STFT+mel f64 ({n} frames): {t:.3} s");
+    let (t, n) = best(repeat, || stft_mel(&audio.samples, 100.0, Precision::F32));
+    println!("  stage: 100 fps STFT+mel f32 ({n} frames): {t:.3} s");
+    let (t, _) = best(repeat, || {
+        let mut fx = FeatureExtractor::new(cfg, audio.sample_rate)?;
+        fx.push(&audio.samples)?;
+        fx.finish(1.0)
+    });
+    let (t, _) = best(repeat, || -> Result<_, choreo_audio::AudioError> {
+        let mut fx = FeatureExtractor::new(cfg, audio.sample_rate)?;
+        fx.push(&audio.samples)?;
+        Ok(fx)
+    });
+    let (t, _) = best(repeat, || -> Result<_, choreo_audio::AudioError> {
+        let mut fx = FeatureExtractor::new(cfg, audio.sample_rate)?;
+        fx.push(&audio.samples)?;
+        fx.finish(1.0)
+    });
+    println!("features+beats, one push (as `choreo bench audio`): {t:.3} s");
+    println!("  stage: push only (both grids, 2 threads): {t:.3} s");
+    let mut fx = FeatureExtractor::new(cfg, audio.sample_rate)?;
+    fx.push(&audio.samples)?;
+    let (_, detail) = fx.finish_detailed(1.0)?;
+    let env = &detail.beat_onset;
+    let (t, _) = best(repeat, || {
+        choreo_audio::tempo::tempo(env, 44_100, 441.0, &Default::default())
+    });
+    println!(
+        "  stage: tempo (tempogram of {} frames): {t:.3} s",
+        env.len()
+    );
+    let (t, _) = best(repeat, || {
+        choreo_audio::beat::track_with_tempo(env, 100.0, f.tempo_bpm, 100.0, true)
+    });
+    println!("  stage: beat DP: {t:.3} s");
+    println!("features+beats, one push (as `choreo bench audio`): {t:.3} s");
+    Ok(())
+}
