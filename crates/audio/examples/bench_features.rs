@@ -70,22 +70,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("  stage: 24 fps STFT+mel f64 ({n} frames): {t:.3} s");
     let (t, n) = best(repeat, || stft_mel(&audio.samples, 100.0, Precision::F32));
     println!("  stage: 100 fps STFT+mel f32 ({n} frames): {t:.3} s");
-    let (t, _) = best(repeat, || {
-        let mut fx = FeatureExtractor::new(cfg, audio.sample_rate)?;
-        fx.push(&audio.samples)?;
-        fx.finish(1.0)
-    });
-    let (t, _) = best(repeat, || -> Result<_, choreo_audio::AudioError> {
-        let mut fx = FeatureExtractor::new(cfg, audio.sample_rate)?;
-        fx.push(&audio.samples)?;
-        Ok(fx)
-    });
     let (t, _) = best(repeat, || -> Result<_, choreo_audio::AudioError> {
         let mut fx = FeatureExtractor::new(cfg, audio.sample_rate)?;
         fx.push(&audio.samples)?;
         fx.finish(1.0)
     });
     println!("features+beats, one push (as `choreo bench audio`): {t:.3} s");
+    let (t, _) = best(repeat, || -> Result<_, choreo_audio::AudioError> {
+        let mut fx = FeatureExtractor::new(cfg, audio.sample_rate)?;
+        fx.push(&audio.samples)?;
+        Ok(fx)
+    });
     println!("  stage: push only (both grids, 2 threads): {t:.3} s");
     let mut fx = FeatureExtractor::new(cfg, audio.sample_rate)?;
     fx.push(&audio.samples)?;
@@ -102,6 +97,5 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         choreo_audio::beat::track_with_tempo(env, 100.0, f.tempo_bpm, 100.0, true)
     });
     println!("  stage: beat DP: {t:.3} s");
-    println!("features+beats, one push (as `choreo bench audio`): {t:.3} s");
     Ok(())
 }

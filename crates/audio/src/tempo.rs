@@ -45,9 +45,13 @@ impl Default for TempoConfig {
 
 /// Mean normalised autocorrelation tempogram over the whole envelope (`win` lags).
 ///
-/// Each frame's autocorrelation is computed by FFT (size `2 win`, enough for the linear
-/// autocorrelation of `win` samples) in float32 — the result only feeds an argmax, and librosa
-/// runs its float32 envelope through the FFT too — and the frames are split over two threads.
+/// Each frame's autocorrelation is `r_t = IFFT(|FFT(frame_t)|^2)` (FFT size `2 win`, enough
+/// for the linear autocorrelation of `win` samples), normalised by its maximum, which for an
+/// autocorrelation is `r_t(0)`, the frame's energy. The inverse FFT is linear, so the mean of
+/// the normalised autocorrelations is the inverse FFT of the mean of `|FFT(frame_t)|^2 /
+/// r_t(0)`: the spectra are summed (in f64) and only one inverse FFT runs for the whole song
+/// instead of one per frame. The forward FFTs run in float32 (librosa runs its float32
+/// envelope through the FFT too; the result only feeds an argmax) on two threads.
 pub fn mean_tempogram(env: &[f32], win: usize) -> Vec<f64> {
     let n = env.len();
     if win == 0 || n == 0 {
@@ -65,43 +69,36 @@ pub fn mean_tempogram(env: &[f32], win: usize) -> Vec<f64> {
     };
     let window: Vec<f32> = hann_periodic(win).iter().map(|&w| w as f32).collect();
     let nfft = 2 * win;
-    let mut planner = RealFftPlanner::<f32>::new();
-    let fwd: Arc<dyn RealToComplex<f32>> = planner.plan_fft_forward(nfft);
-    let inv: Arc<dyn ComplexToReal<f32>> = planner.plan_fft_inverse(nfft);
+    let fwd: Arc<dyn RealToComplex<f32>> = RealFftPlanner::<f32>::new().plan_fft_forward(nfft);
+    // Sum over `frames` of each frame's power spectrum divided by its energy.
     let part = |frames: std::ops::Range<usize>| -> Vec<f64> {
         let mut buf = vec![0.0f32; nfft];
         let mut spec: Vec<Complex<f32>> = fwd.make_output_vec();
-        let mut ac = vec![0.0f32; nfft];
-        let mut acc = vec![0.0f64; win];
+        let mut scratch = fwd.make_scratch_vec();
+        let mut acc = vec![0.0f64; spec.len()];
         for t in frames {
             let Some(frame) = padded.get(t..t + win) else {
                 break;
             };
-            if frame.iter().all(|&v| v == 0.0) {
-                continue;
-            }
+            let mut energy = 0.0f64;
             for (b, (x, w)) in buf.iter_mut().zip(frame.iter().zip(&window)) {
                 *b = x * w;
+                energy += f64::from(*b) * f64::from(*b);
+            }
+            // All-zero frames stay zero (librosa's normalisation leaves them alone).
+            if energy <= 0.0 {
+                continue;
             }
             buf[win..].fill(0.0);
-            if fwd.process(&mut buf, &mut spec).is_err() {
+            if fwd
+                .process_with_scratch(&mut buf, &mut spec, &mut scratch)
+                .is_err()
+            {
                 continue;
             }
-            for c in spec.iter_mut() {
-                *c = Complex::new(c.norm_sqr(), 0.0);
-            }
-            if inv.process(&mut spec, &mut ac).is_err() {
-                continue;
-            }
-            // |r(l)| <= r(0) for an autocorrelation, but take the max as librosa does.
-            let max = ac[..win].iter().fold(0.0f32, |m, v| m.max(v.abs()));
-            let scale = if max > f32::MIN_POSITIVE {
-                1.0 / f64::from(max)
-            } else {
-                1.0
-            };
-            for (a, v) in acc.iter_mut().zip(&ac[..win]) {
-                *a += f64::from(*v) * scale;
+            let inv_energy = 1.0 / energy;
+            for (a, c) in acc.iter_mut().zip(&spec) {
+                *a += f64::from(c.norm_sqr()) * inv_energy;
             }
         }
         acc
@@ -113,7 +110,19 @@ pub fn mean_tempogram(env: &[f32], win: usize) -> Vec<f64> {
         (a, h.join())
     });
     let b = b.unwrap_or_else(|_| part(mid..n));
-    a.iter().zip(&b).map(|(x, y)| (x + y) / n as f64).collect()
+    let inv: Arc<dyn ComplexToReal<f64>> = RealFftPlanner::<f64>::new().plan_fft_inverse(nfft);
+    let mut sum: Vec<Complex<f64>> = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| Complex::new(x + y, 0.0))
+        .collect();
+    let mut ac = inv.make_output_vec();
+    if inv.process(&mut sum, &mut ac).is_err() {
+        return vec![0.0; win];
+    }
+    // realfft's inverse is unnormalised (a factor nfft); then the mean over the n frames.
+    let scale = 1.0 / (nfft as f64 * n as f64);
+    ac[..win].iter().map(|v| v * scale).collect()
 }
 
 /// Window length in frames for `ac_size` seconds: `floor(floor(ac_size * sr) / hop)`.
