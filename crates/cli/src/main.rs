@@ -24,9 +24,9 @@ struct Cli {
     command: Command,
 }
 
+// Subcommands whose argument struct carries its own doc comment take their help from it.
 #[derive(Subcommand)]
 enum Command {
-    /// Generate a dance for a song (BVH, NPZ or JSON).
     Generate(cmd_generate::Args),
     /// Inspect and convert motion files (BVH, DeepMimic, NPY/NPZ, JSON).
     #[command(subcommand)]
@@ -37,9 +37,7 @@ enum Command {
     /// Build the paired music-dance training corpus.
     #[command(subcommand)]
     Data(cmd_data::Command),
-    /// Train a TSMT model from a config file.
     Train(cmd_train::Args),
-    /// Evaluate a model: every metric of the paper and of AIST++, one report.
     Eval(cmd_eval::Args),
     /// Print speed figures (audio front end, model training and sampling).
     #[command(subcommand)]
@@ -50,7 +48,6 @@ enum Command {
 enum BenchCommand {
     /// Audio features + beats versus librosa.
     Audio(cmd_audio::BenchArgs),
-    /// TSMT training step, single-dancer and batched sampling speed.
     Model(cmd_model::BenchArgs),
 }
 
