@@ -143,6 +143,11 @@ fn dp(local: &[f32], fpb: f64, tightness: f64) -> (Vec<i64>, Vec<f32>) {
     let near = (fpb / 2.0).round_ties_even() as i64;
     let far = (2.0 * fpb) as i64;
     let ln_fpb = fpb.ln();
+    // The transition penalty depends only on the distance `i - loc` (near..=far): tabulate it
+    // once instead of taking a logarithm per candidate (same expression, so the same values).
+    let penalty: Vec<f64> = (0..=far.max(0))
+        .map(|d| tight * ((d as f64).ln() - ln_fpb).powi(2))
+        .collect();
     let mut first_beat = true;
     for i in 0..n {
         let ii = i as i64;
@@ -154,8 +159,10 @@ fn dp(local: &[f32], fpb: f64, tightness: f64) -> (Vec<i64>, Vec<f32>) {
             if loc < 0 {
                 break;
             }
-            let score =
-                f64::from(cum[loc as usize]) - tight * (((ii - loc) as f64).ln() - ln_fpb).powi(2);
+            let Some(&pen) = penalty.get((ii - loc) as usize) else {
+                break;
+            };
+            let score = f64::from(cum[loc as usize]) - pen;
             if score > best {
                 best = score;
                 loc_best = loc;
