@@ -8,13 +8,21 @@
 //! forward by `window - keep` frames, keeping the last `keep = window / 2` frames, whose keys and
 //! values are recomputed at their new positions. The context therefore always holds between
 //! `keep` and `window` frames (10-20 s at 24 fps), so there is no cliff at 20 s, and the cost of
-//! the re-encoding is spread over `window - keep` frames.
+//! the re-encoding is spread over `window - keep` frames. The kept frames are re-encoded in
+//! batches of up to [`CHUNK`] positions per pass (one GEMM over `n * CHUNK` rows per weight
+//! matrix, causal attention inside the batch) instead of one position at a time, so the weights
+//! are read once per batch rather than once per position.
 
 use rayon::prelude::*;
 
 use crate::config::TsmtConfig;
 use crate::kernels::{dot, fast_exp, layer_norm_rows, madd, matmul, multiversion};
 use crate::layout::{Head, Layout, Stream, sinusoid_table};
+
+/// Positions a stream encodes in one pass when several are known in advance (re-encoding after
+/// the window slides, the seed frames). 32 rows per dancer make the products GEMMs that reuse
+/// each weight 32 times while keeping the scratch buffers small (a few MiB for 64 dancers).
+const CHUNK: usize = 32;
 
 /// First frame of the context used to predict frame `t` (see the module docs).
 pub(crate) fn window_start(t: usize, window: usize, keep: usize) -> usize {
@@ -45,15 +53,17 @@ struct KvCache {
     v: Vec<f32>,
 }
 
-/// One stream's cache and scratch buffers for `n` sequences decoded in lockstep.
+/// One stream's cache and scratch buffers for `n` sequences decoded in lockstep, each buffer
+/// sized for [`CHUNK`] positions per sequence; row `b * m + j` holds position `len + j` of
+/// sequence b in a pass of m positions.
 struct StreamState {
     n: usize,
     cap: usize,
     len: usize,
     layers: Vec<KvCache>,
-    /// Input features `[n, d_in]` of the position being added.
+    /// Input features `[n * m, d_in]` of the positions being added.
     inp: Vec<f32>,
-    /// Hidden state `[n, d_model]`; after a step, the stream output z of the new position.
+    /// Hidden state `[n * m, d_model]`; after a pass, the stream outputs z of the new positions.
     x: Vec<f32>,
     qkv: Vec<f32>,
     att: Vec<f32>,
@@ -78,13 +88,13 @@ impl StreamState {
                     v: vec![0.0; n * h * cap * dk],
                 })
                 .collect(),
-            inp: vec![0.0; n * d_in],
-            x: vec![0.0; n * s.d_model],
-            qkv: vec![0.0; n * 3 * h * dk],
-            att: vec![0.0; n * h * dk],
-            tmp: vec![0.0; n * s.d_model],
-            ff: vec![0.0; n * di],
-            scores: vec![0.0; n * h * cap],
+            inp: vec![0.0; n * CHUNK * d_in],
+            x: vec![0.0; n * CHUNK * s.d_model],
+            qkv: vec![0.0; n * CHUNK * 3 * h * dk],
+            att: vec![0.0; n * CHUNK * h * dk],
+            tmp: vec![0.0; n * CHUNK * s.d_model],
+            ff: vec![0.0; n * CHUNK * di],
+            scores: vec![0.0; n * CHUNK * h * cap],
         }
     }
 }
@@ -157,11 +167,16 @@ impl Engine {
         out
     }
 
-    /// Adds one position to `st` (input already in `st.x`), leaving the stream output in `st.x`.
-    fn stream_step(&self, s: &Stream, pos: &[f32], st: &mut StreamState) {
+    /// Adds `m <= CHUNK` positions to every sequence of `st` (inputs already in `st.x`, rows
+    /// `b * m + j`), leaving the stream outputs in `st.x`. Each new position attends causally to
+    /// the cache and to the earlier positions of the same pass.
+    fn stream_step(&self, s: &Stream, pos: &[f32], st: &mut StreamState, m: usize) {
+        debug_assert!((1..=CHUNK).contains(&m) && st.len + m <= st.cap);
         let (n, d, len, cap) = (st.n, s.d_model, st.len, st.cap);
-        let prow = &pos[len * d..(len + 1) * d];
-        for row in st.x.chunks_exact_mut(d) {
+        let rows = n * m;
+        for (r, row) in st.x[..rows * d].chunks_exact_mut(d).enumerate() {
+            let p = len + r % m;
+            let prow = &pos[p * d..(p + 1) * d];
             row.iter_mut().zip(prow).for_each(|(x, p)| *x += p);
         }
         let eps = self.cfg.ln_eps;
@@ -170,7 +185,7 @@ impl Engine {
             let hd = h * dk;
             matmul(
                 &st.x,
-                n,
+                rows,
                 d,
                 self.w(blk.qkv.w),
                 3 * hd,
@@ -179,40 +194,40 @@ impl Engine {
                 false,
             );
             let cache = &mut st.layers[li];
-            for b in 0..n {
-                let row = &st.qkv[b * 3 * hd..(b + 1) * 3 * hd];
+            for r in 0..rows {
+                let (b, j) = (r / m, r % m);
+                let row = &st.qkv[r * 3 * hd..(r + 1) * 3 * hd];
                 for hh in 0..h {
-                    let off = ((b * h + hh) * cap + len) * dk;
+                    let off = ((b * h + hh) * cap + len + j) * dk;
                     cache.k[off..off + dk].copy_from_slice(&row[hd + hh * dk..hd + (hh + 1) * dk]);
                     cache.v[off..off + dk]
                         .copy_from_slice(&row[2 * hd + hh * dk..2 * hd + (hh + 1) * dk]);
                 }
             }
             let scale = 1.0 / (dk as f32).sqrt();
-            let l = len + 1;
             let (qkv, kc, vc) = (&st.qkv, &cache.k, &cache.v);
-            let attend = |b: usize, out: &mut [f32], scores: &mut [f32]| {
-                let q = &qkv[b * 3 * hd..b * 3 * hd + hd];
+            let attend = |r: usize, out: &mut [f32], scores: &mut [f32]| {
+                let (b, j) = (r / m, r % m);
+                let q = &qkv[r * 3 * hd..r * 3 * hd + hd];
                 let span = h * cap * dk;
                 let (kb, vb) = (&kc[b * span..(b + 1) * span], &vc[b * span..(b + 1) * span]);
-                attend_row(q, kb, vb, h, dk, cap, l, scale, out, scores);
+                attend_row(q, kb, vb, h, dk, cap, len + j + 1, scale, out, scores);
             };
-            if n > 1 && n * h * l * dk >= 1 << 16 {
-                st.att
-                    .par_chunks_mut(hd)
-                    .zip(st.scores.par_chunks_mut(h * cap))
+            let (att, scores) = (&mut st.att[..rows * hd], &mut st.scores[..rows * h * cap]);
+            if rows > 1 && rows * h * (len + 1) * dk >= 1 << 16 {
+                att.par_chunks_mut(hd)
+                    .zip(scores.par_chunks_mut(h * cap))
                     .enumerate()
-                    .for_each(|(b, (o, s))| attend(b, o, s));
+                    .for_each(|(r, (o, s))| attend(r, o, s));
             } else {
-                st.att
-                    .chunks_mut(hd)
-                    .zip(st.scores.chunks_mut(h * cap))
+                att.chunks_mut(hd)
+                    .zip(scores.chunks_mut(h * cap))
                     .enumerate()
-                    .for_each(|(b, (o, s))| attend(b, o, s));
+                    .for_each(|(r, (o, s))| attend(r, o, s));
             }
             matmul(
                 &st.att,
-                n,
+                rows,
                 hd,
                 self.w(blk.out.w),
                 d,
@@ -220,12 +235,21 @@ impl Engine {
                 &mut st.tmp,
                 false,
             );
-            st.x.iter_mut().zip(&st.tmp).for_each(|(x, t)| *x += t);
-            layer_norm_rows(&mut st.x, d, self.w(blk.ln1.g), self.w(blk.ln1.b), eps);
+            st.x[..rows * d]
+                .iter_mut()
+                .zip(&st.tmp)
+                .for_each(|(x, t)| *x += t);
+            layer_norm_rows(
+                &mut st.x[..rows * d],
+                d,
+                self.w(blk.ln1.g),
+                self.w(blk.ln1.b),
+                eps,
+            );
             let di = blk.ff1.d_out;
             matmul(
                 &st.x,
-                n,
+                rows,
                 d,
                 self.w(blk.ff1.w),
                 di,
@@ -233,10 +257,10 @@ impl Engine {
                 &mut st.ff,
                 false,
             );
-            st.ff.iter_mut().for_each(|v| *v = v.max(0.0));
+            st.ff[..rows * di].iter_mut().for_each(|v| *v = v.max(0.0));
             matmul(
                 &st.ff,
-                n,
+                rows,
                 di,
                 self.w(blk.ff2.w),
                 d,
@@ -244,10 +268,19 @@ impl Engine {
                 &mut st.tmp,
                 false,
             );
-            st.x.iter_mut().zip(&st.tmp).for_each(|(x, t)| *x += t);
-            layer_norm_rows(&mut st.x, d, self.w(blk.ln2.g), self.w(blk.ln2.b), eps);
+            st.x[..rows * d]
+                .iter_mut()
+                .zip(&st.tmp)
+                .for_each(|(x, t)| *x += t);
+            layer_norm_rows(
+                &mut st.x[..rows * d],
+                d,
+                self.w(blk.ln2.g),
+                self.w(blk.ln2.b),
+                eps,
+            );
         }
-        st.len += 1;
+        st.len += m;
     }
 }
 
@@ -361,19 +394,23 @@ impl<'e> Decoder<'e> {
                 a.len = 0;
             }
         }
-        // Pose stream must hold frames s .. t-1, the audio stream frames s .. t.
+        // Pose stream must hold frames s .. t-1, the audio stream frames s .. t. Known frames go
+        // in passes of up to CHUNK positions; the newest one alone, so its output (the head's
+        // input) is row b of `x` for every dancer.
         while self.pose.len < t - s {
             let f = s + self.pose.len;
-            self.pose_input(f, history);
+            let m = pass_len(t - f);
+            self.pose_input(f, m, history);
             self.e
-                .stream_step(&self.e.layout.pose, &self.e.pos_pose, &mut self.pose);
+                .stream_step(&self.e.layout.pose, &self.e.pos_pose, &mut self.pose, m);
         }
         if let Some(st) = &mut self.audio {
             while st.len < t - s + 1 {
                 let f = s + st.len;
-                audio_input(self.e, &self.aemb, f, s, st);
+                let m = pass_len(t + 1 - f);
+                audio_input(self.e, &self.aemb, f, m, s, st);
                 if let Some(a) = &self.e.layout.audio {
-                    self.e.stream_step(a, &self.e.pos_audio, st);
+                    self.e.stream_step(a, &self.e.pos_audio, st, m);
                 }
             }
         }
@@ -381,8 +418,9 @@ impl<'e> Decoder<'e> {
         &self.logits
     }
 
-    /// Embeds frame `f` of every dancer into the pose stream's input and projects it to D^M.
-    fn pose_input(&mut self, f: usize, history: &[u16]) {
+    /// Embeds frames `f0 .. f0 + m` of every dancer into the pose stream's input (row
+    /// `b * m + j` for frame `f0 + j` of dancer b) and projects them to D^M.
+    fn pose_input(&mut self, f0: usize, m: usize, history: &[u16]) {
         let e = self.e;
         let (c, l) = (&e.cfg, &e.layout);
         let (p, de, n) = (c.pose_dims, c.embed_dim, self.n);
@@ -390,9 +428,10 @@ impl<'e> Decoder<'e> {
         let emb = e.w(l.tok_emb);
         let a = l.audio_in.dim;
         let single = l.audio.is_none() && a > 0;
-        for b in 0..n {
+        for r in 0..n * m {
+            let (b, f) = (r / m, f0 + r % m);
             let toks = &history[(f * n + b) * p..(f * n + b + 1) * p];
-            let row = &mut self.pose.inp[b * d_in..(b + 1) * d_in];
+            let row = &mut self.pose.inp[r * d_in..(r + 1) * d_in];
             for (ci, &tok) in toks.iter().enumerate() {
                 let tok = (tok as usize).min(c.n_bins - 1);
                 row[ci * de..(ci + 1) * de].copy_from_slice(&emb[tok * de..(tok + 1) * de]);
@@ -406,7 +445,7 @@ impl<'e> Decoder<'e> {
         let pi = &l.pose_in;
         matmul(
             &self.pose.inp,
-            n,
+            n * m,
             d_in,
             e.w(pi.w),
             pi.d_out,
@@ -422,7 +461,8 @@ impl<'e> Decoder<'e> {
         let n = self.n;
         let dm = c.pose.d_model;
         let out = c.pose_dims * c.n_bins;
-        let za = self.audio.as_ref().map(|a| &a.x[..]);
+        // The audio stream's output z^A_t: row 0 of its hidden state after the last pass.
+        let za = (self.audio.as_ref().zip(l.audio.as_ref())).map(|(a, s)| &a.x[..s.d_model]);
         match l.head {
             Head::Paper { wx, wa } => {
                 matmul(
@@ -487,22 +527,37 @@ impl<'e> Decoder<'e> {
     }
 }
 
-/// Causal-conv input of audio frame `f` in a window starting at `s`: the embeddings of frames
-/// `f - (k - 1) .. f`, zero before the window start (as the burn forward pads each window).
-fn audio_input(e: &Engine, aemb: &[f32], f: usize, s: usize, st: &mut StreamState) {
+/// Positions to encode in the next pass when `remaining` are due: up to [`CHUNK`] at once,
+/// but the last one alone (see [`Decoder::step`]).
+fn pass_len(remaining: usize) -> usize {
+    if remaining <= 1 {
+        1
+    } else {
+        (remaining - 1).min(CHUNK)
+    }
+}
+
+/// Causal-conv inputs of audio frames `f0 .. f0 + m` in a window starting at `s` (row j for
+/// frame `f = f0 + j`): the embeddings of frames `f - (k - 1) .. f`, zero before the window
+/// start (as the burn forward pads each window).
+fn audio_input(e: &Engine, aemb: &[f32], f0: usize, m: usize, s: usize, st: &mut StreamState) {
     let a = e.layout.audio_in.dim;
     let k = e.cfg.audio_conv_kernel;
-    for j in 0..k {
-        let dst = &mut st.inp[j * a..(j + 1) * a];
-        match (f + j).checked_sub(k - 1) {
-            Some(g) if g >= s => dst.copy_from_slice(&aemb[g * a..(g + 1) * a]),
-            _ => dst.fill(0.0),
+    for r in 0..m {
+        let f = f0 + r;
+        for j in 0..k {
+            let o = (r * k + j) * a;
+            let dst = &mut st.inp[o..o + a];
+            match (f + j).checked_sub(k - 1) {
+                Some(g) if g >= s => dst.copy_from_slice(&aemb[g * a..(g + 1) * a]),
+                _ => dst.fill(0.0),
+            }
         }
     }
     if let Some(conv) = &e.layout.audio_conv {
         matmul(
             &st.inp,
-            1,
+            m,
             conv.d_in,
             e.w(conv.w),
             conv.d_out,
@@ -516,6 +571,53 @@ fn audio_input(e: &Engine, aemb: &[f32], f: usize, s: usize, st: &mut StreamStat
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::layout::Layout;
+
+    #[test]
+    fn dancers_decoded_together_match_each_decoded_alone() {
+        // Window 16 slides every 8 frames, so the kept frames are re-encoded in multi-position
+        // passes whose rows interleave the dancers.
+        let cfg = TsmtConfig {
+            window: 16,
+            ..TsmtConfig::tiny()
+        };
+        let e = Engine::new(&cfg, Layout::new(&cfg).init(2));
+        let (n, frames, p) = (3, 40, cfg.pose_dims);
+        let mfcc: Vec<f32> = (0..frames * cfg.mfcc_dims)
+            .map(|i| (i as f32 * 0.37).sin())
+            .collect();
+        let beats: Vec<bool> = (0..frames).map(|f| f % 5 == 0).collect();
+        let tok = |f: usize, b: usize, c: usize| ((f * 31 + b * 97 + c * 13) % cfg.n_bins) as u16;
+        let together: Vec<u16> = (0..frames * n * p)
+            .map(|i| tok(i / (n * p), i / p % n, i % p))
+            .collect();
+        let mut dec = Decoder::new(&e, n, &mfcc, &beats, frames);
+        let mut alone: Vec<Decoder> = (0..n)
+            .map(|_| Decoder::new(&e, 1, &mfcc, &beats, frames))
+            .collect();
+        let row = p * cfg.n_bins;
+        for t in 1..frames {
+            let all = dec.step(t, &together).to_vec();
+            for (b, d) in alone.iter_mut().enumerate() {
+                let hist: Vec<u16> = (0..frames * p).map(|i| tok(i / p, b, i % p)).collect();
+                let one = d.step(t, &hist);
+                let worst = one
+                    .iter()
+                    .zip(&all[b * row..(b + 1) * row])
+                    .map(|(a, c)| (a - c).abs())
+                    .fold(0.0f32, f32::max);
+                assert!(worst <= 1e-4, "frame {t} dancer {b}: {worst}");
+            }
+        }
+    }
+
+    #[test]
+    fn pass_len_encodes_the_newest_position_alone() {
+        assert_eq!(pass_len(1), 1);
+        assert_eq!(pass_len(2), 1);
+        assert_eq!(pass_len(8), 7);
+        assert_eq!(pass_len(1000), CHUNK);
+    }
 
     #[test]
     fn window_start_keeps_between_keep_and_window_frames() {
