@@ -222,21 +222,9 @@ fn convert(args: ConvertArgs) -> anyhow::Result<()> {
 mod tests {
     use super::*;
 
-    fn data(rel: &str) -> PathBuf {
-        let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../.data")
-            .join(rel);
-        assert!(
-            p.exists(),
-            "{} missing: run scripts/fetch-test-data",
-            p.display()
-        );
-        p
-    }
-
     #[test]
     fn info_and_convert_on_cmu_01_01() {
-        let input = data("bvh/01_01.bvh");
+        let input = choreo_testdata::path("bvh/01_01.bvh");
         let m = io::read(&input).unwrap();
         let text = summary(&input, &m);
         for want in [
