@@ -12,6 +12,10 @@
 //! batches of up to [`CHUNK`] positions per pass (one GEMM over `n * CHUNK` rows per weight
 //! matrix, causal attention inside the batch) instead of one position at a time, so the weights
 //! are read once per batch rather than once per position.
+//!
+//! The audio stream does not depend on sampled tokens, so it runs ahead: one pass encodes the
+//! next [`CHUNK`] frames of the current window and the paper head's audio term `W^A z^A` of all
+//! of them is one GEMM, instead of a vector-matrix product (3.7 MB of weights) per frame.
 
 use rayon::prelude::*;
 
@@ -341,6 +345,12 @@ pub(crate) struct Decoder<'e> {
     keep: usize,
     /// Logits `[n, pose_dims * n_bins]` of the last [`Decoder::step`].
     pub logits: Vec<f32>,
+    /// First frame whose audio output is held in `za` (and `head_a`), and how many are.
+    za0: usize,
+    za_len: usize,
+    /// Audio stream outputs z^A `[CHUNK, audio d_model]` of frames `za0 ..`.
+    za: Vec<f32>,
+    /// Paper head's audio term `W^A z^A` `[CHUNK, pose_dims * n_bins]` of the same frames.
     head_a: Vec<f32>,
     head_in: Vec<f32>,
     head_r: Vec<f32>,
@@ -375,7 +385,13 @@ impl<'e> Decoder<'e> {
             start: 0,
             keep: keep_frames(c.window),
             logits: vec![0.0; n * out],
-            head_a: vec![0.0; out],
+            za0: 0,
+            za_len: 0,
+            za: vec![0.0; CHUNK * l.audio.as_ref().map_or(0, |a| a.d_model)],
+            head_a: match l.head {
+                Head::Paper { wa: Some(_), .. } => vec![0.0; CHUNK * out],
+                _ => Vec::new(),
+            },
             head_in,
             head_r,
         }
@@ -390,6 +406,7 @@ impl<'e> Decoder<'e> {
         if s != self.start {
             self.start = s;
             self.pose.len = 0;
+            self.za_len = 0;
             if let Some(a) = &mut self.audio {
                 a.len = 0;
             }
@@ -404,18 +421,48 @@ impl<'e> Decoder<'e> {
             self.e
                 .stream_step(&self.e.layout.pose, &self.e.pos_pose, &mut self.pose, m);
         }
-        if let Some(st) = &mut self.audio {
-            while st.len < t - s + 1 {
-                let f = s + st.len;
-                let m = pass_len(t + 1 - f);
-                audio_input(self.e, &self.aemb, f, m, s, st);
-                if let Some(a) = &self.e.layout.audio {
-                    self.e.stream_step(a, &self.e.pos_audio, st, m);
-                }
-            }
+        if self.audio.is_some() && !(self.za0..self.za0 + self.za_len).contains(&t) {
+            self.audio_ahead(t, s);
         }
-        self.head();
+        self.head(t);
         &self.logits
+    }
+
+    /// Brings the audio stream (window starting at `s`) up to frame `t`, then encodes frames
+    /// `t ..` up to [`CHUNK`] at once, without leaving the window or the song, keeping their
+    /// outputs in `za` and the paper head's audio term of each in `head_a`.
+    fn audio_ahead(&mut self, t: usize, s: usize) {
+        let e = self.e;
+        let (Some(st), Some(stream)) = (&mut self.audio, &e.layout.audio) else {
+            return;
+        };
+        let da = stream.d_model;
+        // Frames of the window before t whose outputs are not needed (after a slide).
+        while s + st.len < t {
+            let f = s + st.len;
+            let m = (t - f).min(CHUNK);
+            audio_input(e, &self.aemb, f, m, s, st);
+            e.stream_step(stream, &e.pos_audio, st, m);
+        }
+        let end = (s + e.cfg.window).min(self.frames);
+        let m = (end - t).clamp(1, CHUNK);
+        audio_input(e, &self.aemb, t, m, s, st);
+        e.stream_step(stream, &e.pos_audio, st, m);
+        self.za[..m * da].copy_from_slice(&st.x[..m * da]);
+        (self.za0, self.za_len) = (t, m);
+        if let Head::Paper { wa: Some(wa), .. } = e.layout.head {
+            let out = e.cfg.pose_dims * e.cfg.n_bins;
+            matmul(
+                &self.za,
+                m,
+                da,
+                e.w(wa.w),
+                out,
+                None,
+                &mut self.head_a,
+                false,
+            );
+        }
     }
 
     /// Embeds frames `f0 .. f0 + m` of every dancer into the pose stream's input (row
@@ -455,14 +502,20 @@ impl<'e> Decoder<'e> {
         );
     }
 
-    fn head(&mut self) {
+    /// Logits of frame `t` from the pose stream's newest output and the audio of frame t.
+    fn head(&mut self, t: usize) {
         let e = self.e;
         let (c, l) = (&e.cfg, &e.layout);
         let n = self.n;
         let dm = c.pose.d_model;
         let out = c.pose_dims * c.n_bins;
-        // The audio stream's output z^A_t: row 0 of its hidden state after the last pass.
-        let za = (self.audio.as_ref().zip(l.audio.as_ref())).map(|(a, s)| &a.x[..s.d_model]);
+        // The audio stream's output z^A_t and the head's audio term, computed ahead.
+        // Row of frame t among them (0 without an audio stream).
+        let j = t.saturating_sub(self.za0);
+        let za = l
+            .audio
+            .as_ref()
+            .map(|a| &self.za[j * a.d_model..(j + 1) * a.d_model]);
         match l.head {
             Head::Paper { wx, wa } => {
                 matmul(
@@ -475,20 +528,11 @@ impl<'e> Decoder<'e> {
                     &mut self.logits,
                     false,
                 );
-                if let (Some(wa), Some(za)) = (wa, za) {
-                    // The audio term is shared by all dancers: compute it once.
-                    matmul(
-                        za,
-                        1,
-                        wa.d_in,
-                        e.w(wa.w),
-                        out,
-                        None,
-                        &mut self.head_a,
-                        false,
-                    );
+                if wa.is_some() && za.is_some() {
+                    // The audio term is shared by all dancers and was computed ahead.
+                    let ha = &self.head_a[j * out..(j + 1) * out];
                     for row in self.logits.chunks_exact_mut(out) {
-                        row.iter_mut().zip(&self.head_a).for_each(|(o, a)| *o += a);
+                        row.iter_mut().zip(ha).for_each(|(o, a)| *o += a);
                     }
                 }
             }
