@@ -169,21 +169,31 @@ multiversion! {
 /// Dot product.
 #[inline(always)]
 pub(crate) fn dot<const FMA: bool>(a: &[f32], b: &[f32]) -> f32 {
-    // Eight independent accumulators let the compiler keep a SIMD register of partial sums;
+    // 32 independent accumulators: the compiler keeps them in four SIMD registers, so four
+    // multiply-add chains run at once instead of one chain waiting on each add's latency (the
+    // attention scores are dot products of 128-wide rows, where one chain was 4x slower).
     // `chunks_exact` removes the bounds checks that would block vectorisation.
-    let mut acc = [0.0f32; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    const W: usize = 32;
+    let mut acc = [0.0f32; W];
+    let (ca, cb) = (a.chunks_exact(W), b.chunks_exact(W));
     let (ra, rb) = (ca.remainder(), cb.remainder());
     for (x, y) in ca.zip(cb) {
-        for l in 0..8 {
+        for l in 0..W {
             acc[l] = madd::<FMA>(x[l], y[l], acc[l]);
         }
     }
-    let mut s: f32 = acc.iter().sum();
-    for (x, y) in ra.iter().zip(rb) {
-        s += x * y;
+    for (i, (x, y)) in ra.iter().zip(rb).enumerate() {
+        acc[i] = madd::<FMA>(*x, *y, acc[i]);
     }
-    s
+    // Pairwise reduction of the lanes, also vectorisable.
+    let mut half = W / 2;
+    while half > 0 {
+        for l in 0..half {
+            acc[l] += acc[l + half];
+        }
+        half /= 2;
+    }
+    acc[0]
 }
 
 /// `e^x` for `x <= 0` (clamped below at -87), relative error below 3e-7: Cody-Waite reduction
@@ -245,6 +255,21 @@ mod tests {
             for i in 0..m * n {
                 let want = 2.0 * r[i] + bias[i % n];
                 assert!((out[i] - want).abs() < 1e-3 * (1.0 + want.abs()));
+            }
+        }
+    }
+
+    #[test]
+    fn dot_matches_naive_sum_for_every_remainder() {
+        for len in [0, 1, 7, 31, 32, 33, 128, 131] {
+            let a: Vec<f32> = (0..len).map(|i| (i as f32 * 0.7).sin()).collect();
+            let b: Vec<f32> = (0..len).map(|i| (i as f32 * 1.3).cos()).collect();
+            let want: f64 = a.iter().zip(&b).map(|(x, y)| *x as f64 * *y as f64).sum();
+            for got in [dot::<false>(&a, &b), dot::<true>(&a, &b)] {
+                assert!(
+                    (got as f64 - want).abs() < 1e-5,
+                    "len {len}: {got} vs {want}"
+                );
             }
         }
     }
