@@ -1,7 +1,6 @@
 //! Writing mono WAV files (16-bit PCM, the most portable choice) atomically, and the click
 //! track used to listen to beats.
 
-use std::io::Write;
 use std::path::Path;
 
 use crate::AudioError;
@@ -41,32 +40,10 @@ pub fn write_wav(path: &Path, audio: &Audio) -> Result<(), AudioError> {
 
 /// Writes `bytes` to `path` via a temporary sibling file and a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), AudioError> {
-    let werr = |source| AudioError::Write {
+    choreo_atomic::write(path, bytes).map_err(|source| AudioError::Write {
         path: path.to_path_buf(),
         source,
-    };
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .ok_or_else(|| werr(std::io::Error::other("not a file path")))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.map_err(werr)
+    })
 }
 
 /// Adds a short click (a 1 kHz tone burst of 30 ms with a 5 ms fade-out... a "tick") at every

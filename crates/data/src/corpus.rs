@@ -11,7 +11,7 @@ use crate::DataError;
 use crate::choreograph::{Choreography, Placement};
 use npyz::WriterBuilder;
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Frames per window (20 s at 24 fps).
 pub const WINDOW: usize = 480;
@@ -383,21 +383,7 @@ pub fn atomic_write(
     path: &Path,
     fill: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>,
 ) -> Result<(), DataError> {
-    let tmp: PathBuf = {
-        let mut name = path.file_name().unwrap_or_default().to_os_string();
-        name.push(format!(".tmp-{}", std::process::id()));
-        path.with_file_name(name)
-    };
-    let result = (|| {
-        let mut file = std::fs::File::create(&tmp)?;
-        fill(&mut file)?;
-        file.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    result.map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        DataError::io(path, e)
-    })
+    choreo_atomic::write_with(path, fill).map_err(|e| DataError::io(path, e))
 }
 
 #[cfg(test)]

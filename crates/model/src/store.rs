@@ -1,7 +1,6 @@
-//! File helpers shared by checkpoints: atomic writes and named f32 matrices in safetensors.
+//! File helpers shared by checkpoints: atomic writes (via choreo-atomic) and named f32 matrices in safetensors.
 
 use std::collections::HashMap;
-use std::io::Write;
 use std::path::Path;
 
 use safetensors::{Dtype, SafeTensors, tensor::TensorView};
@@ -10,22 +9,7 @@ use crate::ModelError;
 
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder, fsync, rename.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
-    let dir = path.parent().unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.map_err(|e| ModelError::io(path, e))
+    choreo_atomic::write(path, bytes).map_err(|e| ModelError::io(path, e))
 }
 
 /// Serialises `(name, shape, values)` triples as f32 safetensors with string metadata.

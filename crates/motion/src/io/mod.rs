@@ -18,7 +18,7 @@ pub mod json;
 pub mod npy;
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use crate::{Motion, MotionError};
 
@@ -120,22 +120,7 @@ pub(crate) fn atomic_write(
     path: &Path,
     fill: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>,
 ) -> Result<(), MotionError> {
-    let dir: PathBuf = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".choreo-")
-        .suffix(".tmp")
-        .tempfile_in(&dir)
-        .map_err(io_err(path))?;
-    fill(tmp.as_file_mut()).map_err(io_err(path))?;
-    tmp.as_file_mut().sync_all().map_err(io_err(path))?;
-    tmp.persist(path).map_err(|e| MotionError::Io {
-        path: path.to_path_buf(),
-        source: e.error,
-    })?;
-    Ok(())
+    choreo_atomic::write_with(path, fill).map_err(io_err(path))
 }
 
 #[cfg(test)]

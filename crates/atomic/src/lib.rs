@@ -1,0 +1,81 @@
+//! Atomic file writes: a reader never sees a half-written output, and a failed write leaves the
+//! previous file untouched (user data is never lost or overwritten by a partial result).
+//!
+//! The bytes go to a temporary file in the destination's own folder (so the final rename stays
+//! on one filesystem and is atomic), are synced to disk, and the file is renamed over the target.
+//! On any error the temporary file is removed.
+//!
+//! ```
+//! let dir = tempfile::tempdir().unwrap();
+//! let out = dir.path().join("dance.json");
+//! choreo_atomic::write(&out, b"{}").unwrap();
+//! assert_eq!(std::fs::read(&out).unwrap(), b"{}");
+//! ```
+
+use std::fs::File;
+use std::io::{self, Write};
+use std::path::Path;
+
+/// Writes through `fill` into a temporary sibling of `path`, syncs, then renames it over `path`.
+pub fn write_with(path: &Path, fill: impl FnOnce(&mut File) -> io::Result<()>) -> io::Result<()> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if path.file_name().is_none() {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            "the output path names no file",
+        ));
+    }
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".choreo-")
+        .suffix(".tmp")
+        .tempfile_in(dir)?;
+    fill(tmp.as_file_mut())?;
+    tmp.as_file_mut().sync_all()?;
+    // On failure `persist` hands the temporary file back; dropping it deletes it.
+    tmp.persist(path).map_err(|e| e.error)?;
+    Ok(())
+}
+
+/// Writes `bytes` to `path` atomically (see [`write_with`]).
+pub fn write(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    write_with(path, |f| f.write_all(bytes))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn failed_fill_keeps_the_old_file_and_leaves_no_temporary() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("out.bvh");
+        write(&out, b"old").unwrap();
+        let err = write_with(&out, |f| {
+            f.write_all(b"partial")?;
+            Err(io::Error::other("disk full"))
+        })
+        .unwrap_err();
+        assert_eq!(err.to_string(), "disk full");
+        assert_eq!(std::fs::read(&out).unwrap(), b"old");
+        let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(names.len(), 1, "temporary file left behind");
+    }
+
+    #[test]
+    fn replaces_an_existing_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("report.md");
+        write(&out, b"one").unwrap();
+        write(&out, b"two").unwrap();
+        assert_eq!(std::fs::read(&out).unwrap(), b"two");
+    }
+
+    #[test]
+    fn missing_folder_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        assert!(write(&dir.path().join("no/such/dir/x.npz"), b"x").is_err());
+    }
+}
