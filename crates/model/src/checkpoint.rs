@@ -152,19 +152,22 @@ impl Checkpoint {
         })
     }
 
-    /// Writes config, preprocessing and weights (no training state) to `dir`, atomically.
+    /// Writes config, preprocessing and weights (no training state) to `dir`, each file atomically.
+    ///
+    /// Unlike [`Checkpoint::save`], this writes its files into `dir` one by one (each atomically)
+    /// and never removes the folder: an export folder may hold the user's own files (a model card).
     pub fn save_final(&self, dir: &Path) -> Result<(), ModelError> {
         let stripped = Checkpoint {
             train_state: None,
             optimizer: None,
             ..self.clone()
         };
-        stripped.save(dir)
+        std::fs::create_dir_all(dir).map_err(|e| ModelError::io(dir, e))?;
+        stripped.write_files(dir)
     }
 
     /// Writes everything this checkpoint holds to `dir`, atomically replacing any previous one.
     pub fn save(&self, dir: &Path) -> Result<(), ModelError> {
-        let layout = Layout::new(&self.config);
         let parent = dir.parent().unwrap_or(Path::new("."));
         std::fs::create_dir_all(parent).map_err(|e| ModelError::io(parent, e))?;
         let name = dir
@@ -176,37 +179,7 @@ impl Checkpoint {
             std::fs::remove_dir_all(&tmp).map_err(|e| ModelError::io(&tmp, e))?;
         }
         std::fs::create_dir_all(&tmp).map_err(|e| ModelError::io(&tmp, e))?;
-        let json = |v: &dyn erased::Json, p: &Path| v.to_json().map_err(|e| format_err(p, e));
-        write_atomic(
-            &tmp.join(CONFIG),
-            json(&self.config, &tmp.join(CONFIG))?.as_bytes(),
-        )?;
-        write_atomic(
-            &tmp.join(PREPROCESSING),
-            json(&self.preprocessing, &tmp.join(PREPROCESSING))?.as_bytes(),
-        )?;
-        let named: Vec<(String, [usize; 2], &[f32])> = layout
-            .specs
-            .iter()
-            .zip(&self.weights)
-            .map(|(s, w)| (s.name.clone(), s.shape, w.as_slice()))
-            .collect();
-        let meta = HashMap::from([("format".to_string(), "choreo-tsmt".to_string())]);
-        let wpath = tmp.join(WEIGHTS);
-        write_atomic(&wpath, &to_safetensors(&named, meta.clone(), &wpath)?)?;
-        if let (Some(state), Some((m, v, step))) = (&self.train_state, &self.optimizer) {
-            write_atomic(&tmp.join(STATE), json(state, &tmp.join(STATE))?.as_bytes())?;
-            let step_halves = [(step >> 24) as f32, (step & ((1 << 24) - 1)) as f32];
-            let mut named: Vec<(String, [usize; 2], &[f32])> = Vec::new();
-            for (prefix, moments) in [("m", m), ("v", v)] {
-                for (s, w) in layout.specs.iter().zip(moments) {
-                    named.push((format!("{prefix}.{}", s.name), s.shape, w.as_slice()));
-                }
-            }
-            named.push(("adam_step".into(), [1, 2], &step_halves));
-            let opath = tmp.join(OPTIMIZER);
-            write_atomic(&opath, &to_safetensors(&named, meta, &opath)?)?;
-        }
+        self.write_files(&tmp)?;
         let old = parent.join(format!("{name}.old"));
         if old.exists() {
             std::fs::remove_dir_all(&old).map_err(|e| ModelError::io(&old, e))?;
@@ -217,6 +190,43 @@ impl Checkpoint {
         std::fs::rename(&tmp, dir).map_err(|e| ModelError::io(dir, e))?;
         if old.exists() {
             std::fs::remove_dir_all(&old).map_err(|e| ModelError::io(&old, e))?;
+        }
+        Ok(())
+    }
+
+    /// Writes config, preprocessing, weights and (when present) training state into `dir`.
+    fn write_files(&self, dir: &Path) -> Result<(), ModelError> {
+        let layout = Layout::new(&self.config);
+        let json = |v: &dyn erased::Json, p: &Path| v.to_json().map_err(|e| format_err(p, e));
+        write_atomic(
+            &dir.join(CONFIG),
+            json(&self.config, &dir.join(CONFIG))?.as_bytes(),
+        )?;
+        write_atomic(
+            &dir.join(PREPROCESSING),
+            json(&self.preprocessing, &dir.join(PREPROCESSING))?.as_bytes(),
+        )?;
+        let named: Vec<(String, [usize; 2], &[f32])> = layout
+            .specs
+            .iter()
+            .zip(&self.weights)
+            .map(|(s, w)| (s.name.clone(), s.shape, w.as_slice()))
+            .collect();
+        let meta = HashMap::from([("format".to_string(), "choreo-tsmt".to_string())]);
+        let wpath = dir.join(WEIGHTS);
+        write_atomic(&wpath, &to_safetensors(&named, meta.clone(), &wpath)?)?;
+        if let (Some(state), Some((m, v, step))) = (&self.train_state, &self.optimizer) {
+            write_atomic(&dir.join(STATE), json(state, &dir.join(STATE))?.as_bytes())?;
+            let step_halves = [(step >> 24) as f32, (step & ((1 << 24) - 1)) as f32];
+            let mut named: Vec<(String, [usize; 2], &[f32])> = Vec::new();
+            for (prefix, moments) in [("m", m), ("v", v)] {
+                for (s, w) in layout.specs.iter().zip(moments) {
+                    named.push((format!("{prefix}.{}", s.name), s.shape, w.as_slice()));
+                }
+            }
+            named.push(("adam_step".into(), [1, 2], &step_halves));
+            let opath = dir.join(OPTIMIZER);
+            write_atomic(&opath, &to_safetensors(&named, meta, &opath)?)?;
         }
         Ok(())
     }
@@ -269,6 +279,22 @@ mod tests {
         let d = std::env::temp_dir().join(format!("choreo-ckpt-{tag}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
         d
+    }
+
+    #[test]
+    fn export_keeps_the_users_other_files() {
+        let dir = temp("export");
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("README.md"), "model card").unwrap();
+        let ck = tiny_checkpoint();
+        ck.save_final(&dir).unwrap();
+        ck.save_final(&dir).unwrap();
+        assert_eq!(
+            std::fs::read_to_string(dir.join("README.md")).unwrap(),
+            "model card"
+        );
+        assert_eq!(Checkpoint::load(&dir).unwrap().weights, ck.weights);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
