@@ -239,12 +239,9 @@ impl Engine {
                 &mut st.tmp,
                 false,
             );
-            st.x[..rows * d]
-                .iter_mut()
-                .zip(&st.tmp)
-                .for_each(|(x, t)| *x += t);
-            layer_norm_rows(
+            add_and_norm(
                 &mut st.x[..rows * d],
+                &st.tmp,
                 d,
                 self.w(blk.ln1.g),
                 self.w(blk.ln1.b),
@@ -272,12 +269,9 @@ impl Engine {
                 &mut st.tmp,
                 false,
             );
-            st.x[..rows * d]
-                .iter_mut()
-                .zip(&st.tmp)
-                .for_each(|(x, t)| *x += t);
-            layer_norm_rows(
+            add_and_norm(
                 &mut st.x[..rows * d],
+                &st.tmp,
                 d,
                 self.w(blk.ln2.g),
                 self.w(blk.ln2.b),
@@ -610,6 +604,12 @@ fn audio_input(e: &Engine, aemb: &[f32], f0: usize, m: usize, s: usize, st: &mut
             false,
         );
     }
+}
+
+/// The post-LN residual step of a block: `x = LayerNorm(x + delta)` row by row.
+fn add_and_norm(x: &mut [f32], delta: &[f32], d: usize, g: &[f32], b: &[f32], eps: f32) {
+    x.iter_mut().zip(delta).for_each(|(x, t)| *x += t);
+    layer_norm_rows(x, d, g, b, eps);
 }
 
 #[cfg(test)]
