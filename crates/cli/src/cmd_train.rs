@@ -149,6 +149,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&file.run_dir)
         .with_context(|| format!("creating {}", file.run_dir.display()))?;
     let log_path = file.run_dir.join("progress.csv");
+    if args.resume {
+        forget_steps_after_checkpoint(&log_path, &file.run_dir)?;
+    }
     let new_log = !log_path.exists() || !args.resume;
     let mut log = std::fs::OpenOptions::new()
         .create(true)
@@ -239,9 +242,55 @@ fn export_model(run_dir: &Path, dir: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// After a kill, the log holds steps the checkpoint never saw; resuming redoes them, so drop
+/// their rows to keep one row per step.
+fn forget_steps_after_checkpoint(log_path: &Path, run_dir: &Path) -> anyhow::Result<()> {
+    let Ok(text) = std::fs::read_to_string(log_path) else {
+        return Ok(()); // no log yet
+    };
+    let Some(step) = Checkpoint::load(run_dir)
+        .ok()
+        .and_then(|ck| ck.train_state.map(|st| st.global_step))
+    else {
+        return Ok(()); // nothing to resume from: train() reports that
+    };
+    let kept = log_rows_up_to_step(&text, step);
+    if kept.len() != text.len() {
+        choreo_atomic::write(log_path, kept.as_bytes())
+            .with_context(|| format!("rewriting {}", log_path.display()))?;
+    }
+    Ok(())
+}
+
+/// The header and every row of a progress log whose `step` column is at most `step`.
+fn log_rows_up_to_step(text: &str, step: u64) -> String {
+    text.lines()
+        .enumerate()
+        .filter(|(i, line)| {
+            *i == 0
+                || line
+                    .split(',')
+                    .nth(2)
+                    .and_then(|v| v.parse::<u64>().ok())
+                    .is_some_and(|s| s <= step)
+        })
+        .map(|(_, line)| format!("{line}\n"))
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn resumed_log_drops_the_steps_after_the_checkpoint() {
+        let log = "unix_time,epoch,step,loss\n1,0,1,5.7\n2,0,2,5.6\n3,0,3,5.5\n";
+        assert_eq!(
+            log_rows_up_to_step(log, 2),
+            "unix_time,epoch,step,loss\n1,0,1,5.7\n2,0,2,5.6\n"
+        );
+        assert_eq!(log_rows_up_to_step(log, 9), log);
+    }
 
     #[test]
     fn model_overrides_merge_into_the_preset() {
