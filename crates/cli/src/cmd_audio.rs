@@ -184,6 +184,23 @@ fn workspace_script(name: &str) -> anyhow::Result<PathBuf> {
         .with_context(|| format!("tools/oracles/{name} not found (run from the choreo checkout)"))
 }
 
+/// Runs the Python oracle `tools/oracles/NAME` with the arguments `args` adds; its stdout.
+fn run_oracle(name: &str, args: impl FnOnce(&mut Process)) -> anyhow::Result<Vec<u8>> {
+    let script = workspace_script(name)?;
+    let mut cmd = Process::new("python3");
+    cmd.arg(&script);
+    args(&mut cmd);
+    let out = cmd.output().context("running python3")?;
+    if !out.status.success() {
+        bail!(
+            "{} failed:\n{}",
+            script.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    Ok(out.stdout)
+}
+
 /// A scratch folder removed on drop.
 struct Scratch(PathBuf);
 
@@ -283,20 +300,10 @@ fn beat_eval_cmd(
     let mut lib: std::collections::HashMap<String, serde_json::Value> = Default::default();
     if librosa {
         eprintln!("running librosa on {} songs ...", f32_files.len());
-        let script = workspace_script("audio_beats.py")?;
-        let out = Process::new("python3")
-            .arg(&script)
-            .args(&f32_files)
-            .output()
-            .context("running python3")?;
-        if !out.status.success() {
-            bail!(
-                "{} failed:\n{}",
-                script.display(),
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
-        for line in String::from_utf8_lossy(&out.stdout).lines() {
+        let stdout = run_oracle("audio_beats.py", |cmd| {
+            cmd.args(&f32_files);
+        })?;
+        for line in String::from_utf8_lossy(&stdout).lines() {
             let v: serde_json::Value = serde_json::from_str(line).context("oracle output")?;
             if let Some(n) = v.get("name").and_then(|n| n.as_str()) {
                 lib.insert(n.to_string(), v.clone());
@@ -411,28 +418,18 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
     if args.librosa {
         let raw = scratch.0.join("prepared.f32");
         write_f32(&raw, &audio.samples)?;
-        let script = workspace_script("audio_bench.py")?;
-        let out = Process::new("python3")
-            .arg(&script)
-            .arg("--audio")
-            .arg(&raw)
-            .arg("--file")
-            .arg(&file)
-            .arg("--fps")
-            .arg(args.fps.to_string())
-            .arg("--repeat")
-            .arg(args.repeat.to_string())
-            .output()
-            .context("running python3")?;
-        if !out.status.success() {
-            bail!(
-                "{} failed:\n{}",
-                script.display(),
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
+        let stdout = run_oracle("audio_bench.py", |cmd| {
+            cmd.arg("--audio")
+                .arg(&raw)
+                .arg("--file")
+                .arg(&file)
+                .arg("--fps")
+                .arg(args.fps.to_string())
+                .arg("--repeat")
+                .arg(args.repeat.to_string());
+        })?;
         let v: serde_json::Value =
-            serde_json::from_slice(&out.stdout).context("parsing audio_bench.py output")?;
+            serde_json::from_slice(&stdout).context("parsing audio_bench.py output")?;
         let lf = v
             .get("features_s")
             .and_then(|x| x.as_f64())
