@@ -23,10 +23,12 @@
 //! once all frames are in; the loudness gain is applied there too (mel power scales by
 //! `gain^2`), which lets [`crate::analyze_file`] measure and analyse in a single decode.
 
+use rayon::prelude::*;
+
 use crate::AudioError;
 use crate::beat::{BeatConfig, beat_track};
 use crate::decode::Audio;
-use crate::mel::{MelFilterbank, apply_top_db, db_f32};
+use crate::mel::{MelFilterbank, db_f32};
 use crate::mfcc::{Dct, delta};
 use crate::onset::{Aggregate, onset_strength};
 use crate::resample::TARGET_RATE;
@@ -142,12 +144,12 @@ impl GridState {
         })
     }
 
-    fn push(&mut self, fb: &MelFilterbank, x: &[f32], tmp: &mut [f64]) -> Result<(), AudioError> {
-        let mel = &mut self.mel_power;
-        self.stft.push(x, &mut |_, p| {
-            fb.apply(p, tmp);
-            mel.extend(tmp.iter().map(|&v| v as f32));
-        })
+    /// Computes the frames completed by `x` in parallel and stores their mel power.
+    fn push(&mut self, fb: &MelFilterbank, x: &[f32]) -> Result<(), AudioError> {
+        self.stft
+            .push_rows(x, fb.n_mels(), &mut self.mel_power, &|p, out| {
+                fb.apply_f32(p, out)
+            })
     }
 
     fn finish(&mut self, fb: &MelFilterbank, tmp: &mut [f64]) -> Result<usize, AudioError> {
@@ -158,21 +160,31 @@ impl GridState {
         })
     }
 
-    /// Converts the stored power (times `gain^2`) to clamped dB in place.
+    /// Converts the stored power (times `gain^2`) to clamped dB in place (in parallel; every
+    /// value is converted on its own, so the result does not depend on the split).
     fn take_db(&mut self, gain: f64, top_db: f64) -> Vec<f32> {
+        use rayon::prelude::*;
+        const CHUNK: usize = 1 << 14;
         let g2 = (gain * gain) as f32;
         let mut v = std::mem::take(&mut self.mel_power);
         // librosa's power_to_db runs in float32 on a float32 spectrogram; so do we.
-        if g2 == 1.0 {
-            for x in v.iter_mut() {
-                *x = db_f32(*x);
+        v.par_chunks_mut(CHUNK).for_each(|c| {
+            for x in c {
+                *x = db_f32(if g2 == 1.0 { *x } else { *x * g2 });
             }
-        } else {
-            for x in v.iter_mut() {
-                *x = db_f32(*x * g2);
-            }
+        });
+        let max = v
+            .par_chunks(CHUNK)
+            .map(|c| c.iter().copied().fold(f32::NEG_INFINITY, f32::max))
+            .reduce(|| f32::NEG_INFINITY, f32::max);
+        if max.is_finite() {
+            let floor = (f64::from(max) - top_db) as f32;
+            v.par_chunks_mut(CHUNK).for_each(|c| {
+                for x in c {
+                    *x = x.max(floor);
+                }
+            });
         }
-        apply_top_db(&mut v, top_db);
         v
     }
 }
@@ -241,25 +253,16 @@ impl FeatureExtractor {
             });
         }
         self.pushed += samples.len() as u64;
-        let (fb, feat, tmp) = (&self.fb, &mut self.feat, &mut self.tmp);
+        let fb = &self.fb;
         match self.beat.as_mut() {
-            // The two grids are independent: analyse them on two threads when the block is
-            // big enough to pay for the spawn (~20 us).
-            Some(beat) if samples.len() >= 8_192 => {
-                let tmp_beat = &mut self.tmp_beat;
-                let (a, b) = std::thread::scope(|s| {
-                    let h = s.spawn(|| beat.push(fb, samples, tmp_beat));
-                    let a = feat.push(fb, samples, tmp);
-                    (a, h.join())
-                });
-                a?;
-                b.map_err(|_| AudioError::InvalidParameter("beat-grid worker panicked".into()))??;
-            }
+            // The two grids are independent; rayon balances their frames over the cores.
             Some(beat) => {
-                feat.push(fb, samples, tmp)?;
-                beat.push(fb, samples, &mut self.tmp_beat)?;
+                let feat = &mut self.feat;
+                let (a, b) = rayon::join(|| feat.push(fb, samples), || beat.push(fb, samples));
+                a?;
+                b?;
             }
-            None => feat.push(fb, samples, tmp)?,
+            None => self.feat.push(fb, samples)?,
         }
         Ok(())
     }
@@ -291,8 +294,8 @@ impl FeatureExtractor {
             b.finish(&self.fb, &mut self.tmp_beat)?;
         }
         let (feat, beat) = (&mut self.feat, self.beat.as_mut());
-        // The feature grid (MFCC, delta, onset) and the beat grid (onset, tempo, DP) finish on
-        // two threads.
+        // The feature grid (MFCC, delta, onset) and the beat grid (onset, tempo, DP) finish in
+        // parallel, each parallel inside too.
         let beat_work = move |mel_db: Option<&[f32]>| -> (Vec<f32>, crate::beat::Beats) {
             let env = match (beat, mel_db) {
                 (Some(b), _) => {
@@ -311,7 +314,7 @@ impl FeatureExtractor {
             let mel_db = feat.take_db(gain, cfg.top_db);
             let dct = Dct::new(n_mels, N_MFCC);
             let mfcc: Vec<[f32; N_MFCC]> = mel_db
-                .chunks_exact(n_mels)
+                .par_chunks_exact(n_mels)
                 .map(|frame| {
                     let mut c = [0f32; N_MFCC];
                     dct.apply(frame, &mut c);
@@ -322,13 +325,7 @@ impl FeatureExtractor {
             (mel_db, mfcc, onset)
         };
         let ((mel_db, mfcc, onset), (beat_onset, beats)) = if cfg.beat_fps != cfg.fps {
-            let (f, b) = std::thread::scope(|s| {
-                let h = s.spawn(move || beat_work(None));
-                (feat_work(), h.join())
-            });
-            let b =
-                b.map_err(|_| AudioError::InvalidParameter("beat-grid worker panicked".into()))?;
-            (f, b)
+            rayon::join(feat_work, move || beat_work(None))
         } else {
             let f = feat_work();
             let b = beat_work(Some(&f.0));

@@ -85,10 +85,21 @@ impl MelFilterbank {
     /// Mel power of one power-spectrum frame (`mel_basis @ S[:, t]`).
     pub fn apply(&self, power: &[f64], out: &mut [f64]) {
         for ((start, w), o) in self.bands.iter().zip(out.iter_mut()) {
-            *o = power.get(*start..start + w.len()).map_or(0.0, |p| {
-                p.iter().zip(w).map(|(p, w)| p * f64::from(*w)).sum()
-            });
+            *o = self.band(power, *start, w);
         }
+    }
+
+    /// [`Self::apply`] rounded to f32 (how the mel power is stored).
+    pub fn apply_f32(&self, power: &[f64], out: &mut [f32]) {
+        for ((start, w), o) in self.bands.iter().zip(out.iter_mut()) {
+            *o = self.band(power, *start, w) as f32;
+        }
+    }
+
+    fn band(&self, power: &[f64], start: usize, w: &[f32]) -> f64 {
+        power.get(start..start + w.len()).map_or(0.0, |p| {
+            p.iter().zip(w).map(|(p, w)| p * f64::from(*w)).sum()
+        })
     }
 }
 

@@ -7,6 +7,8 @@
 //! length (librosa's centring compensation: 2 frames at hop 441, none at hop 1837.5).
 //! `librosa.beat.beat_track(y=...)` uses the same envelope with `aggregate=np.median`.
 
+use rayon::prelude::*;
+
 /// How the per-band flux is reduced to one value per frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Aggregate {
@@ -32,21 +34,26 @@ pub fn onset_strength(
     let lag = 1usize;
     let pad = lag + (n_fft as f64 / (2.0 * hop)).floor() as usize;
     let mut env = vec![0f32; t];
-    let mut flux = vec![0f64; n_mels];
-    // env[pad + i] = flux between frames i + lag and i.
-    for (i, out_t) in (pad..t).enumerate() {
-        let Some(cur) = mel_db.get((i + lag) * n_mels..(i + lag + 1) * n_mels) else {
-            break;
-        };
-        let prev = &mel_db[i * n_mels..(i + 1) * n_mels];
-        for ((f, c), p) in flux.iter_mut().zip(cur).zip(prev) {
-            // librosa subtracts in f32.
-            *f = f64::from((c - p).max(0.0));
-        }
-        env[out_t] = match aggregate {
-            Aggregate::Mean => (flux.iter().sum::<f64>() / n_mels as f64) as f32,
-            Aggregate::Median => median(&mut flux) as f32,
-        };
+    // env[pad + i] = flux between frames i + lag and i; frames are independent, so they are
+    // computed in parallel.
+    if pad < t {
+        env[pad..].par_iter_mut().enumerate().for_each_init(
+            || vec![0f64; n_mels],
+            |flux, (i, out)| {
+                let Some(cur) = mel_db.get((i + lag) * n_mels..(i + lag + 1) * n_mels) else {
+                    return;
+                };
+                let prev = &mel_db[i * n_mels..(i + 1) * n_mels];
+                for ((f, c), p) in flux.iter_mut().zip(cur).zip(prev) {
+                    // librosa subtracts in f32.
+                    *f = f64::from((c - p).max(0.0));
+                }
+                *out = match aggregate {
+                    Aggregate::Mean => (flux.iter().sum::<f64>() / n_mels as f64) as f32,
+                    Aggregate::Median => median(flux) as f32,
+                };
+            },
+        );
     }
     env
 }

@@ -106,6 +106,129 @@ enum Fft {
     },
 }
 
+/// A shared FFT plan; each thread makes its own [`Worker`] (buffers) from it.
+#[derive(Clone)]
+enum Plan {
+    F64(Arc<dyn RealToComplex<f64>>),
+    F32(Arc<dyn RealToComplex<f32>>),
+}
+
+impl Plan {
+    fn new(n_fft: usize, precision: Precision) -> Self {
+        match precision {
+            Precision::F64 => Plan::F64(RealFftPlanner::<f64>::new().plan_fft_forward(n_fft)),
+            Precision::F32 => Plan::F32(RealFftPlanner::<f32>::new().plan_fft_forward(n_fft)),
+        }
+    }
+
+    fn worker(&self, n_fft: usize) -> Worker {
+        let fft = match self {
+            Plan::F64(fft) => Fft::F64 {
+                input: fft.make_input_vec(),
+                spectrum: fft.make_output_vec(),
+                scratch: fft.make_scratch_vec(),
+                fft: Arc::clone(fft),
+            },
+            Plan::F32(fft) => Fft::F32 {
+                input: fft.make_input_vec(),
+                spectrum: fft.make_output_vec(),
+                scratch: fft.make_scratch_vec(),
+                fft: Arc::clone(fft),
+            },
+        };
+        Worker {
+            fft,
+            frame: vec![0.0; n_fft],
+            power: vec![0.0; n_fft / 2 + 1],
+        }
+    }
+}
+
+/// The per-thread buffers of one frame's power spectrum.
+struct Worker {
+    fft: Fft,
+    frame: Vec<f32>,
+    power: Vec<f64>,
+}
+
+/// The read-only state a frame needs: window, grid and the buffered samples.
+struct Frames<'a> {
+    grid: FrameGrid,
+    n_fft: usize,
+    window: &'a [f64],
+    window32: &'a [f32],
+    buf: &'a [f32],
+    buf_start: i64,
+}
+
+impl Frames<'_> {
+    fn start(&self, k: usize) -> i64 {
+        self.grid.centre(k) - (self.n_fft / 2) as i64
+    }
+
+    /// `|FFT|^2` of frame `k` into `w.power`.
+    fn power<'w>(&self, k: usize, w: &'w mut Worker) -> Result<&'w [f64], AudioError> {
+        let start = self.start(k);
+        let rel = start - self.buf_start;
+        // Fast path: the whole window lies in the buffer (every frame but the first and last
+        // few); only edge frames are assembled (with zero padding) in `frame` first.
+        let inside = start >= 0 && rel >= 0 && (rel as usize + self.n_fft) <= self.buf.len();
+        let samples: &[f32] = if inside {
+            let r = rel as usize;
+            &self.buf[r..r + self.n_fft]
+        } else {
+            for (j, x) in w.frame.iter_mut().enumerate() {
+                let abs = start + j as i64;
+                let rel = abs - self.buf_start;
+                *x = if abs < 0 || rel < 0 {
+                    0.0
+                } else {
+                    self.buf.get(rel as usize).copied().unwrap_or(0.0)
+                };
+            }
+            &w.frame
+        };
+        let fail = |e: realfft::FftError| AudioError::InvalidParameter(format!("FFT failed: {e}"));
+        match &mut w.fft {
+            Fft::F64 {
+                fft,
+                input,
+                spectrum,
+                scratch,
+            } => {
+                for ((x, s), win) in input.iter_mut().zip(samples).zip(self.window) {
+                    *x = f64::from(*s) * win;
+                }
+                fft.process_with_scratch(input, spectrum, scratch)
+                    .map_err(fail)?;
+                for (p, c) in w.power.iter_mut().zip(spectrum.iter()) {
+                    *p = c.re * c.re + c.im * c.im;
+                }
+            }
+            Fft::F32 {
+                fft,
+                input,
+                spectrum,
+                scratch,
+            } => {
+                for ((x, s), win) in input.iter_mut().zip(samples).zip(self.window32) {
+                    *x = s * win;
+                }
+                fft.process_with_scratch(input, spectrum, scratch)
+                    .map_err(fail)?;
+                for (p, c) in w.power.iter_mut().zip(spectrum.iter()) {
+                    *p = f64::from(c.re * c.re + c.im * c.im);
+                }
+            }
+        }
+        Ok(&w.power)
+    }
+}
+
+/// Frames per parallel task in [`StreamingStft::push_rows`]: large enough that a task's set-up
+/// (FFT buffers) is noise, small enough to balance two grids over the cores.
+const FRAMES_PER_TASK: usize = 32;
+
 /// Streaming power spectrogram: push samples, receive `|STFT|^2` frames (`n_fft / 2 + 1` bins,
 /// squared magnitude of the unnormalised DFT, as `np.abs(librosa.stft(...))**2`) in order.
 pub struct StreamingStft {
@@ -113,9 +236,8 @@ pub struct StreamingStft {
     n_fft: usize,
     window: Vec<f64>,
     window32: Vec<f32>,
-    fft: Fft,
-    frame: Vec<f32>,
-    power: Vec<f64>,
+    plan: Plan,
+    worker: Worker,
     /// Samples kept, starting at absolute sample `buf_start`.
     buf: Vec<f32>,
     buf_start: i64,
@@ -140,35 +262,15 @@ impl StreamingStft {
                 "n_fft must be even and >= 2, got {n_fft}"
             )));
         }
-        let fft = match precision {
-            Precision::F64 => {
-                let fft = RealFftPlanner::<f64>::new().plan_fft_forward(n_fft);
-                Fft::F64 {
-                    input: fft.make_input_vec(),
-                    spectrum: fft.make_output_vec(),
-                    scratch: fft.make_scratch_vec(),
-                    fft,
-                }
-            }
-            Precision::F32 => {
-                let fft = RealFftPlanner::<f32>::new().plan_fft_forward(n_fft);
-                Fft::F32 {
-                    input: fft.make_input_vec(),
-                    spectrum: fft.make_output_vec(),
-                    scratch: fft.make_scratch_vec(),
-                    fft,
-                }
-            }
-        };
+        let plan = Plan::new(n_fft, precision);
         let window = hann_periodic(n_fft);
         Ok(Self {
             grid,
             n_fft,
             window32: window.iter().map(|&w| w as f32).collect(),
             window,
-            frame: vec![0.0; n_fft],
-            power: vec![0.0; n_fft / 2 + 1],
-            fft,
+            worker: plan.worker(n_fft),
+            plan,
             buf: Vec::new(),
             buf_start: 0,
             pushed: 0,
@@ -195,63 +297,15 @@ impl StreamingStft {
         self.grid.centre(k) - (self.n_fft / 2) as i64
     }
 
-    fn emit(&mut self, k: usize, sink: &mut dyn FnMut(usize, &[f64])) -> Result<(), AudioError> {
-        let start = self.frame_start(k);
-        let rel = start - self.buf_start;
-        // Fast path: the whole window lies in the buffer (every frame but the first and last few).
-        let inside = start >= 0 && rel >= 0 && (rel as usize + self.n_fft) <= self.buf.len();
-        // Fast path windows straight from the buffer; only edge frames are assembled (with
-        // zero padding) in `frame` first.
-        let samples: &[f32] = if inside {
-            let r = rel as usize;
-            &self.buf[r..r + self.n_fft]
-        } else {
-            for (j, x) in self.frame.iter_mut().enumerate() {
-                let abs = start + j as i64;
-                let rel = abs - self.buf_start;
-                *x = if abs < 0 || rel < 0 {
-                    0.0
-                } else {
-                    self.buf.get(rel as usize).copied().unwrap_or(0.0)
-                };
-            }
-            &self.frame
-        };
-        let fail = |e: realfft::FftError| AudioError::InvalidParameter(format!("FFT failed: {e}"));
-        match &mut self.fft {
-            Fft::F64 {
-                fft,
-                input,
-                spectrum,
-                scratch,
-            } => {
-                for ((x, s), w) in input.iter_mut().zip(samples).zip(&self.window) {
-                    *x = f64::from(*s) * w;
-                }
-                fft.process_with_scratch(input, spectrum, scratch)
-                    .map_err(fail)?;
-                for (p, c) in self.power.iter_mut().zip(spectrum.iter()) {
-                    *p = c.re * c.re + c.im * c.im;
-                }
-            }
-            Fft::F32 {
-                fft,
-                input,
-                spectrum,
-                scratch,
-            } => {
-                for ((x, s), w) in input.iter_mut().zip(samples).zip(&self.window32) {
-                    *x = s * w;
-                }
-                fft.process_with_scratch(input, spectrum, scratch)
-                    .map_err(fail)?;
-                for (p, c) in self.power.iter_mut().zip(spectrum.iter()) {
-                    *p = f64::from(c.re * c.re + c.im * c.im);
-                }
-            }
+    fn frames(&self) -> Frames<'_> {
+        Frames {
+            grid: self.grid,
+            n_fft: self.n_fft,
+            window: &self.window,
+            window32: &self.window32,
+            buf: &self.buf,
+            buf_start: self.buf_start,
         }
-        sink(k, &self.power);
-        Ok(())
     }
 
     fn drop_consumed(&mut self) {
@@ -273,24 +327,87 @@ impl StreamingStft {
         // fresh pages); feeding it in blocks keeps the buffer about one block long and hot in
         // cache.
         for block in samples.chunks(PUSH_BLOCK) {
-            self.push_block(block, sink)?;
+            let ready = self.append(block);
+            self.emit_serial(ready, sink)?;
+            self.drop_consumed();
         }
         Ok(())
     }
 
-    fn push_block(
+    /// Like [`Self::push`], but each complete frame is reduced by `row(power, out)` to
+    /// `row_len` values appended to `rows`, and the frames are computed in parallel (rayon).
+    /// The result is the same as the serial push, value for value.
+    pub fn push_rows(
         &mut self,
         samples: &[f32],
+        row_len: usize,
+        rows: &mut Vec<f32>,
+        row: &(dyn Fn(&[f64], &mut [f32]) + Sync),
+    ) -> Result<(), AudioError> {
+        for block in samples.chunks(PUSH_BLOCK) {
+            let ready = self.append(block);
+            self.emit_rows(ready, row_len, rows, row)?;
+            self.drop_consumed();
+        }
+        Ok(())
+    }
+
+    /// Buffers `block` and returns the frames whose window is now complete.
+    fn append(&mut self, block: &[f32]) -> std::ops::Range<usize> {
+        self.buf.extend_from_slice(block);
+        self.pushed += block.len() as u64;
+        let end = self.pushed as i64;
+        let first = self.next_frame;
+        let mut k = first;
+        while self.frame_start(k) + self.n_fft as i64 <= end {
+            k += 1;
+        }
+        first..k
+    }
+
+    fn emit_serial(
+        &mut self,
+        ready: std::ops::Range<usize>,
         sink: &mut dyn FnMut(usize, &[f64]),
     ) -> Result<(), AudioError> {
-        self.buf.extend_from_slice(samples);
-        self.pushed += samples.len() as u64;
-        let end = self.pushed as i64;
-        while self.frame_start(self.next_frame) + self.n_fft as i64 <= end {
-            self.emit(self.next_frame, sink)?;
-            self.next_frame += 1;
+        let frames = Frames {
+            grid: self.grid,
+            n_fft: self.n_fft,
+            window: &self.window,
+            window32: &self.window32,
+            buf: &self.buf,
+            buf_start: self.buf_start,
+        };
+        for k in ready {
+            sink(k, frames.power(k, &mut self.worker)?);
+            self.next_frame = k + 1;
         }
-        self.drop_consumed();
+        Ok(())
+    }
+
+    fn emit_rows(
+        &mut self,
+        ready: std::ops::Range<usize>,
+        row_len: usize,
+        rows: &mut Vec<f32>,
+        row: &(dyn Fn(&[f64], &mut [f32]) + Sync),
+    ) -> Result<(), AudioError> {
+        use rayon::prelude::*;
+        let first_row = rows.len();
+        rows.resize(first_row + ready.len() * row_len, 0.0);
+        let frames = self.frames();
+        let (plan, n_fft, k0) = (&self.plan, self.n_fft, ready.start);
+        rows[first_row..]
+            .par_chunks_mut(FRAMES_PER_TASK * row_len.max(1))
+            .enumerate()
+            .try_for_each(|(task, out)| -> Result<(), AudioError> {
+                let mut w = plan.worker(n_fft);
+                for (i, out) in out.chunks_exact_mut(row_len.max(1)).enumerate() {
+                    row(frames.power(k0 + task * FRAMES_PER_TASK + i, &mut w)?, out);
+                }
+                Ok(())
+            })?;
+        self.next_frame = ready.end;
         Ok(())
     }
 
@@ -298,10 +415,7 @@ impl StreamingStft {
     /// `grid.num_frames(samples pushed)`.
     pub fn finish(&mut self, sink: &mut dyn FnMut(usize, &[f64])) -> Result<usize, AudioError> {
         let total = self.grid.num_frames(self.pushed);
-        while self.next_frame < total {
-            self.emit(self.next_frame, sink)?;
-            self.next_frame += 1;
-        }
+        self.emit_serial(self.next_frame..total, sink)?;
         Ok(total)
     }
 }

@@ -14,6 +14,7 @@
 
 use std::sync::Arc;
 
+use rayon::prelude::*;
 use realfft::num_complex::Complex;
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 
@@ -51,7 +52,7 @@ impl Default for TempoConfig {
 /// the normalised autocorrelations is the inverse FFT of the mean of `|FFT(frame_t)|^2 /
 /// r_t(0)`: the spectra are summed (in f64) and only one inverse FFT runs for the whole song
 /// instead of one per frame. The forward FFTs run in float32 (librosa runs its float32
-/// envelope through the FFT too; the result only feeds an argmax) on two threads.
+/// envelope through the FFT too; the result only feeds an argmax) in parallel.
 pub fn mean_tempogram(env: &[f32], win: usize) -> Vec<f64> {
     let n = env.len();
     if win == 0 || n == 0 {
@@ -103,18 +104,16 @@ pub fn mean_tempogram(env: &[f32], win: usize) -> Vec<f64> {
         }
         acc
     };
-    let mid = n / 2;
-    let (a, b) = std::thread::scope(|s| {
-        let h = s.spawn(|| part(mid..n));
-        let a = part(0..mid);
-        (a, h.join())
-    });
-    let b = b.unwrap_or_else(|_| part(mid..n));
+    // Fixed parts summed in a fixed order: the result does not depend on the thread count.
+    const PARTS: usize = 8;
+    let step = n.div_ceil(PARTS);
+    let parts: Vec<Vec<f64>> = (0..PARTS)
+        .into_par_iter()
+        .map(|i| part(i * step..((i + 1) * step).min(n)))
+        .collect();
     let inv: Arc<dyn ComplexToReal<f64>> = RealFftPlanner::<f64>::new().plan_fft_inverse(nfft);
-    let mut sum: Vec<Complex<f64>> = a
-        .iter()
-        .zip(&b)
-        .map(|(x, y)| Complex::new(x + y, 0.0))
+    let mut sum: Vec<Complex<f64>> = (0..parts[0].len())
+        .map(|j| Complex::new(parts.iter().map(|p| p[j]).sum(), 0.0))
         .collect();
     let mut ac = inv.make_output_vec();
     if inv.process(&mut sum, &mut ac).is_err() {
