@@ -106,6 +106,13 @@ pub struct TsmtConfig {
     pub dropout: f32,
     /// LayerNorm epsilon (1e-6 as in the public code).
     pub ln_eps: f32,
+    /// Frames of music the audio stream hears ahead of the frame being predicted (0 in the
+    /// paper). A dancer slows into a beat before it lands, so a causal stream that only hears up
+    /// to the current frame has to guess when the next beat comes; with a lookahead of L the
+    /// stream's output for frame t summarises the music up to t + L. Live streaming then runs
+    /// L frames behind the music.
+    #[serde(default)]
+    pub audio_lookahead: usize,
 }
 
 impl TsmtConfig {
@@ -140,6 +147,7 @@ impl TsmtConfig {
             window: 480,
             dropout: 0.1,
             ln_eps: 1e-6,
+            audio_lookahead: 0,
         }
     }
 
@@ -225,6 +233,9 @@ impl TsmtConfig {
         }
         if self.audio_conv_kernel == 0 || self.audio_conv_kernel > self.window {
             return bad("audio_conv_kernel must be in 1..=window");
+        }
+        if self.audio_lookahead >= self.window {
+            return bad("audio_lookahead must be shorter than the window");
         }
         if self.mfcc_dims == 0 || self.audio_embed == 0 {
             return bad("mfcc_dims and audio_embed must be positive");

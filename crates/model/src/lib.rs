@@ -61,6 +61,29 @@ pub struct Sequence {
     pub beats: Vec<bool>,
 }
 
+/// The music the model hears at frames `start .. start + frames`: MFCC rows and beat flags taken
+/// `cfg.audio_lookahead` frames later, with zero MFCC (the feature mean) and no beat past the end
+/// of the song. Training batches and the sampler both read music through this, so the two agree.
+pub(crate) fn heard_audio(
+    cfg: &TsmtConfig,
+    mfcc: &[f32],
+    beats: &[bool],
+    start: usize,
+    frames: usize,
+) -> (Vec<f32>, Vec<bool>) {
+    let m = cfg.mfcc_dims;
+    let avail = beats.len().min(mfcc.len() / m);
+    let from = (start + cfg.audio_lookahead).min(avail);
+    let to = (start + cfg.audio_lookahead + frames).min(avail);
+    let mut heard_mfcc = Vec::with_capacity(frames * m);
+    heard_mfcc.extend_from_slice(&mfcc[from * m..to * m]);
+    heard_mfcc.resize(frames * m, 0.0);
+    let mut heard_beats = Vec::with_capacity(frames);
+    heard_beats.extend_from_slice(&beats[from..to]);
+    heard_beats.resize(frames, false);
+    (heard_mfcc, heard_beats)
+}
+
 impl Sequence {
     /// Number of frames (`beats.len()`).
     pub fn frames(&self) -> usize {

@@ -9,7 +9,7 @@ use rayon::prelude::*;
 
 use crate::engine::{Decoder, Engine};
 use crate::token_sampler::{SamplingParams, TokenSampler};
-use crate::{Checkpoint, ModelError, Sequence, TsmtConfig};
+use crate::{Checkpoint, ModelError, Sequence, TsmtConfig, heard_audio};
 
 /// What to generate.
 #[derive(Clone, Debug)]
@@ -89,7 +89,8 @@ impl Sampler {
                 req.frames
             ));
         }
-        if req.mfcc[..req.frames * c.mfcc_dims]
+        let heard = (req.frames + c.audio_lookahead).min(req.mfcc.len() / c.mfcc_dims);
+        if req.mfcc[..heard * c.mfcc_dims]
             .iter()
             .any(|v| !v.is_finite())
         {
@@ -145,7 +146,8 @@ impl Sampler {
                 (TokenSampler::new(params, nb), rng)
             })
             .collect();
-        let mut dec = Decoder::new(&self.engine, n, &req.mfcc, &req.beats, req.frames);
+        let (mfcc, beats) = heard_audio(c, &req.mfcc, &req.beats, 0, req.frames);
+        let mut dec = Decoder::new(&self.engine, n, &mfcc, &beats, req.frames);
         for t in k..req.frames {
             let logits = dec.step(t, &hist);
             let (_, rest) = hist.split_at_mut(t * n * p);
@@ -185,7 +187,8 @@ impl Sampler {
     pub fn teacher_forced_logits(&self, seq: &Sequence) -> Result<Vec<Vec<f32>>, ModelError> {
         seq.validate(&self.engine.cfg)?;
         let frames = seq.frames();
-        let mut dec = Decoder::new(&self.engine, 1, &seq.mfcc, &seq.beats, frames);
+        let (mfcc, beats) = heard_audio(&self.engine.cfg, &seq.mfcc, &seq.beats, 0, frames);
+        let mut dec = Decoder::new(&self.engine, 1, &mfcc, &beats, frames);
         Ok((1..frames)
             .map(|t| dec.step(t, &seq.tokens).to_vec())
             .collect())

@@ -52,6 +52,9 @@ pub struct TrainConfig {
     pub adam_eps: f32,
     /// Stop (with a checkpoint) after this many steps in total; `None`: run all epochs.
     pub max_steps: Option<u64>,
+    /// Start from the weights of this model or checkpoint folder instead of a fresh
+    /// initialisation (fine-tuning); see [`carry_over_weights`] for what carries over.
+    pub init_from: Option<PathBuf>,
 }
 
 impl Default for TrainConfig {
@@ -70,6 +73,7 @@ impl Default for TrainConfig {
             seed: 0,
             adam_eps: 1e-8,
             max_steps: None,
+            init_from: None,
         }
     }
 }
@@ -219,6 +223,40 @@ fn make_batch(cfg: &TsmtConfig, seqs: &[Sequence], wins: &[Win]) -> Result<Batch
     Batch::from_windows(cfg, &parts, len)
 }
 
+/// Copies the weights of `old` into `weights` (a fresh initialisation of `model`) parameter by
+/// parameter, matched by name. A parameter whose shape differs but whose width (columns) agrees
+/// takes the old leading rows and keeps its fresh remainder: the head's fusion layer reads
+/// `concat(pose, audio)`, so its pose rows carry over when the audio stream is resized or
+/// removed. Returns how many parameters were copied whole and in part.
+pub fn carry_over_weights(
+    old: &Checkpoint,
+    model: &TsmtConfig,
+    weights: &mut [Vec<f32>],
+) -> (usize, usize) {
+    let old_layout = crate::layout::Layout::new(&old.config);
+    let new_layout = crate::layout::Layout::new(model);
+    let (mut whole, mut part) = (0, 0);
+    for (spec, w) in new_layout.specs.iter().zip(weights.iter_mut()) {
+        let Some((o, ow)) = old_layout
+            .specs
+            .iter()
+            .zip(&old.weights)
+            .find(|(o, _)| o.name == spec.name)
+        else {
+            continue;
+        };
+        if o.shape == spec.shape {
+            w.copy_from_slice(ow);
+            whole += 1;
+        } else if o.shape[1] == spec.shape[1] {
+            let n = o.shape[0].min(spec.shape[0]) * spec.shape[1];
+            w[..n].copy_from_slice(&ow[..n]);
+            part += 1;
+        }
+    }
+    (whole, part)
+}
+
 /// Mean validation loss (weighted by predicted frames) of `model` without dropout.
 pub fn validation_loss(
     model: &Tsmt,
@@ -330,7 +368,13 @@ pub fn train(
         };
         (net, adam, state)
     } else {
-        let net = Tsmt::new(model, cfg.seed, &device)?;
+        let mut net = Tsmt::new(model, cfg.seed, &device)?;
+        if let Some(from) = &cfg.init_from {
+            let old = Checkpoint::load(from)?;
+            let mut weights = net.weights()?;
+            carry_over_weights(&old, model, &mut weights);
+            net = Tsmt::from_weights(model, &weights, &device)?;
+        }
         let adam = Adam::new(hyper, &net.params);
         let state = TrainState {
             train_config: cfg.clone(),
@@ -468,6 +512,38 @@ mod tests {
         assert_eq!(sorted, (0..50).collect::<Vec<_>>());
         assert_eq!(a, epoch_order(50, 7, 3));
         assert_ne!(a, epoch_order(50, 7, 4));
+    }
+
+    #[test]
+    fn fine_tuning_carries_the_pose_rows_of_the_fusion_layer() {
+        let with_audio = TsmtConfig {
+            head: crate::HeadKind::Official { rank: 4 },
+            ..TsmtConfig::tiny()
+        };
+        let old = Checkpoint::new(
+            with_audio.clone(),
+            serde_json::json!({}),
+            crate::layout::Layout::new(&with_audio).init(1),
+        )
+        .unwrap();
+        let silent = TsmtConfig {
+            audio_features: crate::AudioFeatures::None,
+            ..with_audio.clone()
+        };
+        let layout = crate::layout::Layout::new(&silent);
+        let mut w = layout.init(2);
+        let (whole, part) = carry_over_weights(&old, &silent, &mut w);
+        // Everything but the fusion layer's weight exists with the same shape in both.
+        assert_eq!((whole, part), (layout.specs.len() - 1, 1));
+        let old_layout = crate::layout::Layout::new(&with_audio);
+        for (spec, w) in layout.specs.iter().zip(&w) {
+            let i = old_layout
+                .specs
+                .iter()
+                .position(|o| o.name == spec.name)
+                .unwrap();
+            assert_eq!(&old.weights[i][..w.len()], &w[..], "{}", spec.name);
+        }
     }
 
     #[test]

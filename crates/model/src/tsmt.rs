@@ -21,7 +21,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::config::TsmtConfig;
 use crate::layout::{Block, Head, Layout, Lin, Ln, Stream, sinusoid_table};
-use crate::{ModelError, Sequence};
+use crate::{ModelError, Sequence, heard_audio};
 
 /// A batch of equally long windows, frame-major, ready for [`Tsmt::loss`].
 #[derive(Clone, Debug)]
@@ -39,7 +39,8 @@ pub struct Batch {
 }
 
 impl Batch {
-    /// Stacks windows `[start, start + frames)` of the given sequences.
+    /// Stacks windows `[start, start + frames)` of the given sequences (the music as the model
+    /// hears it: `audio_lookahead` frames ahead, from the whole sequence).
     pub fn from_windows(
         cfg: &TsmtConfig,
         parts: &[(&Sequence, usize)],
@@ -63,8 +64,9 @@ impl Batch {
                 )));
             }
             b.tokens.extend_from_slice(&seq.tokens[start * p..end * p]);
-            b.mfcc.extend_from_slice(&seq.mfcc[start * m..end * m]);
-            b.beats.extend_from_slice(&seq.beats[*start..end]);
+            let (mfcc, beats) = heard_audio(cfg, &seq.mfcc, &seq.beats, *start, frames);
+            b.mfcc.extend_from_slice(&mfcc);
+            b.beats.extend_from_slice(&beats);
         }
         Ok(b)
     }

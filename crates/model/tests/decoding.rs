@@ -99,6 +99,16 @@ fn every_variant_decodes_like_the_burn_forward() {
             audio_features: AudioFeatures::Mfcc,
             ..base.clone()
         },
+        TsmtConfig {
+            head: HeadKind::Official { rank: 10 },
+            audio_lookahead: 5,
+            ..base.clone()
+        },
+        TsmtConfig {
+            streams: Streams::Single,
+            audio_lookahead: 3,
+            ..base.clone()
+        },
     ];
     for cfg in variants {
         let d = max_diff(&cfg, 60);
@@ -110,4 +120,27 @@ fn every_variant_decodes_like_the_burn_forward() {
             cfg.audio_features
         );
     }
+}
+
+#[test]
+fn audio_lookahead_hears_exactly_that_far_ahead() {
+    // With a lookahead of L, the prediction of frame t depends on the music up to frame t + L
+    // and not beyond: change one beat and see which predictions move.
+    let changed_rows = |lookahead: usize| -> Vec<usize> {
+        let cfg = TsmtConfig {
+            audio_lookahead: lookahead,
+            ..TsmtConfig::tiny()
+        };
+        let model = Tsmt::new(&cfg, 3, &Device::flex()).unwrap();
+        let ck =
+            Checkpoint::new(cfg.clone(), serde_json::json!({}), model.weights().unwrap()).unwrap();
+        let sampler = Sampler::new(&ck).unwrap();
+        let mut seq = random_sequence(&cfg, 40, 9);
+        let before = sampler.teacher_forced_logits(&seq).unwrap();
+        seq.beats[30] = !seq.beats[30];
+        let after = sampler.teacher_forced_logits(&seq).unwrap();
+        (1..40).filter(|&t| before[t - 1] != after[t - 1]).collect()
+    };
+    assert_eq!(changed_rows(0), (30..40).collect::<Vec<_>>());
+    assert_eq!(changed_rows(6), (24..40).collect::<Vec<_>>());
 }
