@@ -31,6 +31,7 @@ pub mod midi;
 pub mod onset;
 pub mod resample;
 pub mod stft;
+pub mod synth;
 pub mod tempo;
 pub mod wav;
 

@@ -237,7 +237,6 @@ pub struct StreamingStft {
     window: Vec<f64>,
     window32: Vec<f32>,
     plan: Plan,
-    worker: Worker,
     /// Samples kept, starting at absolute sample `buf_start`.
     buf: Vec<f32>,
     buf_start: i64,
@@ -269,7 +268,6 @@ impl StreamingStft {
             n_fft,
             window32: window.iter().map(|&w| w as f32).collect(),
             window,
-            worker: plan.worker(n_fft),
             plan,
             buf: Vec::new(),
             buf_start: 0,
@@ -370,18 +368,13 @@ impl StreamingStft {
         ready: std::ops::Range<usize>,
         sink: &mut dyn FnMut(usize, &[f64]),
     ) -> Result<(), AudioError> {
-        let frames = Frames {
-            grid: self.grid,
-            n_fft: self.n_fft,
-            window: &self.window,
-            window32: &self.window32,
-            buf: &self.buf,
-            buf_start: self.buf_start,
-        };
-        for k in ready {
-            sink(k, frames.power(k, &mut self.worker)?);
-            self.next_frame = k + 1;
+        // Buffers per call (a few KB): cheap next to the FFTs of a pushed block.
+        let mut w = self.plan.worker(self.n_fft);
+        let frames = self.frames();
+        for k in ready.clone() {
+            sink(k, frames.power(k, &mut w)?);
         }
+        self.next_frame = ready.end;
         Ok(())
     }
 

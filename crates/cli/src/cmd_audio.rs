@@ -382,7 +382,7 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
         Some(f) => f.clone(),
         None => {
             let p = scratch.0.join("synthetic-3min.wav");
-            wav::write_wav(&p, &synthetic_song(180.0))?;
+            wav::write_wav(&p, &choreo_audio::synth::click_song(120.0, 180.0))?;
             p
         }
     };
@@ -448,28 +448,4 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
-}
-
-/// A deterministic song-like test signal: kick every 0.5 s, a chord and a slow sweep.
-fn synthetic_song(secs: f64) -> choreo_audio::Audio {
-    let sr = 44_100.0;
-    let n = (secs * sr) as usize;
-    let samples = (0..n)
-        .map(|i| {
-            let t = i as f64 / sr;
-            let ph = t % 0.5;
-            let kick = (-ph * 30.0).exp() * (2.0 * std::f64::consts::PI * 60.0 * ph).sin();
-            let sweep = 0.1 * (2.0 * std::f64::consts::PI * (200.0 * t + 2.0 * t * t)).sin();
-            let chord = 0.05
-                * [261.6, 329.6, 392.0]
-                    .iter()
-                    .map(|f| (2.0 * std::f64::consts::PI * f * t).sin())
-                    .sum::<f64>();
-            (0.5 * kick + sweep + chord) as f32
-        })
-        .collect();
-    choreo_audio::Audio {
-        samples,
-        sample_rate: 44_100,
-    }
 }

@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use choreo_data::prep::Preprocessing;
+use choreo_data::retime::{RetimeParams, beat_sync};
 use choreo_data::{Corpus, Split, Window};
 use choreo_eval::EvalError;
 use choreo_eval::report::{ClassifierInfo, Embedder, Sample, Stage, WithChunks, evaluate};
@@ -59,6 +60,19 @@ pub struct Args {
     /// Training steps of a freshly trained classifier.
     #[arg(long, default_value_t = 600)]
     classifier_steps: usize,
+    /// Smooth each generated dance with the Hodrick-Prescott trend of this lambda before
+    /// scoring, as `choreo generate --smooth` does (0: score the raw samples).
+    #[arg(long, default_value_t = 0.0)]
+    smooth: f64,
+    /// Retime each generated dance so its motion beats land on the beats of the music it heard,
+    /// as `choreo generate` does by default (`choreo_data::retime`); applied after `--smooth`.
+    #[arg(long)]
+    beat_sync: bool,
+    /// Control run: each dance is generated to the music of another held-out window (half the
+    /// split away) but scored against the music of its own window, so beat alignment that does
+    /// not depend on the music shows up as the level to beat.
+    #[arg(long)]
+    shuffle_music: bool,
     /// Markdown report path (JSON is written beside it with the extension `.json`).
     #[arg(long, short)]
     output: PathBuf,
@@ -255,7 +269,16 @@ fn generate_all(
         let enc = prep
             .encode(w)
             .with_context(|| format!("encoding window of {}", w.song))?;
-        let frames = w.num_frames();
+        let heard_window = if args.shuffle_music {
+            windows[(index + windows.len() / 2) % windows.len()]
+        } else {
+            w
+        };
+        let heard = prep
+            .encode(heard_window)
+            .with_context(|| format!("encoding window of {}", heard_window.song))?;
+        let heard_beats = beat_times(heard_window);
+        let frames = w.num_frames().min(heard.beats.len());
         let req = GenerateRequest {
             // Seeded with the window's first real frame, as the public code does.
             seed_tokens: enc
@@ -263,8 +286,8 @@ fn generate_all(
                 .get(..choreo_motion::pose::POSE_DIMS)
                 .with_context(|| format!("window of {} has no frames", w.song))?
                 .to_vec(),
-            mfcc: enc.mfcc.clone(),
-            beats: enc.beats.clone(),
+            mfcc: heard.mfcc,
+            beats: heard.beats,
             frames,
             dancers: dancers.min(args.n - generated.len()),
             temperature: args.temperature,
@@ -278,9 +301,16 @@ fn generate_all(
         let root = w.positions.first().copied().unwrap_or([0.0; 3]);
         let beats = beat_times(w);
         for tokens in dances {
+            let mut motion = prep.decode(&tokens, root[0], root[2])?;
+            if args.smooth > 0.0 {
+                motion = choreo_motion::filter::hp_filter_motion(&motion, args.smooth);
+            }
+            if args.beat_sync {
+                motion = beat_sync(&motion, &heard_beats, &RetimeParams::default())?.0;
+            }
             generated.push(Sample {
                 key: key.clone(),
-                motion: prep.decode(&tokens, root[0], root[2])?,
+                motion,
                 music_beats: beats.clone(),
             });
             pb.inc(1);
@@ -349,7 +379,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.dancers,
             args.seed,
             args.temperature
-        ),
+        ) + &if args.smooth > 0.0 {
+            format!(", HP-smoothed (lambda {})", args.smooth)
+        } else {
+            String::new()
+        } + if args.beat_sync {
+            ", retimed to the beat"
+        } else {
+            ""
+        } + if args.shuffle_music {
+            "; control: each dance hears the music of another window"
+        } else {
+            ""
+        },
     );
     notes.push(format!(
         "generation {gen_s:.1} s; metrics {eval_s:.1} s for {} + {} dances",
@@ -436,6 +478,9 @@ mod tests {
             temperature: 1.0,
             classifier: Some(clf_dir.clone()),
             classifier_steps,
+            smooth: 0.0,
+            beat_sync: false,
+            shuffle_music: false,
             output: output.clone(),
         };
         run(args(20)).unwrap();
@@ -456,6 +501,28 @@ mod tests {
         run(args(0)).unwrap();
         let md2 = std::fs::read_to_string(&output).unwrap();
         assert!(md2.contains("loaded from"), "{md2}");
+
+        // The product's post-processing and the shuffled-music control change the dances and
+        // say so in the report.
+        let raw_json = std::fs::read_to_string(output.with_extension("json")).unwrap();
+        let mut post = args(0);
+        post.smooth = 1.0;
+        post.beat_sync = true;
+        post.shuffle_music = true;
+        run(post).unwrap();
+        let md3 = std::fs::read_to_string(&output).unwrap();
+        assert!(
+            md3.contains("HP-smoothed (lambda 1)")
+                && md3.contains("retimed to the beat")
+                && md3.contains("music of another window"),
+            "{md3}"
+        );
+        let post_json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(output.with_extension("json")).unwrap())
+                .unwrap();
+        let raw_json: serde_json::Value = serde_json::from_str(&raw_json).unwrap();
+        assert_ne!(post_json["model"]["fid_k"], raw_json["model"]["fid_k"]);
+        assert_eq!(post_json["ground_truth"], raw_json["ground_truth"]);
 
         let mut bad = args(0);
         bad.split = "holdout".into();

@@ -5,11 +5,13 @@
 //! beats at 24 fps) -> `choreo_data::prep::Preprocessing` (MFCC standardisation, seed pose) ->
 //! `choreo_model::Sampler` (KV-cached autoregressive sampling, all dancers in one batch) ->
 //! tokens decoded to root-relative poses, root height from floor contact, dancers spaced
-//! on a grid -> `choreo_motion::io::write` (atomic, so an existing OUT is never half-written).
+//! on a grid -> Hodrick-Prescott smoothing (`--smooth`) -> retiming onto the beats
+//! (`choreo_data::retime`, unless `--no-beat-sync`) -> `choreo_motion::io::write` (atomic, so an existing OUT is never half-written).
 
 use anyhow::{Context, bail};
 use choreo_audio::{FeatureConfig, NormalizeConfig};
 use choreo_data::prep::Preprocessing;
+use choreo_data::retime::{RetimeParams, beat_sync};
 use choreo_model::{Checkpoint, GenerateRequest, Sampler};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
@@ -57,6 +59,20 @@ pub struct Args {
     /// Keep only the k most likely bins per coordinate.
     #[arg(long)]
     top_k: Option<usize>,
+    /// Smooth the dance with the Hodrick-Prescott trend of this lambda (the filter the paper's
+    /// data pipeline uses). Every coordinate is sampled on its own, so raw samples shake by a
+    /// few millimetres from frame to frame; lambda 1 removes that (half gain at 4 Hz) and keeps
+    /// the moves. 0 writes the raw samples.
+    #[arg(long, default_value_t = 1.0)]
+    smooth: f64,
+    /// Write the dance as sampled, without retiming it to the beat. By default each dancer's
+    /// motion beats (where the movement slows and turns) are pulled onto the nearest music
+    /// beats by a time warp (each stretch between two beats plays 0.5x-2x as fast, as in the
+    /// training corpus):
+    /// the model keeps a steady rhythm of its own but does not yet lock it to the music's
+    /// phase by itself (models/default/README.md).
+    #[arg(long)]
+    no_beat_sync: bool,
     /// Output format (default: from OUT's extension, else bvh).
     #[arg(long, value_enum)]
     format: Option<Format>,
@@ -91,6 +107,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!(
             "--temperature must be a non-negative number (got {})",
             args.temperature
+        );
+    }
+    if !(args.smooth.is_finite() && args.smooth >= 0.0) {
+        bail!(
+            "--smooth must be a non-negative number (got {})",
+            args.smooth
         );
     }
     if let Some(s) = args.seconds
@@ -158,11 +180,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let sampled_s = sampling.elapsed().as_secs_f64();
     bar.set_message("writing");
     let cols = (args.dancers as f64).sqrt().ceil() as usize;
+    let (mut anchored, mut found) = (0usize, 0usize);
     for (d, (tok, path)) in tokens.iter().zip(&outputs).enumerate() {
         let (row, col) = (d / cols, d % cols);
         let x = (col as f32 - (cols - 1) as f32 / 2.0) * SPACING_M;
         let z = -(row as f32) * SPACING_M;
-        let motion = prep.decode(tok, x, z)?;
+        let mut motion = prep.decode(tok, x, z)?;
+        if args.smooth > 0.0 {
+            motion = choreo_motion::filter::hp_filter_motion(&motion, args.smooth);
+        }
+        if !args.no_beat_sync {
+            let (synced, info) = beat_sync(&motion, &feats.beat_times, &RetimeParams::default())
+                .with_context(|| format!("retiming dancer {} to the beat", d + 1))?;
+            motion = synced;
+            anchored += info.anchored;
+            found += info.motion_beats;
+        }
         choreo_motion::io::write(path, &motion)
             .with_context(|| format!("writing {}", path.display()))?;
     }
@@ -178,6 +211,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             feats.tempo_bpm,
             feats.beat_times.len()
         )
+    };
+    let beat_note = if args.no_beat_sync {
+        beat_note
+    } else {
+        format!("{beat_note}, {anchored} of {found} motion beats retimed onto them")
     };
     println!(
         "{} dancer{} x {frames} frames at {FPS} fps ({:.1} s), {beat_note}; {:.1} s wall \

@@ -320,9 +320,20 @@ mod tests {
     }
 
     #[test]
-    fn the_shipped_config_parses() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/default.toml");
-        let file = load_file(&path).unwrap();
-        model_config(&file).unwrap();
+    fn the_shipped_configs_parse() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let mut seen = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                let file = load_file(&path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+                model_config(&file).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+                seen += 1;
+            }
+        }
+        assert!(
+            seen >= 3,
+            "configs/ holds the default model's recipe and its control"
+        );
     }
 }

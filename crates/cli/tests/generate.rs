@@ -88,6 +88,52 @@ fn sample_song_to_bvh_from_any_folder() {
 }
 
 #[test]
+fn dances_are_retimed_onto_the_beats_unless_asked_not_to() {
+    let dir = tempfile::tempdir().unwrap();
+    let song = sample_song();
+    let run = |out: &str, extra: &[&str]| {
+        let mut args = vec![
+            "generate",
+            song.to_str().unwrap(),
+            "-o",
+            out,
+            "--seconds",
+            "20",
+            "--seed",
+            "5",
+        ];
+        args.extend_from_slice(extra);
+        let o = choreo(&args, dir.path());
+        assert!(o.status.success(), "{}", text(&o));
+        let motion = choreo_motion::io::read(&dir.path().join(out)).unwrap();
+        (choreo_motion::retarget::to_h36m(&motion).unwrap(), text(&o))
+    };
+    let (synced, said) = run("synced.bvh", &[]);
+    let (raw, said_raw) = run("raw.bvh", &["--no-beat-sync"]);
+    assert!(said.contains("motion beats retimed"), "{said}");
+    assert!(!said_raw.contains("retimed"), "{said_raw}");
+    let music = choreo_audio::analyze_file(&song, 24.0).unwrap().beat_times;
+    // Share of motion beats within ±2 frames of a music beat (the paper's beat tolerance;
+    // chance is about 5 in 12 at this song's 120 BPM).
+    let on_beat = |m: &choreo_motion::Motion| {
+        let beats =
+            choreo_data::kinematic::motion_beats(m, &choreo_data::kinematic::BeatParams::default());
+        assert!(beats.len() >= 5, "{beats:?}");
+        let near = beats
+            .iter()
+            .filter(|&&f| music.iter().any(|b| (b * 24.0 - f as f64).abs() <= 2.0))
+            .count();
+        near as f64 / beats.len() as f64
+    };
+    let (synced, raw) = (on_beat(&synced), on_beat(&raw));
+    eprintln!("motion beats on a music beat: {synced:.2} retimed, {raw:.2} raw");
+    assert!(
+        synced >= 0.6 && synced >= raw + 0.25,
+        "motion beats on a music beat: {synced:.2} retimed, {raw:.2} raw"
+    );
+}
+
+#[test]
 fn several_dancers_in_npz() {
     let dir = tempfile::tempdir().unwrap();
     let song = sample_song();

@@ -24,6 +24,8 @@ pub enum DataError {
     Song { song: String, problem: String },
     #[error("no usable motion: {0}")]
     NoMoves(String),
+    #[error("retiming a dance to the beat: {0}")]
+    Retime(String),
     #[error(transparent)]
     Audio(#[from] choreo_audio::AudioError),
     #[error(transparent)]

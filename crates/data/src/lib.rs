@@ -46,6 +46,7 @@ pub mod graph;
 pub mod kinematic;
 pub mod music;
 pub mod prep;
+pub mod retime;
 pub mod split;
 #[cfg(test)]
 mod testutil;

@@ -190,17 +190,7 @@ pub fn run(opts: &BenchOptions, log: &mut dyn FnMut(&str)) -> Result<BenchReport
             opts.train_batch.max(1),
             opts.train_frames.clamp(2, cfg.window),
         );
-        let batch = Batch {
-            batch: b,
-            frames: t,
-            tokens: (0..b * t * cfg.pose_dims)
-                .map(|_| rng.random_range(0..cfg.n_bins as u16))
-                .collect(),
-            mfcc: (0..b * t * cfg.mfcc_dims)
-                .map(|_| rng.random_range(-1.0..1.0))
-                .collect(),
-            beats: (0..b * t).map(|_| rng.random_bool(0.1)).collect(),
-        };
+        let batch = Batch::random(cfg, b, t, 1.0, 0.1, &mut rng);
         let mut times = Vec::new();
         let mut cpu = 0.0;
         for step in 0..=opts.train_steps.max(1) {

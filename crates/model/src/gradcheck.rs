@@ -1,7 +1,7 @@
 //! Gradient check of the whole burn model against central finite differences (test only).
 
 use burn::tensor::Device;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::config::{HeadKind, StreamConfig, Streams, TsmtConfig};
@@ -35,18 +35,7 @@ fn micro() -> TsmtConfig {
 }
 
 fn batch(cfg: &TsmtConfig, rng: &mut ChaCha8Rng) -> Batch {
-    let (b, t) = (2, 8);
-    Batch {
-        batch: b,
-        frames: t,
-        tokens: (0..b * t * cfg.pose_dims)
-            .map(|_| rng.random_range(0..cfg.n_bins as u16))
-            .collect(),
-        mfcc: (0..b * t * cfg.mfcc_dims)
-            .map(|_| rng.random_range(-1.5..1.5))
-            .collect(),
-        beats: (0..b * t).map(|_| rng.random_bool(0.3)).collect(),
-    }
+    Batch::random(cfg, 2, 8, 1.5, 0.3, rng)
 }
 
 /// For every parameter tensor: backprop's partial derivatives of (up to) three of its

@@ -72,6 +72,33 @@ impl Batch {
     }
 }
 
+impl Batch {
+    /// Random tokens, MFCCs in `[-mfcc_range, mfcc_range)` and beats with probability
+    /// `beat_p`: a batch of the right shapes for benchmarks and gradient checks.
+    pub(crate) fn random(
+        cfg: &TsmtConfig,
+        batch: usize,
+        frames: usize,
+        mfcc_range: f32,
+        beat_p: f64,
+        rng: &mut impl Rng,
+    ) -> Batch {
+        Batch {
+            batch,
+            frames,
+            tokens: (0..batch * frames * cfg.pose_dims)
+                .map(|_| rng.random_range(0..cfg.n_bins as u16))
+                .collect(),
+            mfcc: (0..batch * frames * cfg.mfcc_dims)
+                .map(|_| rng.random_range(-mfcc_range..mfcc_range))
+                .collect(),
+            beats: (0..batch * frames)
+                .map(|_| rng.random_bool(beat_p))
+                .collect(),
+        }
+    }
+}
+
 /// Dropout masks drawn from a seeded ChaCha stream, so training is reproducible and resumable
 /// (burn's own dropout draws from a process-global generator).
 pub(crate) struct DropoutRng {

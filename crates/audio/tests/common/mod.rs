@@ -104,25 +104,5 @@ pub fn beat_agreement(a: &[usize], b: &[i64], tol: i64) -> f64 {
 
 /// A synthetic test song: a chord with a kick-like click every `60/bpm` s and a slow sweep.
 pub fn synthetic_song(bpm: f64, secs: f64) -> Audio {
-    let sr = 44_100.0;
-    let n = (secs * sr) as usize;
-    let period = 60.0 / bpm;
-    let samples = (0..n)
-        .map(|i| {
-            let t = i as f64 / sr;
-            let ph = t % period;
-            let kick = (-ph * 30.0).exp() * (2.0 * std::f64::consts::PI * 60.0 * ph).sin();
-            let sweep = 0.1 * (2.0 * std::f64::consts::PI * (200.0 * t + 40.0 * t * t)).sin();
-            let chord = 0.05
-                * [261.6, 329.6, 392.0]
-                    .iter()
-                    .map(|f| (2.0 * std::f64::consts::PI * f * t).sin())
-                    .sum::<f64>();
-            (0.5 * kick + sweep + chord) as f32
-        })
-        .collect();
-    Audio {
-        samples,
-        sample_rate: 44_100,
-    }
+    choreo_audio::synth::click_song(bpm, secs)
 }
