@@ -13,6 +13,22 @@ mod cmd_model;
 mod cmd_motion;
 mod cmd_train;
 
+// Training allocates and frees tensors of up to hundreds of MB every step; glibc hands such
+// blocks back to the kernel and then pays page faults to zero fresh ones (a fifth of a training
+// step). mimalloc, told never to purge (see `keep_freed_memory`), reuses them.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+/// Sets mimalloc's `purge_delay` to -1 (never return freed memory to the OS): measured on the
+/// paper configuration, a training step takes 7.6 s instead of 11.9 s with mimalloc's default
+/// (and 9.3 s with glibc), for 20 % more peak memory.
+fn keep_freed_memory() {
+    // `mi_option_purge_delay` in mimalloc.h (v2 and v3); the Rust bindings do not name it.
+    const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
+    // SAFETY: mi_option_set only stores an integer option; any value is valid for this one.
+    unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, -1) };
+}
+
 /// Turn music into 3D dance with the Two-Stream Motion Transformer (TSMT).
 ///
 /// Start with `choreo generate song.mp3 -o dance.bvh`: it uses the default model shipped
@@ -52,6 +68,7 @@ enum BenchCommand {
 }
 
 fn main() -> ExitCode {
+    keep_freed_memory();
     // Print the error chain ourselves: users need "what and where", not a backtrace.
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
