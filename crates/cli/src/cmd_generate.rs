@@ -60,9 +60,9 @@ pub struct Args {
     #[arg(long)]
     top_k: Option<usize>,
     /// Smooth the dance with the Hodrick-Prescott trend of this lambda (the filter the paper's
-    /// data pipeline uses). Every coordinate is sampled on its own, so raw samples shake by a
-    /// few millimetres from frame to frame; lambda 1 removes that (half gain at 4 Hz) and keeps
-    /// the moves. 0 writes the raw samples.
+    /// data pipeline uses). Every coordinate is sampled on its own, so raw samples shake by
+    /// about a centimetre from frame to frame; lambda 1 removes that (half gain at 4 Hz) and
+    /// keeps the moves. 0 writes the raw samples.
     #[arg(long, default_value_t = 1.0)]
     smooth: f64,
     /// Write the dance as sampled, without retiming it to the beat. By default each dancer's
