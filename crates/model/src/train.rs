@@ -55,6 +55,11 @@ pub struct TrainConfig {
     /// Start from the weights of this model or checkpoint folder instead of a fresh
     /// initialisation (fine-tuning); see [`carry_over_weights`] for what carries over.
     pub init_from: Option<PathBuf>,
+    /// Tempo augmentation: each training window is replayed at a playback rate that drifts
+    /// smoothly within `[1 / (1 + j), 1 + j]` (motion and music together, so they stay paired).
+    /// A song's tempo is constant, so without it the pose history alone predicts the next
+    /// motion beat; with a drifting tempo only the music can. 0 disables it.
+    pub tempo_jitter: f32,
 }
 
 impl Default for TrainConfig {
@@ -74,6 +79,7 @@ impl Default for TrainConfig {
             adam_eps: 1e-8,
             max_steps: None,
             init_from: None,
+            tempo_jitter: 0.0,
         }
     }
 }
@@ -257,6 +263,66 @@ pub fn carry_over_weights(
     (whole, part)
 }
 
+/// `window` replayed at a smoothly drifting rate: output frame t shows source frame
+/// `start + s(t)` with `s' = exp(a sin(2 pi t / period + phase))`, `|a| <= ln(1 + jitter)`, so the
+/// tempo changes within the window. Tokens (uniform bins) and MFCCs are interpolated linearly,
+/// beats move to the nearest output frame, and the music runs on past the window for the audio
+/// lookahead. Source frames past the sequence end repeat its last frame.
+fn tempo_warped(
+    seq: &Sequence,
+    cfg: &TsmtConfig,
+    w: Win,
+    jitter: f32,
+    rng: &mut ChaCha8Rng,
+) -> Sequence {
+    let (p, m) = (cfg.pose_dims, cfg.mfcc_dims);
+    let last = seq.frames() - 1;
+    let amp = (1.0 + f64::from(jitter)).ln() * rng.random_range(-1.0..1.0);
+    let period = rng.random_range(48.0..240.0);
+    let phase = rng.random_range(0.0..std::f64::consts::TAU);
+    let heard = w.len + cfg.audio_lookahead;
+    let mut src = Vec::with_capacity(heard);
+    let mut pos = w.start as f64;
+    for t in 0..heard {
+        src.push(pos.min(last as f64));
+        pos += (amp * (std::f64::consts::TAU * t as f64 / period + phase).sin()).exp();
+    }
+    let mut out = Sequence {
+        tokens: Vec::with_capacity(w.len * p),
+        mfcc: Vec::with_capacity(heard * m),
+        beats: vec![false; heard],
+    };
+    let lerp = |a: f32, b: f32, f: f32| a + (b - a) * f;
+    for (t, &s) in src.iter().enumerate() {
+        let (i, f) = (s.floor() as usize, (s - s.floor()) as f32);
+        let j = (i + 1).min(last);
+        if t < w.len {
+            for c in 0..p {
+                let (a, b) = (seq.tokens[i * p + c] as f32, seq.tokens[j * p + c] as f32);
+                out.tokens.push(lerp(a, b, f).round() as u16);
+            }
+        }
+        for c in 0..m {
+            out.mfcc
+                .push(lerp(seq.mfcc[i * m + c], seq.mfcc[j * m + c], f));
+        }
+    }
+    for (k, _) in seq.beats.iter().enumerate().filter(|(_, b)| **b) {
+        let k = k as f64;
+        // The output frame whose source time is nearest to beat k.
+        let t = src.partition_point(|&s| s < k);
+        let t = if t > 0 && (t == src.len() || k - src[t - 1] < src[t] - k) {
+            t - 1
+        } else {
+            t
+        };
+        if t < heard && (src[t] - k).abs() <= 1.0 {
+            out.beats[t] = true;
+        }
+    }
+    out
+}
+
 /// Mean validation loss (weighted by predicted frames) of `model` without dropout.
 pub fn validation_loss(
     model: &Tsmt,
@@ -421,7 +487,25 @@ pub fn train(
             let lo = state.batch_in_epoch * cfg.batch_size;
             let hi = (lo + cfg.batch_size).min(wins.len());
             let chosen: Vec<Win> = order[lo..hi].iter().map(|&i| wins[i]).collect();
-            let batch = make_batch(model, train, &chosen)?;
+            let batch = if cfg.tempo_jitter > 0.0 {
+                let mut rng = ChaCha8Rng::seed_from_u64(
+                    cfg.seed.wrapping_mul(0x2545_F491_4F6C_DD1D) ^ state.global_step,
+                );
+                let warped: Vec<Sequence> = chosen
+                    .iter()
+                    .map(|&w| tempo_warped(&train[w.seq], model, w, cfg.tempo_jitter, &mut rng))
+                    .collect();
+                let wins: Vec<Win> = (0..warped.len())
+                    .map(|i| Win {
+                        seq: i,
+                        start: 0,
+                        len: chosen[i].len,
+                    })
+                    .collect();
+                make_batch(model, &warped, &wins)?
+            } else {
+                make_batch(model, train, &chosen)?
+            };
             let mut drop = DropoutRng::new(
                 cfg.seed.wrapping_mul(0xD1B5_4A32_D192_ED03) ^ state.global_step,
                 model.dropout,
@@ -544,6 +628,55 @@ mod tests {
                 .unwrap();
             assert_eq!(&old.weights[i][..w.len()], &w[..], "{}", spec.name);
         }
+    }
+
+    #[test]
+    fn tempo_warping_keeps_motion_and_music_paired() {
+        let cfg = TsmtConfig {
+            audio_lookahead: 4,
+            ..TsmtConfig::tiny()
+        };
+        let n = 200;
+        // Every coordinate ramps with time and the MFCCs follow the same clock, so a pair stays
+        // a pair exactly when token value and MFCC value agree; a beat every 10 frames.
+        let seq = Sequence {
+            tokens: (0..n * 48).map(|i| (i / 48) as u16).collect(),
+            mfcc: (0..n * 26).map(|i| (i / 26) as f32).collect(),
+            beats: (0..n).map(|t| t % 10 == 0).collect(),
+        };
+        let w = Win {
+            seq: 0,
+            start: 20,
+            len: 100,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let same = tempo_warped(&seq, &cfg, w, 0.0, &mut rng);
+        assert_eq!(same.tokens, seq.tokens[20 * 48..120 * 48]);
+        assert_eq!(same.mfcc, seq.mfcc[20 * 26..124 * 26]);
+        assert_eq!(same.beats, seq.beats[20..124]);
+        let warped = tempo_warped(&seq, &cfg, w, 0.25, &mut rng);
+        assert_eq!(warped.tokens.len(), 100 * 48);
+        assert_eq!((warped.mfcc.len(), warped.beats.len()), (104 * 26, 104));
+        for t in 0..100 {
+            let (tok, mf) = (warped.tokens[t * 48] as f32, warped.mfcc[t * 26]);
+            assert!((tok - mf).abs() <= 0.5, "frame {t}: token {tok}, mfcc {mf}");
+        }
+        // Beats sit where the source clock passes a multiple of 10, and the rate changed.
+        for (t, _) in warped.beats.iter().enumerate().filter(|(_, b)| **b) {
+            let clock = warped.mfcc[t * 26];
+            let off = (clock / 10.0).round() * 10.0 - clock;
+            assert!(off.abs() <= 1.0, "beat at frame {t}, source {clock}");
+        }
+        let steps: Vec<f32> = (1..100)
+            .map(|t| warped.mfcc[t * 26] - warped.mfcc[(t - 1) * 26])
+            .collect();
+        let (lo, hi) = steps
+            .iter()
+            .fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+        assert!(
+            hi - lo > 0.05,
+            "the playback rate never changed ({lo}..{hi})"
+        );
     }
 
     #[test]
