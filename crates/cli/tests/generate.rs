@@ -20,6 +20,16 @@ fn sample_song() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/sample-song.flac")
 }
 
+/// `choreo generate <sample song> -o out <extra>` in `dir`; panics with the output on failure.
+fn generate(dir: &Path, out: &str, extra: &[&str]) -> String {
+    let song = sample_song();
+    let mut args = vec!["generate", song.to_str().unwrap(), "-o", out];
+    args.extend_from_slice(extra);
+    let o = choreo(&args, dir);
+    assert!(o.status.success(), "{}", text(&o));
+    text(&o)
+}
+
 fn text(o: &Output) -> String {
     format!(
         "{}{}",
@@ -31,23 +41,8 @@ fn text(o: &Output) -> String {
 #[test]
 fn sample_song_to_bvh_from_any_folder() {
     let dir = tempfile::tempdir().unwrap();
-    let song = sample_song();
     // Run from an unrelated folder: the default model is inside the binary.
-    let out = choreo(
-        &[
-            "generate",
-            song.to_str().unwrap(),
-            "-o",
-            "dance.bvh",
-            "--seconds",
-            "10",
-            "--seed",
-            "3",
-        ],
-        dir.path(),
-    );
-    assert!(out.status.success(), "{}", text(&out));
-    let said = text(&out);
+    let said = generate(dir.path(), "dance.bvh", &["--seconds", "10", "--seed", "3"]);
     assert!(
         said.contains("dance.bvh") && said.contains("240 frames"),
         "{said}"
@@ -67,24 +62,11 @@ fn sample_song_to_bvh_from_any_folder() {
     assert!(ankle.abs() < 0.4, "ankle at {ankle} m");
 
     // Same seed, same dance; another seed, another dance.
-    let again = choreo(
-        &[
-            "generate",
-            song.to_str().unwrap(),
-            "-o",
-            "again.bvh",
-            "--seconds",
-            "10",
-            "--seed",
-            "3",
-        ],
-        dir.path(),
-    );
-    assert!(again.status.success(), "{}", text(&again));
-    assert_eq!(
-        std::fs::read(dir.path().join("dance.bvh")).unwrap(),
-        std::fs::read(dir.path().join("again.bvh")).unwrap()
-    );
+    generate(dir.path(), "again.bvh", &["--seconds", "10", "--seed", "3"]);
+    generate(dir.path(), "other.bvh", &["--seconds", "10", "--seed", "4"]);
+    let read = |f: &str| std::fs::read(dir.path().join(f)).unwrap();
+    assert_eq!(read("dance.bvh"), read("again.bvh"));
+    assert_ne!(read("dance.bvh"), read("other.bvh"));
 }
 
 #[test]
@@ -92,21 +74,11 @@ fn dances_are_retimed_onto_the_beats_unless_asked_not_to() {
     let dir = tempfile::tempdir().unwrap();
     let song = sample_song();
     let run = |out: &str, extra: &[&str]| {
-        let mut args = vec![
-            "generate",
-            song.to_str().unwrap(),
-            "-o",
-            out,
-            "--seconds",
-            "20",
-            "--seed",
-            "5",
-        ];
+        let mut args = vec!["--seconds", "20", "--seed", "5"];
         args.extend_from_slice(extra);
-        let o = choreo(&args, dir.path());
-        assert!(o.status.success(), "{}", text(&o));
+        let said = generate(dir.path(), out, &args);
         let motion = choreo_motion::io::read(&dir.path().join(out)).unwrap();
-        (choreo_motion::retarget::to_h36m(&motion).unwrap(), text(&o))
+        (choreo_motion::retarget::to_h36m(&motion).unwrap(), said)
     };
     let (synced, said) = run("synced.bvh", &[]);
     let (raw, said_raw) = run("raw.bvh", &["--no-beat-sync"]);
@@ -136,23 +108,11 @@ fn dances_are_retimed_onto_the_beats_unless_asked_not_to() {
 #[test]
 fn several_dancers_in_npz() {
     let dir = tempfile::tempdir().unwrap();
-    let song = sample_song();
-    let out = choreo(
-        &[
-            "generate",
-            song.to_str().unwrap(),
-            "-o",
-            "crowd",
-            "--format",
-            "npz",
-            "--dancers",
-            "3",
-            "--seconds",
-            "4",
-        ],
+    generate(
         dir.path(),
+        "crowd",
+        &["--format", "npz", "--dancers", "3", "--seconds", "4"],
     );
-    assert!(out.status.success(), "{}", text(&out));
     let a = choreo_motion::io::read(&dir.path().join("crowd_01.npz")).unwrap();
     let c = choreo_motion::io::read(&dir.path().join("crowd_03.npz")).unwrap();
     assert_eq!(a.num_frames(), 96);
