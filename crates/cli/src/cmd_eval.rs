@@ -274,9 +274,13 @@ fn generate_all(
         } else {
             w
         };
-        let heard = prep
-            .encode(heard_window)
-            .with_context(|| format!("encoding window of {}", heard_window.song))?;
+        // The music the model hears; its own window's unless this is the shuffled control.
+        let heard = if args.shuffle_music {
+            prep.encode(heard_window)
+                .with_context(|| format!("encoding window of {}", heard_window.song))?
+        } else {
+            enc.clone()
+        };
         let heard_beats = beat_times(heard_window);
         let frames = w.num_frames().min(heard.beats.len());
         let req = GenerateRequest {
