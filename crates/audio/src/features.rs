@@ -28,7 +28,7 @@ use rayon::prelude::*;
 use crate::AudioError;
 use crate::beat::{BeatConfig, beat_track};
 use crate::decode::Audio;
-use crate::mel::{MelFilterbank, db_f32};
+use crate::mel::{MelFilterbank, apply_top_db, db_f32};
 use crate::mfcc::{Dct, delta};
 use crate::onset::{Aggregate, onset_strength};
 use crate::resample::TARGET_RATE;
@@ -160,8 +160,7 @@ impl GridState {
         })
     }
 
-    /// Converts the stored power (times `gain^2`) to clamped dB in place (in parallel; every
-    /// value is converted on its own, so the result does not depend on the split).
+    /// Converts the stored power (times `gain^2`) to clamped dB in place, in parallel.
     fn take_db(&mut self, gain: f64, top_db: f64) -> Vec<f32> {
         use rayon::prelude::*;
         const CHUNK: usize = 1 << 14;
@@ -173,18 +172,7 @@ impl GridState {
                 *x = db_f32(if g2 == 1.0 { *x } else { *x * g2 });
             }
         });
-        let max = v
-            .par_chunks(CHUNK)
-            .map(|c| c.iter().copied().fold(f32::NEG_INFINITY, f32::max))
-            .reduce(|| f32::NEG_INFINITY, f32::max);
-        if max.is_finite() {
-            let floor = (f64::from(max) - top_db) as f32;
-            v.par_chunks_mut(CHUNK).for_each(|c| {
-                for x in c {
-                    *x = x.max(floor);
-                }
-            });
-        }
+        apply_top_db(&mut v, top_db);
         v
     }
 }

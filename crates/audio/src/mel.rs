@@ -120,18 +120,26 @@ pub fn db_f32(x: f32) -> f32 {
 
 /// `librosa.power_to_db(S, ref=1.0, amin=1e-10, top_db)` in place on dB values that were
 /// already converted with [`db`]: clamps everything to at least `max - top_db`, the maximum being
-/// taken over the whole array (the whole song), as librosa does.
+/// taken over the whole array (the whole song), as librosa does. Runs in parallel; the maximum
+/// and the clamp are exact, so the result does not depend on the split.
 pub fn apply_top_db(values_db: &mut [f32], top_db: f64) {
-    let max = values_db.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    use rayon::prelude::*;
+    const CHUNK: usize = 1 << 14;
+    let max = values_db
+        .par_chunks(CHUNK)
+        .map(|c| c.iter().copied().fold(f32::NEG_INFINITY, f32::max))
+        .reduce(|| f32::NEG_INFINITY, f32::max);
     if !max.is_finite() {
         return;
     }
     let floor = (f64::from(max) - top_db) as f32;
-    for v in values_db {
-        if *v < floor {
-            *v = floor;
+    values_db.par_chunks_mut(CHUNK).for_each(|c| {
+        for v in c {
+            if *v < floor {
+                *v = floor;
+            }
         }
-    }
+    });
 }
 
 #[cfg(test)]
