@@ -12,7 +12,7 @@ use anyhow::{Context, bail};
 use choreo_audio::{FeatureConfig, NormalizeConfig};
 use choreo_data::prep::Preprocessing;
 use choreo_data::retime::{RetimeParams, beat_sync};
-use choreo_model::{Checkpoint, GenerateRequest, Sampler};
+use choreo_model::{Checkpoint, GenerateRequest, Precision, Sampler};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -76,6 +76,28 @@ pub struct Args {
     /// Output format (default: from OUT's extension, else bvh).
     #[arg(long, value_enum)]
     format: Option<Format>,
+    /// Number format of the sampler. f32 reproduces the trained model exactly; f16 keeps the
+    /// weights and the attention cache in half precision (f32 arithmetic), which halves the
+    /// memory read per frame, so large models sample up to ~2x faster, at about 1e-3 relative
+    /// error in the logits (a different dance for the same seed, of the same quality).
+    #[arg(long, value_enum, default_value_t = PrecisionArg::F32)]
+    precision: PrecisionArg,
+}
+
+/// `--precision` values.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum PrecisionArg {
+    F32,
+    F16,
+}
+
+impl From<PrecisionArg> for Precision {
+    fn from(p: PrecisionArg) -> Self {
+        match p {
+            PrecisionArg::F32 => Precision::F32,
+            PrecisionArg::F16 => Precision::F16,
+        }
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -130,7 +152,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_context(|| format!("loading the model {}", model_dir.display()))?;
     let prep = Preprocessing::from_json(&ck.preprocessing)
         .with_context(|| format!("{} was not trained by `choreo train`", model_dir.display()))?;
-    let sampler = Sampler::new(&ck)?;
+    let sampler = Sampler::with_precision(&ck, args.precision.into())?;
 
     let bar = ProgressBar::new(1000);
     bar.set_style(

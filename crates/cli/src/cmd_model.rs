@@ -34,6 +34,9 @@ pub struct BenchArgs {
     /// Skip the training measurement (it takes the longest).
     #[arg(long)]
     skip_train: bool,
+    /// Number format of the sampler's weights and KV cache (see `choreo generate --help`).
+    #[arg(long, value_enum, default_value_t = crate::cmd_generate::PrecisionArg::F32)]
+    precision: crate::cmd_generate::PrecisionArg,
 }
 
 pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
@@ -55,11 +58,13 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
         frames: args.frames,
         dancers: args.dancers,
         skip_train: args.skip_train,
+        precision: args.precision.into(),
     };
     println!(
-        "TSMT `{}` ({} threads){}",
+        "TSMT `{}` ({} threads, {:?} sampler){}",
         args.config,
         std::thread::available_parallelism().map_or(1, |n| n.get()),
+        args.precision,
         if cfg!(debug_assertions) {
             ", debug build"
         } else {

@@ -70,6 +70,25 @@ fn sample_song_to_bvh_from_any_folder() {
 }
 
 #[test]
+fn half_precision_sampling_dances_too_and_is_reproducible() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = ["--seconds", "10", "--seed", "3", "--precision", "f16"];
+    generate(dir.path(), "half.bvh", &args);
+    generate(dir.path(), "half-again.bvh", &args);
+    let read = |f: &str| std::fs::read(dir.path().join(f)).unwrap();
+    assert_eq!(read("half.bvh"), read("half-again.bvh"));
+    let motion = choreo_motion::io::read(&dir.path().join("half.bvh")).unwrap();
+    assert_eq!(motion.num_frames(), 240);
+    let h36m = choreo_motion::retarget::to_h36m(&motion).unwrap();
+    let f = h36m.frame(100);
+    let (hip, head, ankle) = (f[0][1], f[10][1], f[3][1].min(f[6][1]));
+    assert!(
+        head > hip && hip > ankle,
+        "head {head} hip {hip} ankle {ankle}"
+    );
+}
+
+#[test]
 fn dances_are_retimed_onto_the_beats_unless_asked_not_to() {
     let dir = tempfile::tempdir().unwrap();
     let song = sample_song();

@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::adam::{Adam, AdamHyper};
 use crate::train::training_device;
 use crate::tsmt::{Batch, DropoutRng, Tsmt};
-use crate::{Checkpoint, GenerateRequest, ModelError, Sampler, TsmtConfig};
+use crate::{Checkpoint, GenerateRequest, ModelError, Precision, Sampler, TsmtConfig};
 
 /// What to measure.
 #[derive(Clone, Debug)]
@@ -31,6 +31,8 @@ pub struct BenchOptions {
     pub dancers: usize,
     /// Skip the training measurement.
     pub skip_train: bool,
+    /// Number format of the sampler's weights and KV cache.
+    pub precision: Precision,
 }
 
 impl Default for BenchOptions {
@@ -43,6 +45,7 @@ impl Default for BenchOptions {
             frames: 960,
             dancers: 64,
             skip_train: false,
+            precision: Precision::F32,
         }
     }
 }
@@ -124,7 +127,7 @@ pub fn run(opts: &BenchOptions, log: &mut dyn FnMut(&str)) -> Result<BenchReport
     let weights = crate::layout::Layout::new(cfg).init(0);
     let ck = Checkpoint::new(cfg.clone(), serde_json::json!({}), weights)?;
     let params = ck.num_params();
-    let sampler = Sampler::new(&ck)?;
+    let sampler = Sampler::with_precision(&ck, opts.precision)?;
 
     // One dancer.
     reset_peak();

@@ -20,7 +20,9 @@
 use rayon::prelude::*;
 
 use crate::config::TsmtConfig;
-use crate::kernels::{dot, fast_exp, layer_norm_rows, madd, matmul, multiversion};
+use crate::kernels::{
+    Lane, Mat, Packed, dot, fast_exp, layer_norm_rows, madd, matmul, multiversion, to_f16,
+};
 use crate::layout::{Head, Layout, Stream, sinusoid_table};
 
 /// Positions a stream encodes in one pass when several are known in advance (re-encoding after
@@ -42,19 +44,60 @@ pub(crate) fn keep_frames(window: usize) -> usize {
     (window / 2).max(1)
 }
 
+/// Number format of the weights one-row products read and of the KV cache.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Precision {
+    /// f32 throughout: the logits equal the burn forward's (to 1e-4).
+    #[default]
+    F32,
+    /// IEEE half precision for the weights of one-row products and for the KV cache, f32
+    /// arithmetic: half the memory traffic, which bounds decoding, at about 1e-3 relative error
+    /// in the logits.
+    F16,
+}
+
 /// Weights plus position tables, ready for decoding.
 pub(crate) struct Engine {
     pub cfg: TsmtConfig,
     pub layout: Layout,
     w: Vec<Vec<f32>>,
+    /// `w`'s matrices packed for one-row products (in half precision for `Precision::F16`);
+    /// `None` for vectors.
+    packed: Vec<Option<Packed>>,
+    precision: Precision,
     pos_pose: Vec<f32>,
     pos_audio: Vec<f32>,
 }
 
+/// A cache buffer in the engine's precision.
+enum KvBuf {
+    F32(Vec<f32>),
+    F16(Vec<u16>),
+}
+
+impl KvBuf {
+    fn new(len: usize, precision: Precision) -> Self {
+        match precision {
+            Precision::F32 => KvBuf::F32(vec![0.0; len]),
+            Precision::F16 => KvBuf::F16(vec![0; len]),
+        }
+    }
+
+    fn store(&mut self, off: usize, src: &[f32]) {
+        match self {
+            KvBuf::F32(b) => b[off..off + src.len()].copy_from_slice(src),
+            KvBuf::F16(b) => b[off..off + src.len()]
+                .iter_mut()
+                .zip(src)
+                .for_each(|(d, &v)| *d = to_f16(v)),
+        }
+    }
+}
+
 /// Per-layer key/value cache, `[n, heads, capacity, d_head]`.
 struct KvCache {
-    k: Vec<f32>,
-    v: Vec<f32>,
+    k: KvBuf,
+    v: KvBuf,
 }
 
 /// One stream's cache and scratch buffers for `n` sequences decoded in lockstep, each buffer
@@ -77,7 +120,7 @@ struct StreamState {
 }
 
 impl StreamState {
-    fn new(s: &Stream, d_in: usize, n: usize, cap: usize) -> Self {
+    fn new(s: &Stream, d_in: usize, n: usize, cap: usize, precision: Precision) -> Self {
         let (h, dk) = s.blocks.first().map_or((1, 1), |b| (b.n_heads, b.d_head));
         let di = s.blocks.first().map_or(1, |b| b.ff1.d_out);
         StreamState {
@@ -88,8 +131,8 @@ impl StreamState {
                 .blocks
                 .iter()
                 .map(|_| KvCache {
-                    k: vec![0.0; n * h * cap * dk],
-                    v: vec![0.0; n * h * cap * dk],
+                    k: KvBuf::new(n * h * cap * dk, precision),
+                    v: KvBuf::new(n * h * cap * dk, precision),
                 })
                 .collect(),
             inp: vec![0.0; n * CHUNK * d_in],
@@ -104,19 +147,40 @@ impl StreamState {
 }
 
 impl Engine {
-    /// Engine over `weights` in layout order (checked by the caller, e.g. [`crate::Checkpoint`]).
-    pub fn new(cfg: &TsmtConfig, weights: Vec<Vec<f32>>) -> Engine {
+    /// Engine over `weights` in layout order (checked by the caller, e.g. [`crate::Checkpoint`];
+    /// for `Precision::F16` every weight must be within the half-precision range).
+    pub fn new(cfg: &TsmtConfig, weights: Vec<Vec<f32>>, precision: Precision) -> Engine {
         let layout = Layout::new(cfg);
         let pos_audio = layout
             .audio
             .as_ref()
             .map_or(Vec::new(), |a| sinusoid_table(cfg.window, a.d_model));
+        let packed = layout
+            .specs
+            .iter()
+            .zip(&weights)
+            .map(|(spec, w)| {
+                let [k, n] = spec.shape;
+                (k > 1 && n >= 16 && w.len() == k * n)
+                    .then(|| Packed::new(w, k, n, precision == Precision::F16))
+            })
+            .collect();
         Engine {
             pos_pose: sinusoid_table(cfg.window, cfg.pose.d_model),
             pos_audio,
             cfg: cfg.clone(),
             layout,
+            packed,
             w: weights,
+            precision,
+        }
+    }
+
+    /// Weight matrix `i` for a matrix product (with its half copy at half precision).
+    fn mat(&self, i: usize) -> Mat<'_> {
+        Mat {
+            f32: &self.w[i],
+            packed: self.packed.get(i).and_then(Option::as_ref),
         }
     }
 
@@ -145,7 +209,7 @@ impl Engine {
                 &mfcc[..frames * md],
                 frames,
                 md,
-                self.w(m.w),
+                self.mat(m.w),
                 e,
                 self.wb(m.b),
                 &mut tmp,
@@ -191,7 +255,7 @@ impl Engine {
                 &st.x,
                 rows,
                 d,
-                self.w(blk.qkv.w),
+                self.mat(blk.qkv.w),
                 3 * hd,
                 self.wb(blk.qkv.b),
                 &mut st.qkv,
@@ -203,9 +267,10 @@ impl Engine {
                 let row = &st.qkv[r * 3 * hd..(r + 1) * 3 * hd];
                 for hh in 0..h {
                     let off = ((b * h + hh) * cap + len + j) * dk;
-                    cache.k[off..off + dk].copy_from_slice(&row[hd + hh * dk..hd + (hh + 1) * dk]);
-                    cache.v[off..off + dk]
-                        .copy_from_slice(&row[2 * hd + hh * dk..2 * hd + (hh + 1) * dk]);
+                    cache.k.store(off, &row[hd + hh * dk..hd + (hh + 1) * dk]);
+                    cache
+                        .v
+                        .store(off, &row[2 * hd + hh * dk..2 * hd + (hh + 1) * dk]);
                 }
             }
             let scale = 1.0 / (dk as f32).sqrt();
@@ -213,9 +278,35 @@ impl Engine {
             let attend = |r: usize, out: &mut [f32], scores: &mut [f32]| {
                 let (b, j) = (r / m, r % m);
                 let q = &qkv[r * 3 * hd..r * 3 * hd + hd];
-                let span = h * cap * dk;
-                let (kb, vb) = (&kc[b * span..(b + 1) * span], &vc[b * span..(b + 1) * span]);
-                attend_row(q, kb, vb, h, dk, cap, len + j + 1, scale, out, scores);
+                let span = b * h * cap * dk..(b + 1) * h * cap * dk;
+                let l = len + j + 1;
+                match (kc, vc) {
+                    (KvBuf::F32(k), KvBuf::F32(v)) => attend_row(
+                        q,
+                        &k[span.clone()],
+                        &v[span],
+                        h,
+                        dk,
+                        cap,
+                        l,
+                        scale,
+                        out,
+                        scores,
+                    ),
+                    (KvBuf::F16(k), KvBuf::F16(v)) => attend_row_f16(
+                        q,
+                        &k[span.clone()],
+                        &v[span],
+                        h,
+                        dk,
+                        cap,
+                        l,
+                        scale,
+                        out,
+                        scores,
+                    ),
+                    _ => unreachable!("keys and values share one precision"),
+                }
             };
             let (att, scores) = (&mut st.att[..rows * hd], &mut st.scores[..rows * h * cap]);
             if rows > 1 && rows * h * (len + 1) * dk >= 1 << 16 {
@@ -233,7 +324,7 @@ impl Engine {
                 &st.att,
                 rows,
                 hd,
-                self.w(blk.out.w),
+                self.mat(blk.out.w),
                 d,
                 self.wb(blk.out.b),
                 &mut st.tmp,
@@ -252,7 +343,7 @@ impl Engine {
                 &st.x,
                 rows,
                 d,
-                self.w(blk.ff1.w),
+                self.mat(blk.ff1.w),
                 di,
                 self.wb(blk.ff1.b),
                 &mut st.ff,
@@ -263,7 +354,7 @@ impl Engine {
                 &st.ff,
                 rows,
                 di,
-                self.w(blk.ff2.w),
+                self.mat(blk.ff2.w),
                 d,
                 self.wb(blk.ff2.b),
                 &mut st.tmp,
@@ -282,9 +373,44 @@ impl Engine {
     }
 }
 
+/// Causal attention of one sequence's new query (`q`: `[h * dk]`) over its `l` cached keys
+/// and values (`[h, cap, dk]`), softmax(q k / sqrt(dk)) v per head, into `out` (`[h * dk]`).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn attend_row_impl<const FMA: bool, T: Lane>(
+    q: &[f32],
+    kc: &[T],
+    vc: &[T],
+    h: usize,
+    dk: usize,
+    cap: usize,
+    l: usize,
+    scale: f32,
+    out: &mut [f32],
+    scores: &mut [f32],
+) {
+    for hh in 0..h {
+        let q = &q[hh * dk..(hh + 1) * dk];
+        let base = hh * cap * dk;
+        let sc = &mut scores[hh * cap..hh * cap + l];
+        for (j, s) in sc.iter_mut().enumerate() {
+            *s = dot::<FMA, T>(q, &kc[base + j * dk..base + (j + 1) * dk]) * scale;
+        }
+        let inv = exp_shifted(sc);
+        let o = &mut out[hh * dk..(hh + 1) * dk];
+        o.fill(0.0);
+        for (j, &p) in sc.iter().enumerate() {
+            let p = p * inv;
+            let v = &vc[base + j * dk..base + (j + 1) * dk];
+            for (o, v) in o.iter_mut().zip(v) {
+                *o = madd::<FMA>(p, v.get(), *o);
+            }
+        }
+    }
+}
+
 multiversion! {
-    /// Causal attention of one sequence's new query (`q`: `[h * dk]`) over its `l` cached keys
-    /// and values (`[h, cap, dk]`), softmax(q k / sqrt(dk)) v per head, into `out` (`[h * dk]`).
+    /// [`attend_row_impl`] over an f32 cache.
     #[allow(clippy::too_many_arguments)]
     fn attend_row(
         q: &[f32],
@@ -298,31 +424,123 @@ multiversion! {
         out: &mut [f32],
         scores: &mut [f32],
     ) {
-        for hh in 0..h {
-            let q = &q[hh * dk..(hh + 1) * dk];
-            let base = hh * cap * dk;
-            let sc = &mut scores[hh * cap..hh * cap + l];
-            let mut max = f32::NEG_INFINITY;
-            for (j, s) in sc.iter_mut().enumerate() {
-                *s = dot::<FMA>(q, &kc[base + j * dk..base + (j + 1) * dk]) * scale;
-                max = max.max(*s);
+        attend_row_impl::<FMA, f32>(q, kc, vc, h, dk, cap, l, scale, out, scores)
+    }
+}
+
+/// Replaces scores by `exp(score - max)` and returns `1 / sum` of them: softmax = each times it.
+#[inline(always)]
+fn exp_shifted(sc: &mut [f32]) -> f32 {
+    let max = sc.iter().fold(f32::NEG_INFINITY, |m, &s| m.max(s));
+    let mut sum = 0.0;
+    for s in sc.iter_mut() {
+        *s = fast_exp(*s - max);
+        sum += *s;
+    }
+    1.0 / sum
+}
+
+/// [`attend_row_impl`] over a half-precision cache, with the CPU's conversion instruction where
+/// it has AVX-512 and the head width is a multiple of 16.
+#[allow(clippy::too_many_arguments)]
+fn attend_row_f16(
+    q: &[f32],
+    kc: &[u16],
+    vc: &[u16],
+    h: usize,
+    dk: usize,
+    cap: usize,
+    l: usize,
+    scale: f32,
+    out: &mut [f32],
+    scores: &mut [f32],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::kernels::has_avx512()
+        && dk.is_multiple_of(16)
+        && q.len() >= h * dk
+        && out.len() >= h * dk
+        && kc.len() >= h * cap * dk
+        && vc.len() >= h * cap * dk
+        && scores.len() >= h * cap
+        && l <= cap
+    {
+        // SAFETY: the CPU has AVX-512F; the lengths above bound every raw access.
+        unsafe { attend_row_f16_avx512(q, kc, vc, h, dk, cap, l, scale, out, scores) };
+        return;
+    }
+    attend_row_f16_portable(q, kc, vc, h, dk, cap, l, scale, out, scores)
+}
+
+/// [`attend_row_impl`] for an f16 cache in AVX-512: 16 lanes per step, keys and values
+/// widened by `vcvtph2ps`. Needs the lengths [`attend_row_f16`] checks.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn attend_row_f16_avx512(
+    q: &[f32],
+    kc: &[u16],
+    vc: &[u16],
+    h: usize,
+    dk: usize,
+    cap: usize,
+    l: usize,
+    scale: f32,
+    out: &mut [f32],
+    scores: &mut [f32],
+) {
+    use std::arch::x86_64::*;
+    let lanes = dk / 16;
+    for hh in 0..h {
+        let qh = &q[hh * dk..(hh + 1) * dk];
+        let base = hh * cap * dk;
+        let sc = &mut scores[hh * cap..hh * cap + l];
+        for (j, s) in sc.iter_mut().enumerate() {
+            let key = &kc[base + j * dk..base + (j + 1) * dk];
+            let mut acc = _mm512_setzero_ps();
+            for c in 0..lanes {
+                // SAFETY: 16 values at 16 c are within the dk-long rows.
+                unsafe {
+                    let k = _mm512_cvtph_ps(_mm256_loadu_si256(key.as_ptr().add(16 * c).cast()));
+                    acc = _mm512_fmadd_ps(_mm512_loadu_ps(qh.as_ptr().add(16 * c)), k, acc);
+                }
             }
-            let mut sum = 0.0;
-            for s in sc.iter_mut() {
-                *s = fast_exp(*s - max);
-                sum += *s;
-            }
-            let o = &mut out[hh * dk..(hh + 1) * dk];
-            o.fill(0.0);
-            let inv = 1.0 / sum;
-            for (j, &p) in sc.iter().enumerate() {
-                let p = p * inv;
-                let v = &vc[base + j * dk..base + (j + 1) * dk];
-                for (o, v) in o.iter_mut().zip(v) {
-                    *o = madd::<FMA>(p, *v, *o);
+            *s = _mm512_reduce_add_ps(acc) * scale;
+        }
+        let inv = exp_shifted(sc);
+        let o = &mut out[hh * dk..(hh + 1) * dk];
+        o.fill(0.0);
+        for (j, &p) in sc.iter().enumerate() {
+            let pv = _mm512_set1_ps(p * inv);
+            let val = &vc[base + j * dk..base + (j + 1) * dk];
+            for c in 0..lanes {
+                // SAFETY: as above, within the dk-long rows.
+                unsafe {
+                    let v = _mm512_cvtph_ps(_mm256_loadu_si256(val.as_ptr().add(16 * c).cast()));
+                    let dst = o.as_mut_ptr().add(16 * c);
+                    _mm512_storeu_ps(dst, _mm512_fmadd_ps(pv, v, _mm512_loadu_ps(dst)));
                 }
             }
         }
+    }
+}
+
+multiversion! {
+    /// [`attend_row_impl`] over a half-precision cache.
+    #[allow(clippy::too_many_arguments)]
+    fn attend_row_f16_portable(
+        q: &[f32],
+        kc: &[u16],
+        vc: &[u16],
+        h: usize,
+        dk: usize,
+        cap: usize,
+        l: usize,
+        scale: f32,
+        out: &mut [f32],
+        scores: &mut [f32],
+    ) {
+        attend_row_impl::<FMA, u16>(q, kc, vc, h, dk, cap, l, scale, out, scores)
     }
 }
 
@@ -356,12 +574,12 @@ impl<'e> Decoder<'e> {
     pub fn new(e: &'e Engine, n: usize, mfcc: &[f32], beats: &[bool], frames: usize) -> Self {
         let c = &e.cfg;
         let l = &e.layout;
-        let pose = StreamState::new(&l.pose, l.pose_in.d_in, n, c.window);
+        let pose = StreamState::new(&l.pose, l.pose_in.d_in, n, c.window, e.precision);
         let audio = l
             .audio
             .as_ref()
             .zip(l.audio_conv.as_ref())
-            .map(|(s, conv)| StreamState::new(s, conv.d_in, 1, c.window));
+            .map(|(s, conv)| StreamState::new(s, conv.d_in, 1, c.window, e.precision));
         let out = c.pose_dims * c.n_bins;
         let (head_in, head_r) = match l.head {
             Head::Paper { .. } => (Vec::new(), Vec::new()),
@@ -450,7 +668,7 @@ impl<'e> Decoder<'e> {
                 &self.za,
                 m,
                 da,
-                e.w(wa.w),
+                e.mat(wa.w),
                 out,
                 None,
                 &mut self.head_a,
@@ -488,7 +706,7 @@ impl<'e> Decoder<'e> {
             &self.pose.inp,
             n * m,
             d_in,
-            e.w(pi.w),
+            e.mat(pi.w),
             pi.d_out,
             e.wb(pi.b),
             &mut self.pose.x,
@@ -516,7 +734,7 @@ impl<'e> Decoder<'e> {
                     &self.pose.x,
                     n,
                     dm,
-                    e.w(wx.w),
+                    e.mat(wx.w),
                     out,
                     e.wb(wx.b),
                     &mut self.logits,
@@ -544,7 +762,7 @@ impl<'e> Decoder<'e> {
                     &self.head_in,
                     n,
                     d_in,
-                    e.w(fuse.w),
+                    e.mat(fuse.w),
                     pr,
                     e.wb(fuse.b),
                     &mut self.head_r,
@@ -554,7 +772,7 @@ impl<'e> Decoder<'e> {
                     &self.head_r,
                     n * c.pose_dims,
                     rank,
-                    e.w(o.w),
+                    e.mat(o.w),
                     c.n_bins,
                     e.wb(o.b),
                     &mut self.logits,
@@ -597,7 +815,7 @@ fn audio_input(e: &Engine, aemb: &[f32], f0: usize, m: usize, s: usize, st: &mut
             &st.inp,
             m,
             conv.d_in,
-            e.w(conv.w),
+            e.mat(conv.w),
             conv.d_out,
             e.wb(conv.b),
             &mut st.x,
@@ -625,7 +843,7 @@ mod tests {
             window: 16,
             ..TsmtConfig::tiny()
         };
-        let e = Engine::new(&cfg, Layout::new(&cfg).init(2));
+        let e = Engine::new(&cfg, Layout::new(&cfg).init(2), Precision::F32);
         let (n, frames, p) = (3, 40, cfg.pose_dims);
         let mfcc: Vec<f32> = (0..frames * cfg.mfcc_dims)
             .map(|i| (i as f32 * 0.37).sin())
@@ -653,6 +871,54 @@ mod tests {
                 assert!(worst <= 1e-4, "frame {t} dancer {b}: {worst}");
             }
         }
+    }
+
+    #[test]
+    fn half_precision_logits_stay_close_to_f32() {
+        let cfg = TsmtConfig {
+            window: 16,
+            ..TsmtConfig::tiny()
+        };
+        let weights = Layout::new(&cfg).init(4);
+        let full = Engine::new(&cfg, weights.clone(), Precision::F32);
+        let half = Engine::new(&cfg, weights, Precision::F16);
+        let (frames, p) = (40, cfg.pose_dims);
+        let mfcc: Vec<f32> = (0..frames * cfg.mfcc_dims)
+            .map(|i| (i as f32 * 0.21).cos())
+            .collect();
+        let beats: Vec<bool> = (0..frames).map(|f| f % 6 == 0).collect();
+        let hist: Vec<u16> = (0..frames * p)
+            .map(|i| ((i * 17 + 5) % cfg.n_bins) as u16)
+            .collect();
+        let mut a = Decoder::new(&full, 1, &mfcc, &beats, frames);
+        let mut b = Decoder::new(&half, 1, &mfcc, &beats, frames);
+        let (mut worst, mut scale, mut same_argmax, mut rows) = (0.0f32, 0.0f32, 0, 0);
+        for t in 1..frames {
+            let la = a.step(t, &hist).to_vec();
+            let lb = b.step(t, &hist);
+            for (ra, rb) in la.chunks_exact(cfg.n_bins).zip(lb.chunks_exact(cfg.n_bins)) {
+                for (x, y) in ra.iter().zip(rb) {
+                    worst = worst.max((x - y).abs());
+                    scale = scale.max(x.abs());
+                }
+                let arg = |r: &[f32]| (0..r.len()).max_by(|&i, &j| r[i].total_cmp(&r[j]));
+                same_argmax += usize::from(arg(ra) == arg(rb));
+                rows += 1;
+            }
+        }
+        // Half precision rounds each weight and cached key/value by at most 2^-11 relative.
+        assert!(
+            worst > 0.0,
+            "the half-precision engine read no half-precision data"
+        );
+        assert!(
+            worst <= 5e-3 * scale.max(1.0),
+            "max |f16 - f32| {worst} (logits up to {scale})"
+        );
+        assert!(
+            same_argmax * 100 >= rows * 98,
+            "{same_argmax} of {rows} argmaxes agree"
+        );
     }
 
     #[test]

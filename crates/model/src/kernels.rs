@@ -12,8 +12,16 @@ pub(crate) fn has_avx2_fma() -> bool {
     *HAS.get_or_init(|| is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"))
 }
 
-/// Defines `fn name(args) -> ret` whose body is compiled twice: once for AVX2 + FMA (chosen at
-/// run time when the CPU has them) and once for the baseline target. The body sees a const
+/// Whether this CPU runs AVX-512 (foundation) code (checked once).
+#[cfg(target_arch = "x86_64")]
+pub(crate) fn has_avx512() -> bool {
+    use std::sync::OnceLock;
+    static HAS: OnceLock<bool> = OnceLock::new();
+    *HAS.get_or_init(|| has_avx2_fma() && is_x86_feature_detected!("avx512f"))
+}
+
+/// Defines `fn name(args) -> ret` whose body is compiled three times: for AVX-512, for AVX2 +
+/// FMA (the best one the CPU has is chosen at run time) and for the baseline target. The body sees a const
 /// `FMA: bool` and uses [`madd`] so the fast copy fuses multiply-adds. Everything the body calls
 /// must be `#[inline(always)]` to be compiled for the same features.
 macro_rules! multiversion {
@@ -29,6 +37,15 @@ macro_rules! multiversion {
                 #[allow(clippy::too_many_arguments)]
                 unsafe fn fast($($arg: $ty),*) $(-> $ret)? {
                     inner::<true>($($arg),*)
+                }
+                #[target_feature(enable = "avx512f,avx2,fma")]
+                #[allow(clippy::too_many_arguments)]
+                unsafe fn fast512($($arg: $ty),*) $(-> $ret)? {
+                    inner::<true>($($arg),*)
+                }
+                if $crate::kernels::has_avx512() {
+                    // SAFETY: the CPU supports the features `fast512` is compiled for.
+                    return unsafe { fast512($($arg),*) };
                 }
                 if $crate::kernels::has_avx2_fma() {
                     // SAFETY: the CPU supports the features `fast` is compiled for.
@@ -47,6 +64,90 @@ pub(crate) fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
     if FMA { a.mul_add(b, c) } else { a * b + c }
 }
 
+/// Columns per panel of a packed weight matrix: 64 f32 accumulators fit in registers (4 AVX-512
+/// or 8 AVX2 registers), so a one-row product reads each weight once and touches `y` once.
+pub(crate) const PANEL: usize = 64;
+
+/// A weight matrix `[k, n]` packed for one-row products: column panels of [`PANEL`] columns,
+/// each stored as `k` contiguous rows of `PANEL` values (the last panel zero-padded), so a panel
+/// streams through memory in order. Row-major f32 is kept too for the batched products.
+pub(crate) enum Packed {
+    F32(Vec<f32>),
+    /// IEEE half precision (raw bits): half the bytes to read.
+    F16(Vec<u16>),
+}
+
+impl Packed {
+    /// Packs row-major `w` (`[k, n]`), in half precision if `half`.
+    pub fn new(w: &[f32], k: usize, n: usize, half: bool) -> Packed {
+        let panels = n.div_ceil(PANEL);
+        let mut out = vec![0.0f32; panels * k * PANEL];
+        for p in 0..panels {
+            let (c0, c1) = (p * PANEL, ((p + 1) * PANEL).min(n));
+            for i in 0..k {
+                let dst = (p * k + i) * PANEL;
+                out[dst..dst + c1 - c0].copy_from_slice(&w[i * n + c0..i * n + c1]);
+            }
+        }
+        if half {
+            Packed::F16(out.iter().map(|&v| to_f16(v)).collect())
+        } else {
+            Packed::F32(out)
+        }
+    }
+}
+
+/// A weight matrix `[k, n]`, row-major, with its packed copy when the engine has one.
+#[derive(Clone, Copy)]
+pub(crate) struct Mat<'a> {
+    pub f32: &'a [f32],
+    pub packed: Option<&'a Packed>,
+}
+
+impl<'a> From<&'a [f32]> for Mat<'a> {
+    fn from(w: &'a [f32]) -> Self {
+        Mat {
+            f32: w,
+            packed: None,
+        }
+    }
+}
+
+/// IEEE half-precision bits of `v`, rounded to nearest (finite `v` beyond +-65504 become
+/// infinite: callers check the range first).
+pub(crate) fn to_f16(v: f32) -> u16 {
+    half::f16::from_f32(v).to_bits()
+}
+
+/// Half-precision bits to f32, exact for finite values, without a branch so the loops that
+/// call it vectorise: shifting the exponent and mantissa into f32 position and multiplying by
+/// 2^112 re-biases the exponent (15 -> 127), subnormals included. Never called on inf/NaN.
+#[inline(always)]
+pub(crate) fn from_f16(h: u16) -> f32 {
+    const REBIAS: f32 = f32::from_bits((127 + 112) << 23);
+    let magnitude = f32::from_bits(((h & 0x7fff) as u32) << 13) * REBIAS;
+    f32::from_bits(magnitude.to_bits() | (((h & 0x8000) as u32) << 16))
+}
+
+/// An element of a cache or weight buffer: f32, or f16 stored as raw bits.
+pub(crate) trait Lane: Copy + Send + Sync {
+    fn get(self) -> f32;
+}
+
+impl Lane for f32 {
+    #[inline(always)]
+    fn get(self) -> f32 {
+        self
+    }
+}
+
+impl Lane for u16 {
+    #[inline(always)]
+    fn get(self) -> f32 {
+        from_f16(self)
+    }
+}
+
 /// Work (multiply-adds) below which splitting over threads costs more than it saves.
 const PARALLEL_WORK: usize = 1 << 17;
 /// Output columns per tile of the one-row product (a 4 KiB accumulator stays in L1).
@@ -55,16 +156,17 @@ const TILE: usize = 1024;
 /// `out[m, n] (+)= x[m, k] @ w[k, n] (+ bias[n])`, all row-major. With `accumulate` the product
 /// is added to `out` (bias is then added too if given).
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn matmul(
+pub(crate) fn matmul<'a>(
     x: &[f32],
     m: usize,
     k: usize,
-    w: &[f32],
+    w: impl Into<Mat<'a>>,
     n: usize,
     bias: Option<&[f32]>,
     out: &mut [f32],
     accumulate: bool,
 ) {
+    let Mat { f32: w, packed } = w.into();
     debug_assert!(x.len() >= m * k && w.len() >= k * n && out.len() >= m * n);
     let out = &mut out[..m * n];
     if !accumulate {
@@ -79,7 +181,11 @@ pub(crate) fn matmul(
             .for_each(|r| r.iter_mut().zip(b).for_each(|(o, b)| *o += b));
     }
     if m == 1 {
-        vecmat(&x[..k], w, n, out);
+        match packed {
+            Some(Packed::F32(p)) => vecmat_packed(&x[..k], p, n, out),
+            Some(Packed::F16(p)) => vecmat_packed(&x[..k], p, n, out),
+            None => vecmat(&x[..k], w, n, out),
+        }
         return;
     }
     let parallelism = if m * n * k >= PARALLEL_WORK {
@@ -151,6 +257,111 @@ multiversion! {
     }
 }
 
+/// Work (multiply-adds) of a packed one-row product above which both cores share it. Waking a
+/// pool thread costs tens of microseconds, more than most of a decode step's products take.
+const PARALLEL_PACKED: usize = 1 << 21;
+
+/// `out[n] += x[k] @ w` for a [`Packed`] `w`, one panel at a time; products above
+/// [`PARALLEL_PACKED`] split their panels over the threads.
+fn vecmat_packed<T: Lane>(x: &[f32], panels: &[T], n: usize, out: &mut [f32])
+where
+    [T]: PanelKernel,
+{
+    let k = x.len();
+    let span = k * PANEL;
+    if k * n >= PARALLEL_PACKED && rayon::current_num_threads() > 1 {
+        out.par_chunks_mut(PANEL)
+            .zip(panels.par_chunks(span))
+            .for_each(|(y, p)| p.panel(x, y));
+    } else {
+        for (y, p) in out.chunks_mut(PANEL).zip(panels.chunks(span)) {
+            p.panel(x, y);
+        }
+    }
+}
+
+/// The panel kernel of each weight element type.
+pub(crate) trait PanelKernel {
+    /// `y += x @ panel` for one packed panel (`y.len() <= PANEL`).
+    fn panel(&self, x: &[f32], y: &mut [f32]);
+}
+
+impl PanelKernel for [f32] {
+    fn panel(&self, x: &[f32], y: &mut [f32]) {
+        panel_f32(x, self, y)
+    }
+}
+
+impl PanelKernel for [u16] {
+    fn panel(&self, x: &[f32], y: &mut [f32]) {
+        panel_f16(x, self, y)
+    }
+}
+
+/// `y += x @ panel`: [`PANEL`] accumulators held in registers over the whole panel.
+#[inline(always)]
+fn panel_impl<const FMA: bool, T: Lane>(x: &[f32], panel: &[T], y: &mut [f32]) {
+    let mut acc = [0.0f32; PANEL];
+    for (&xi, row) in x.iter().zip(panel.chunks_exact(PANEL)) {
+        for l in 0..PANEL {
+            acc[l] = madd::<FMA>(xi, row[l].get(), acc[l]);
+        }
+    }
+    for (o, a) in y.iter_mut().zip(acc) {
+        *o += a;
+    }
+}
+
+multiversion! {
+    /// [`panel_impl`] over f32 weights.
+    fn panel_f32(x: &[f32], panel: &[f32], y: &mut [f32]) {
+        panel_impl::<FMA, f32>(x, panel, y)
+    }
+}
+
+/// [`panel_impl`] over half-precision weights, with the CPU's conversion instruction where it
+/// has AVX-512 (the portable bit-twiddling conversion costs more than the bytes it saves).
+fn panel_f16(x: &[f32], panel: &[u16], y: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx512() && y.len() == PANEL && panel.len() >= x.len() * PANEL {
+        // SAFETY: the CPU has AVX-512F, and the lengths were checked for the raw loads.
+        unsafe { panel_f16_avx512(x, panel, y) };
+        return;
+    }
+    panel_f16_portable(x, panel, y)
+}
+
+multiversion! {
+    fn panel_f16_portable(x: &[f32], panel: &[u16], y: &mut [f32]) {
+        panel_impl::<FMA, u16>(x, panel, y)
+    }
+}
+
+/// `y += x @ panel` for a full half-precision panel: four 16-lane accumulators, weights
+/// widened by `vcvtph2ps`. Needs `y.len() == PANEL` and `panel.len() >= x.len() * PANEL`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn panel_f16_avx512(x: &[f32], panel: &[u16], y: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let mut acc = [_mm512_setzero_ps(); PANEL / 16];
+    for (i, &xi) in x.iter().enumerate() {
+        let xv = _mm512_set1_ps(xi);
+        // SAFETY: row i spans panel[i * PANEL .. (i + 1) * PANEL], within the checked length.
+        let row = unsafe { panel.as_ptr().add(i * PANEL) };
+        for (j, a) in acc.iter_mut().enumerate() {
+            let h = unsafe { _mm256_loadu_si256(row.add(j * 16).cast()) };
+            *a = _mm512_fmadd_ps(xv, _mm512_cvtph_ps(h), *a);
+        }
+    }
+    for (j, a) in acc.iter().enumerate() {
+        // SAFETY: y holds PANEL = 4 x 16 values.
+        unsafe {
+            let out = y.as_mut_ptr().add(j * 16);
+            _mm512_storeu_ps(out, _mm512_add_ps(_mm512_loadu_ps(out), *a));
+        }
+    }
+}
+
 multiversion! {
     /// In-place LayerNorm of each `d`-wide row: `(x - mean) / sqrt(var + eps) * g + b`
     /// (biased variance, as `torch.nn.LayerNorm`).
@@ -168,7 +379,7 @@ multiversion! {
 
 /// Dot product.
 #[inline(always)]
-pub(crate) fn dot<const FMA: bool>(a: &[f32], b: &[f32]) -> f32 {
+pub(crate) fn dot<const FMA: bool, T: Lane>(a: &[f32], b: &[T]) -> f32 {
     // 32 independent accumulators: the compiler keeps them in four SIMD registers, so four
     // multiply-add chains run at once instead of one chain waiting on each add's latency (the
     // attention scores are dot products of 128-wide rows, where one chain was 4x slower).
@@ -179,11 +390,11 @@ pub(crate) fn dot<const FMA: bool>(a: &[f32], b: &[f32]) -> f32 {
     let (ra, rb) = (ca.remainder(), cb.remainder());
     for (x, y) in ca.zip(cb) {
         for l in 0..W {
-            acc[l] = madd::<FMA>(x[l], y[l], acc[l]);
+            acc[l] = madd::<FMA>(x[l], y[l].get(), acc[l]);
         }
     }
     for (i, (x, y)) in ra.iter().zip(rb).enumerate() {
-        acc[i] = madd::<FMA>(*x, *y, acc[i]);
+        acc[i] = madd::<FMA>(*x, y.get(), acc[i]);
     }
     // Pairwise reduction of the lanes, also vectorisable.
     let mut half = W / 2;
@@ -242,7 +453,7 @@ mod tests {
                 .collect();
             let bias: Vec<f32> = (0..n).map(|j| j as f32 * 0.01).collect();
             let mut out = vec![9.0; m * n];
-            matmul(&x, m, k, &w, n, Some(&bias), &mut out, false);
+            matmul(&x, m, k, &w[..], n, Some(&bias), &mut out, false);
             let r = naive(&x, m, k, &w, n);
             for i in 0..m * n {
                 let want = r[i] + bias[i % n];
@@ -251,10 +462,56 @@ mod tests {
                     "{m}x{k}x{n} at {i}"
                 );
             }
-            matmul(&x, m, k, &w, n, None, &mut out, true);
+            matmul(&x, m, k, &w[..], n, None, &mut out, true);
             for i in 0..m * n {
                 let want = 2.0 * r[i] + bias[i % n];
                 assert!((out[i] - want).abs() < 1e-3 * (1.0 + want.abs()));
+            }
+        }
+    }
+
+    #[test]
+    fn f16_bits_decode_exactly() {
+        // Every finite half-precision value, subnormals and both zeros included.
+        for h in 0..=u16::MAX {
+            let want = half::f16::from_bits(h);
+            if !want.is_finite() {
+                continue;
+            }
+            let got = from_f16(h);
+            assert_eq!(got.to_bits(), want.to_f32().to_bits(), "bits {h:#06x}");
+        }
+        assert_eq!(to_f16(1.0), 0x3c00);
+        assert_eq!(from_f16(to_f16(-2.5)), -2.5);
+    }
+
+    #[test]
+    fn packed_one_row_products_match_naive() {
+        // 2500 columns: 39 full panels and a partial one.
+        let (k, n) = (300, 2500);
+        let x: Vec<f32> = (0..k).map(|i| (i as f32 * 0.31).sin()).collect();
+        let w: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.017).cos() * 0.1).collect();
+        let bias: Vec<f32> = (0..n).map(|j| j as f32 * 0.01).collect();
+        let rounded: Vec<f32> = w.iter().map(|&v| from_f16(to_f16(v))).collect();
+        let exact = naive(&x, 1, k, &w, n);
+        for (half, want) in [(false, exact.clone()), (true, naive(&x, 1, k, &rounded, n))] {
+            let packed = Packed::new(&w, k, n, half);
+            let mat = Mat {
+                f32: &w,
+                packed: Some(&packed),
+            };
+            let mut out = vec![9.0; n];
+            matmul(&x, 1, k, mat, n, Some(&bias), &mut out, false);
+            for j in 0..n {
+                let want = want[j] + bias[j];
+                assert!(
+                    (out[j] - want).abs() < 1e-4 * (1.0 + want.abs()),
+                    "half {half}, column {j}"
+                );
+            }
+            if half {
+                // The half copy is really what was read.
+                assert!(out.iter().zip(&exact).any(|(a, b)| (a - b).abs() > 1e-5));
             }
         }
     }
@@ -265,7 +522,7 @@ mod tests {
             let a: Vec<f32> = (0..len).map(|i| (i as f32 * 0.7).sin()).collect();
             let b: Vec<f32> = (0..len).map(|i| (i as f32 * 1.3).cos()).collect();
             let want: f64 = a.iter().zip(&b).map(|(x, y)| *x as f64 * *y as f64).sum();
-            for got in [dot::<false>(&a, &b), dot::<true>(&a, &b)] {
+            for got in [dot::<false, f32>(&a, &b), dot::<true, f32>(&a, &b)] {
                 assert!(
                     (got as f64 - want).abs() < 1e-5,
                     "len {len}: {got} vs {want}"

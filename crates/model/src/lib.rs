@@ -47,7 +47,7 @@ pub mod tsmt;
 pub use checkpoint::Checkpoint;
 pub use config::{AudioFeatures, HeadKind, StreamConfig, Streams, TsmtConfig};
 pub use error::ModelError;
-pub use sample::{GenerateRequest, Sampler};
+pub use sample::{GenerateRequest, Precision, Sampler};
 pub use tsmt::{Batch, Tsmt};
 
 /// One training or conditioning sequence on the model's 24 fps frame grid.

@@ -7,6 +7,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
+pub use crate::engine::Precision;
 use crate::engine::{Decoder, Engine};
 use crate::token_sampler::{SamplingParams, TokenSampler};
 use crate::{Checkpoint, ModelError, Sequence, TsmtConfig, heard_audio};
@@ -43,16 +44,29 @@ pub struct Sampler {
 }
 
 impl Sampler {
-    /// Prepares the engine from a checkpoint's weights.
+    /// Prepares the engine from a checkpoint's weights, in f32.
     pub fn new(ck: &Checkpoint) -> Result<Sampler, ModelError> {
+        Self::with_precision(ck, Precision::F32)
+    }
+
+    /// Prepares the engine in the given precision ([`Precision::F16`] needs every weight within
+    /// the half-precision range, +-65504).
+    pub fn with_precision(ck: &Checkpoint, precision: Precision) -> Result<Sampler, ModelError> {
         ck.config.validate()?;
+        if precision == Precision::F16
+            && let Some(v) = ck.weights.iter().flatten().find(|v| v.abs() > 65504.0)
+        {
+            return Err(ModelError::Input(format!(
+                "weight {v} is beyond the half-precision range: sample this model in f32"
+            )));
+        }
         let ck = Checkpoint::new(
             ck.config.clone(),
             ck.preprocessing.clone(),
             ck.weights.clone(),
         )?;
         Ok(Sampler {
-            engine: Engine::new(&ck.config, ck.weights),
+            engine: Engine::new(&ck.config, ck.weights, precision),
         })
     }
 
