@@ -38,6 +38,22 @@ fn text(o: &Output) -> String {
     )
 }
 
+/// `path` holds `frames` frames at 24 fps of a standing dancer: head above hips above ankles,
+/// feet near the floor (checked at frame 100).
+fn assert_standing_dance(path: &Path, frames: usize) {
+    let motion = choreo_motion::io::read(path).unwrap();
+    assert_eq!(motion.num_frames(), frames);
+    assert!((motion.fps().get() - 24.0).abs() < 1e-6);
+    let h36m = choreo_motion::retarget::to_h36m(&motion).unwrap();
+    let f = h36m.frame(100);
+    let (hip, head, ankle) = (f[0][1], f[10][1], f[3][1].min(f[6][1]));
+    assert!(
+        head > hip && hip > ankle,
+        "head {head} hip {hip} ankle {ankle}"
+    );
+    assert!(ankle.abs() < 0.4, "ankle at {ankle} m");
+}
+
 #[test]
 fn sample_song_to_bvh_from_any_folder() {
     let dir = tempfile::tempdir().unwrap();
@@ -48,18 +64,7 @@ fn sample_song_to_bvh_from_any_folder() {
         "{said}"
     );
     assert!(said.contains("BPM"), "{said}");
-    let motion = choreo_motion::io::read(&dir.path().join("dance.bvh")).unwrap();
-    assert_eq!(motion.num_frames(), 240);
-    assert!((motion.fps().get() - 24.0).abs() < 1e-6);
-    let h36m = choreo_motion::retarget::to_h36m(&motion).unwrap();
-    // A standing dancer: head above hips above ankles, feet near the floor.
-    let f = h36m.frame(100);
-    let (hip, head, ankle) = (f[0][1], f[10][1], f[3][1].min(f[6][1]));
-    assert!(
-        head > hip && hip > ankle,
-        "head {head} hip {hip} ankle {ankle}"
-    );
-    assert!(ankle.abs() < 0.4, "ankle at {ankle} m");
+    assert_standing_dance(&dir.path().join("dance.bvh"), 240);
 
     // Same seed, same dance; another seed, another dance.
     generate(dir.path(), "again.bvh", &["--seconds", "10", "--seed", "3"]);
@@ -77,15 +82,7 @@ fn half_precision_sampling_dances_too_and_is_reproducible() {
     generate(dir.path(), "half-again.bvh", &args);
     let read = |f: &str| std::fs::read(dir.path().join(f)).unwrap();
     assert_eq!(read("half.bvh"), read("half-again.bvh"));
-    let motion = choreo_motion::io::read(&dir.path().join("half.bvh")).unwrap();
-    assert_eq!(motion.num_frames(), 240);
-    let h36m = choreo_motion::retarget::to_h36m(&motion).unwrap();
-    let f = h36m.frame(100);
-    let (hip, head, ankle) = (f[0][1], f[10][1], f[3][1].min(f[6][1]));
-    assert!(
-        head > hip && hip > ankle,
-        "head {head} hip {hip} ankle {ankle}"
-    );
+    assert_standing_dance(&dir.path().join("half.bvh"), 240);
 }
 
 #[test]

@@ -280,31 +280,20 @@ impl Engine {
                 let q = &qkv[r * 3 * hd..r * 3 * hd + hd];
                 let span = b * h * cap * dk..(b + 1) * h * cap * dk;
                 let l = len + j + 1;
+                let shape = AttnShape {
+                    h,
+                    dk,
+                    cap,
+                    l,
+                    scale,
+                };
                 match (kc, vc) {
-                    (KvBuf::F32(k), KvBuf::F32(v)) => attend_row(
-                        q,
-                        &k[span.clone()],
-                        &v[span],
-                        h,
-                        dk,
-                        cap,
-                        l,
-                        scale,
-                        out,
-                        scores,
-                    ),
-                    (KvBuf::F16(k), KvBuf::F16(v)) => attend_row_f16(
-                        q,
-                        &k[span.clone()],
-                        &v[span],
-                        h,
-                        dk,
-                        cap,
-                        l,
-                        scale,
-                        out,
-                        scores,
-                    ),
+                    (KvBuf::F32(k), KvBuf::F32(v)) => {
+                        attend_row(q, &k[span.clone()], &v[span], shape, out, scores)
+                    }
+                    (KvBuf::F16(k), KvBuf::F16(v)) => {
+                        attend_row_f16(q, &k[span.clone()], &v[span], shape, out, scores)
+                    }
                     _ => unreachable!("keys and values share one precision"),
                 }
             };
@@ -373,22 +362,35 @@ impl Engine {
     }
 }
 
-/// Causal attention of one sequence's new query (`q`: `[h * dk]`) over its `l` cached keys
-/// and values (`[h, cap, dk]`), softmax(q k / sqrt(dk)) v per head, into `out` (`[h * dk]`).
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn attend_row_impl<const FMA: bool, T: Lane>(
-    q: &[f32],
-    kc: &[T],
-    vc: &[T],
+/// Sizes of one sequence's attention: `h` heads of width `dk`, a cache of `cap` positions of
+/// which the first `l` are attended, scores scaled by `scale`.
+#[derive(Clone, Copy)]
+struct AttnShape {
     h: usize,
     dk: usize,
     cap: usize,
     l: usize,
     scale: f32,
+}
+
+/// Causal attention of one sequence's new query (`q`: `[h * dk]`) over its `l` cached keys
+/// and values (`[h, cap, dk]`), softmax(q k / sqrt(dk)) v per head, into `out` (`[h * dk]`).
+#[inline(always)]
+fn attend_row_impl<const FMA: bool, T: Lane>(
+    q: &[f32],
+    kc: &[T],
+    vc: &[T],
+    shape: AttnShape,
     out: &mut [f32],
     scores: &mut [f32],
 ) {
+    let AttnShape {
+        h,
+        dk,
+        cap,
+        l,
+        scale,
+    } = shape;
     for hh in 0..h {
         let q = &q[hh * dk..(hh + 1) * dk];
         let base = hh * cap * dk;
@@ -411,20 +413,15 @@ fn attend_row_impl<const FMA: bool, T: Lane>(
 
 multiversion! {
     /// [`attend_row_impl`] over an f32 cache.
-    #[allow(clippy::too_many_arguments)]
     fn attend_row(
         q: &[f32],
         kc: &[f32],
         vc: &[f32],
-        h: usize,
-        dk: usize,
-        cap: usize,
-        l: usize,
-        scale: f32,
+        shape: AttnShape,
         out: &mut [f32],
         scores: &mut [f32],
     ) {
-        attend_row_impl::<FMA, f32>(q, kc, vc, h, dk, cap, l, scale, out, scores)
+        attend_row_impl::<FMA, f32>(q, kc, vc, shape, out, scores)
     }
 }
 
@@ -442,54 +439,54 @@ fn exp_shifted(sc: &mut [f32]) -> f32 {
 
 /// [`attend_row_impl`] over a half-precision cache, with the CPU's conversion instruction where
 /// it has AVX-512 and the head width is a multiple of 16.
-#[allow(clippy::too_many_arguments)]
 fn attend_row_f16(
     q: &[f32],
     kc: &[u16],
     vc: &[u16],
-    h: usize,
-    dk: usize,
-    cap: usize,
-    l: usize,
-    scale: f32,
+    shape: AttnShape,
     out: &mut [f32],
     scores: &mut [f32],
 ) {
     #[cfg(target_arch = "x86_64")]
-    if crate::kernels::has_avx512()
-        && dk.is_multiple_of(16)
-        && q.len() >= h * dk
-        && out.len() >= h * dk
-        && kc.len() >= h * cap * dk
-        && vc.len() >= h * cap * dk
-        && scores.len() >= h * cap
-        && l <= cap
     {
-        // SAFETY: the CPU has AVX-512F; the lengths above bound every raw access.
-        unsafe { attend_row_f16_avx512(q, kc, vc, h, dk, cap, l, scale, out, scores) };
-        return;
+        let AttnShape { h, dk, cap, l, .. } = shape;
+        if crate::kernels::has_avx512()
+            && dk.is_multiple_of(16)
+            && q.len() >= h * dk
+            && out.len() >= h * dk
+            && kc.len() >= h * cap * dk
+            && vc.len() >= h * cap * dk
+            && scores.len() >= h * cap
+            && l <= cap
+        {
+            // SAFETY: the CPU has AVX-512F; the lengths above bound every raw access.
+            unsafe { attend_row_f16_avx512(q, kc, vc, shape, out, scores) };
+            return;
+        }
     }
-    attend_row_f16_portable(q, kc, vc, h, dk, cap, l, scale, out, scores)
+    attend_row_f16_portable(q, kc, vc, shape, out, scores)
 }
 
 /// [`attend_row_impl`] for an f16 cache in AVX-512: 16 lanes per step, keys and values
 /// widened by `vcvtph2ps`. Needs the lengths [`attend_row_f16`] checks.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-#[allow(clippy::too_many_arguments)]
 unsafe fn attend_row_f16_avx512(
     q: &[f32],
     kc: &[u16],
     vc: &[u16],
-    h: usize,
-    dk: usize,
-    cap: usize,
-    l: usize,
-    scale: f32,
+    shape: AttnShape,
     out: &mut [f32],
     scores: &mut [f32],
 ) {
     use std::arch::x86_64::*;
+    let AttnShape {
+        h,
+        dk,
+        cap,
+        l,
+        scale,
+    } = shape;
     let lanes = dk / 16;
     for hh in 0..h {
         let qh = &q[hh * dk..(hh + 1) * dk];
@@ -527,20 +524,15 @@ unsafe fn attend_row_f16_avx512(
 
 multiversion! {
     /// [`attend_row_impl`] over a half-precision cache.
-    #[allow(clippy::too_many_arguments)]
     fn attend_row_f16_portable(
         q: &[f32],
         kc: &[u16],
         vc: &[u16],
-        h: usize,
-        dk: usize,
-        cap: usize,
-        l: usize,
-        scale: f32,
+        shape: AttnShape,
         out: &mut [f32],
         scores: &mut [f32],
     ) {
-        attend_row_impl::<FMA, u16>(q, kc, vc, h, dk, cap, l, scale, out, scores)
+        attend_row_impl::<FMA, u16>(q, kc, vc, shape, out, scores)
     }
 }
 
