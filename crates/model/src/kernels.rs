@@ -21,9 +21,9 @@ pub(crate) fn has_avx512() -> bool {
 }
 
 /// Defines `fn name(args) -> ret` whose body is compiled three times: for AVX-512, for AVX2 +
-/// FMA (the best one the CPU has is chosen at run time) and for the baseline target. The body sees a const
-/// `FMA: bool` and uses [`madd`] so the fast copy fuses multiply-adds. Everything the body calls
-/// must be `#[inline(always)]` to be compiled for the same features.
+/// FMA (the best one the CPU has is chosen at run time) and for the baseline target. The body
+/// sees a const `FMA: bool` and uses [`madd`] so the fast copies fuse multiply-adds. Everything
+/// the body calls must be `#[inline(always)]` to be compiled for the same features.
 macro_rules! multiversion {
     ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
         $(#[$m])*
