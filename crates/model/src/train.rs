@@ -60,12 +60,6 @@ pub struct TrainConfig {
     /// A song's tempo is constant, so without it the pose history alone predicts the next
     /// motion beat; with a drifting tempo only the music can. 0 disables it.
     pub tempo_jitter: f32,
-    /// Phase-correction augmentation: in half the training windows the motion starts up to
-    /// this many frames out of phase with the music and eases back into phase over 12-36
-    /// frames (the music is untouched). Only the music says where the motion is heading, so
-    /// the model learns to pull a dance that drifted off the beat back onto it, which
-    /// teacher forcing on perfectly paired data never asks for. 0 disables it.
-    pub phase_jitter: f32,
 }
 
 impl Default for TrainConfig {
@@ -86,7 +80,6 @@ impl Default for TrainConfig {
             max_steps: None,
             init_from: None,
             tempo_jitter: 0.0,
-            phase_jitter: 0.0,
         }
     }
 }
@@ -101,14 +94,6 @@ impl TrainConfig {
             return bad(format!(
                 "training window {} must be in 2..={} (the model window)",
                 self.window, model.window
-            ));
-        }
-        if !(0.0..=f32::from(u16::MAX)).contains(&self.phase_jitter)
-            || self.phase_jitter * 8.0 > self.window as f32
-        {
-            return bad(format!(
-                "phase_jitter must be between 0 and an eighth of the training window ({} frames)",
-                self.window / 8
             ));
         }
         if self.hop == Some(0) {
@@ -278,29 +263,21 @@ pub fn carry_over_weights(
     (whole, part)
 }
 
-/// `window` with the augmentations of `cfg` applied.
-///
-/// Tempo (`tempo_jitter`): the window is replayed at a smoothly drifting rate: output frame t
-/// shows source frame `start + s(t)` with `s' = exp(a sin(2 pi t / period + phase))`,
-/// `|a| <= ln(1 + jitter)`, motion and music together.
-///
-/// Phase (`phase_jitter`, half the windows): the motion alone is shifted by `d` source frames,
-/// `1 <= |d| <= phase_jitter`, until a random frame t0, then eases back into phase with a
-/// smoothstep over 12-36 frames (slow enough that the motion never runs backwards).
-///
-/// Tokens (uniform bins) and MFCCs are interpolated linearly, beats move to the nearest output
-/// frame, and the music runs on past the window for the audio lookahead. Source frames past the
-/// sequence ends repeat its first or last frame.
-fn augmented_window(
+/// `window` replayed at a smoothly drifting rate: output frame t shows source frame
+/// `start + s(t)` with `s' = exp(a sin(2 pi t / period + phase))`, `|a| <= ln(1 + jitter)`, so the
+/// tempo changes within the window. Tokens (uniform bins) and MFCCs are interpolated linearly,
+/// beats move to the nearest output frame, and the music runs on past the window for the audio
+/// lookahead. Source frames past the sequence end repeat its last frame.
+fn tempo_warped(
     seq: &Sequence,
     cfg: &TsmtConfig,
     w: Win,
-    train: &TrainConfig,
+    jitter: f32,
     rng: &mut ChaCha8Rng,
 ) -> Sequence {
     let (p, m) = (cfg.pose_dims, cfg.mfcc_dims);
     let last = seq.frames() - 1;
-    let amp = (1.0 + f64::from(train.tempo_jitter)).ln() * rng.random_range(-1.0..1.0);
+    let amp = (1.0 + f64::from(jitter)).ln() * rng.random_range(-1.0..1.0);
     let period = rng.random_range(48.0..240.0);
     let phase = rng.random_range(0.0..std::f64::consts::TAU);
     let heard = w.len + cfg.audio_lookahead;
@@ -310,43 +287,21 @@ fn augmented_window(
         src.push(pos.min(last as f64));
         pos += (amp * (std::f64::consts::TAU * t as f64 / period + phase).sin()).exp();
     }
-    let jitter = f64::from(train.phase_jitter);
-    let shifted = jitter >= 1.0 && rng.random_bool(0.5);
-    let motion_src: Vec<f64> = if shifted {
-        let d = rng.random_range(1.0..=jitter) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
-        // Slope of the ease is at most 1.5 |d| / ramp <= 0.75 of the slowest playback rate.
-        let ramp = rng.random_range((12.0f64).max(2.0 * jitter)..=(36.0f64).max(2.0 * jitter));
-        let t0 = rng.random_range(w.len as f64 / 8.0..=w.len as f64 * 5.0 / 8.0);
-        src.iter()
-            .enumerate()
-            .map(|(t, &s)| {
-                let x = ((t as f64 - t0) / ramp).clamp(0.0, 1.0);
-                let ease = 1.0 - x * x * (3.0 - 2.0 * x);
-                (s + d * ease).clamp(0.0, last as f64)
-            })
-            .collect()
-    } else {
-        src.clone()
-    };
     let mut out = Sequence {
         tokens: Vec::with_capacity(w.len * p),
         mfcc: Vec::with_capacity(heard * m),
         beats: vec![false; heard],
     };
     let lerp = |a: f32, b: f32, f: f32| a + (b - a) * f;
-    let split = |s: f64| {
-        let i = s.floor() as usize;
-        (i, (i + 1).min(last), (s - s.floor()) as f32)
-    };
-    for &s in &motion_src[..w.len] {
-        let (i, j, f) = split(s);
-        for c in 0..p {
-            let (a, b) = (seq.tokens[i * p + c] as f32, seq.tokens[j * p + c] as f32);
-            out.tokens.push(lerp(a, b, f).round() as u16);
+    for (t, &s) in src.iter().enumerate() {
+        let (i, f) = (s.floor() as usize, (s - s.floor()) as f32);
+        let j = (i + 1).min(last);
+        if t < w.len {
+            for c in 0..p {
+                let (a, b) = (seq.tokens[i * p + c] as f32, seq.tokens[j * p + c] as f32);
+                out.tokens.push(lerp(a, b, f).round() as u16);
+            }
         }
-    }
-    for &s in &src {
-        let (i, j, f) = split(s);
         for c in 0..m {
             out.mfcc
                 .push(lerp(seq.mfcc[i * m + c], seq.mfcc[j * m + c], f));
@@ -532,13 +487,13 @@ pub fn train(
             let lo = state.batch_in_epoch * cfg.batch_size;
             let hi = (lo + cfg.batch_size).min(wins.len());
             let chosen: Vec<Win> = order[lo..hi].iter().map(|&i| wins[i]).collect();
-            let batch = if cfg.tempo_jitter > 0.0 || cfg.phase_jitter > 0.0 {
+            let batch = if cfg.tempo_jitter > 0.0 {
                 let mut rng = ChaCha8Rng::seed_from_u64(
                     cfg.seed.wrapping_mul(0x2545_F491_4F6C_DD1D) ^ state.global_step,
                 );
                 let warped: Vec<Sequence> = chosen
                     .iter()
-                    .map(|&w| augmented_window(&train[w.seq], model, w, cfg, &mut rng))
+                    .map(|&w| tempo_warped(&train[w.seq], model, w, cfg.tempo_jitter, &mut rng))
                     .collect();
                 let wins: Vec<Win> = (0..warped.len())
                     .map(|i| Win {
@@ -695,16 +650,11 @@ mod tests {
             len: 100,
         };
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let plain = TrainConfig::default();
-        let same = augmented_window(&seq, &cfg, w, &plain, &mut rng);
+        let same = tempo_warped(&seq, &cfg, w, 0.0, &mut rng);
         assert_eq!(same.tokens, seq.tokens[20 * 48..120 * 48]);
         assert_eq!(same.mfcc, seq.mfcc[20 * 26..124 * 26]);
         assert_eq!(same.beats, seq.beats[20..124]);
-        let tempo = TrainConfig {
-            tempo_jitter: 0.25,
-            ..TrainConfig::default()
-        };
-        let warped = augmented_window(&seq, &cfg, w, &tempo, &mut rng);
+        let warped = tempo_warped(&seq, &cfg, w, 0.25, &mut rng);
         assert_eq!(warped.tokens.len(), 100 * 48);
         assert_eq!((warped.mfcc.len(), warped.beats.len()), (104 * 26, 104));
         for t in 0..100 {
@@ -726,58 +676,6 @@ mod tests {
         assert!(
             hi - lo > 0.05,
             "the playback rate never changed ({lo}..{hi})"
-        );
-    }
-
-    #[test]
-    fn phase_shift_moves_the_motion_alone_and_eases_back_into_phase() {
-        let cfg = TsmtConfig {
-            audio_lookahead: 4,
-            ..TsmtConfig::tiny()
-        };
-        let n = 200;
-        // Token value = source frame (ramps by one per frame), as the MFCCs.
-        let seq = Sequence {
-            tokens: (0..n * 48).map(|i| (i / 48) as u16).collect(),
-            mfcc: (0..n * 26).map(|i| (i / 26) as f32).collect(),
-            beats: (0..n).map(|t| t % 10 == 0).collect(),
-        };
-        let w = Win {
-            seq: 0,
-            start: 50,
-            len: 100,
-        };
-        let train = TrainConfig {
-            phase_jitter: 6.0,
-            ..TrainConfig::default()
-        };
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let mut shifted = 0;
-        for _ in 0..20 {
-            let a = augmented_window(&seq, &cfg, w, &train, &mut rng);
-            // The music is never touched.
-            assert_eq!(a.mfcc, seq.mfcc[50 * 26..154 * 26]);
-            assert_eq!(a.beats, seq.beats[50..154]);
-            let offset: Vec<i32> = (0..100)
-                .map(|t| a.tokens[t * 48] as i32 - (50 + t) as i32)
-                .collect();
-            // Back in phase by the end of the window, never more than 6 frames out, and the
-            // motion never runs backwards.
-            assert_eq!(&offset[90..], &[0; 10]);
-            assert!(offset.iter().all(|o| o.abs() <= 6), "{offset:?}");
-            assert!(
-                (1..100).all(|t| a.tokens[t * 48] >= a.tokens[(t - 1) * 48]),
-                "{offset:?}"
-            );
-            if offset[0] != 0 {
-                shifted += 1;
-                assert!(offset[..12].iter().all(|&o| o == offset[0]), "{offset:?}");
-            }
-        }
-        // Half the windows on average.
-        assert!(
-            (4..=16).contains(&shifted),
-            "{shifted} of 20 windows shifted"
         );
     }
 
