@@ -449,17 +449,9 @@ fn attend_row_f16(
 ) {
     #[cfg(target_arch = "x86_64")]
     {
-        let AttnShape { h, dk, cap, l, .. } = shape;
-        if crate::kernels::has_avx512()
-            && dk.is_multiple_of(16)
-            && q.len() >= h * dk
-            && out.len() >= h * dk
-            && kc.len() >= h * cap * dk
-            && vc.len() >= h * cap * dk
-            && scores.len() >= h * cap
-            && l <= cap
-        {
-            // SAFETY: the CPU has AVX-512F; the lengths above bound every raw access.
+        if crate::kernels::has_avx512() && shape.dk.is_multiple_of(16) {
+            // SAFETY: the CPU has AVX-512F; the kernel's raw loads stay inside rows it slices
+            // (with bounds checks) to `dk`, a multiple of 16, values.
             unsafe { attend_row_f16_avx512(q, kc, vc, shape, out, scores) };
             return;
         }
@@ -468,7 +460,7 @@ fn attend_row_f16(
 }
 
 /// [`attend_row_impl`] for an f16 cache in AVX-512: 16 lanes per step, keys and values
-/// widened by `vcvtph2ps`. Needs the lengths [`attend_row_f16`] checks.
+/// widened by `vcvtph2ps`. Needs `dk` to be a multiple of 16.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn attend_row_f16_avx512(

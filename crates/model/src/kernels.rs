@@ -182,8 +182,8 @@ pub(crate) fn matmul<'a>(
     }
     if m == 1 {
         match packed {
-            Some(Packed::F32(p)) => vecmat_packed(&x[..k], p, n, out),
-            Some(Packed::F16(p)) => vecmat_packed(&x[..k], p, n, out),
+            Some(Packed::F32(p)) => vecmat_packed(&x[..k], p, out, panel_f32),
+            Some(Packed::F16(p)) => vecmat_packed(&x[..k], p, out, panel_f16),
             None => vecmat(&x[..k], w, n, out),
         }
         return;
@@ -261,40 +261,23 @@ multiversion! {
 /// pool thread costs tens of microseconds, more than most of a decode step's products take.
 const PARALLEL_PACKED: usize = 1 << 21;
 
-/// `out[n] += x[k] @ w` for a [`Packed`] `w`, one panel at a time; products above
-/// [`PARALLEL_PACKED`] split their panels over the threads.
-fn vecmat_packed<T: Lane>(x: &[f32], panels: &[T], n: usize, out: &mut [f32])
-where
-    [T]: PanelKernel,
-{
-    let k = x.len();
-    let span = k * PANEL;
-    if k * n >= PARALLEL_PACKED && rayon::current_num_threads() > 1 {
+/// `out += x @ w` for a [`Packed`] `w` (its panels as `panels`), one panel at a time with
+/// `kernel`; products above [`PARALLEL_PACKED`] split their panels over the threads.
+fn vecmat_packed<T: Sync>(
+    x: &[f32],
+    panels: &[T],
+    out: &mut [f32],
+    kernel: fn(&[f32], &[T], &mut [f32]),
+) {
+    let span = x.len() * PANEL;
+    if x.len() * out.len() >= PARALLEL_PACKED && rayon::current_num_threads() > 1 {
         out.par_chunks_mut(PANEL)
             .zip(panels.par_chunks(span))
-            .for_each(|(y, p)| p.panel(x, y));
+            .for_each(|(y, p)| kernel(x, p, y));
     } else {
         for (y, p) in out.chunks_mut(PANEL).zip(panels.chunks(span)) {
-            p.panel(x, y);
+            kernel(x, p, y);
         }
-    }
-}
-
-/// The panel kernel of each weight element type.
-pub(crate) trait PanelKernel {
-    /// `y += x @ panel` for one packed panel (`y.len() <= PANEL`).
-    fn panel(&self, x: &[f32], y: &mut [f32]);
-}
-
-impl PanelKernel for [f32] {
-    fn panel(&self, x: &[f32], y: &mut [f32]) {
-        panel_f32(x, self, y)
-    }
-}
-
-impl PanelKernel for [u16] {
-    fn panel(&self, x: &[f32], y: &mut [f32]) {
-        panel_f16(x, self, y)
     }
 }
 
