@@ -76,6 +76,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         fx.finish(1.0)
     });
     println!("features+beats, one push (as `choreo bench audio`): {t:.3} s");
+    let mut finish = f64::INFINITY;
+    for _ in 0..repeat {
+        let mut fx = FeatureExtractor::new(cfg, audio.sample_rate)?;
+        fx.push(&audio.samples)?;
+        let t = Instant::now();
+        std::hint::black_box(fx.finish(1.0)?);
+        finish = finish.min(t.elapsed().as_secs_f64());
+    }
+    println!("  stage: finish (dB, MFCC, onsets, tempo, DP): {finish:.3} s");
     let (t, _) = best(repeat, || -> Result<_, choreo_audio::AudioError> {
         let mut fx = FeatureExtractor::new(cfg, audio.sample_rate)?;
         fx.push(&audio.samples)?;
@@ -86,6 +95,38 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     fx.push(&audio.samples)?;
     let (_, detail) = fx.finish_detailed(1.0)?;
     let env = &detail.beat_onset;
+    let beat_db: Vec<f32> = {
+        // The beat grid's dB mel spectrogram, rebuilt for timing the onset stage alone.
+        let grid = FrameGrid::new(44_100, 100.0)?;
+        let fb = MelFilterbank::slaney(44_100, 2048, 128, 0.0, 22_050.0);
+        let mut stft = StreamingStft::with_precision(grid, 2048, Precision::F32)?;
+        let mut mel = Vec::new();
+        let mut row = vec![0.0; 128];
+        let mut sink = |_: usize, p: &[f64]| {
+            fb.apply(p, &mut row);
+            mel.extend(row.iter().map(|&v| choreo_audio::mel::db_f32(v as f32)));
+        };
+        stft.push(&audio.samples, &mut sink)?;
+        stft.finish(&mut sink)?;
+        mel
+    };
+    let (t, _) = best(repeat, || {
+        beat_db
+            .iter()
+            .map(|&v| choreo_audio::mel::db_f32(std::hint::black_box(v)))
+            .sum::<f32>()
+    });
+    println!("  stage: dB of the beat grid (serial): {t:.3} s");
+    let (t, _) = best(repeat, || {
+        choreo_audio::onset::onset_strength(
+            &beat_db,
+            128,
+            2048,
+            441.0,
+            choreo_audio::onset::Aggregate::Median,
+        )
+    });
+    println!("  stage: median onset envelope: {t:.3} s");
     let (t, _) = best(repeat, || {
         choreo_audio::tempo::tempo(env, 44_100, 441.0, &Default::default())
     });

@@ -16,6 +16,8 @@
 //! 5. trim: drop beats in the leading and trailing stretches whose local score is at most half
 //!    the RMS of the (Hann-5 smoothed) local score at the beats.
 
+use rayon::prelude::*;
+
 use crate::tempo::{TempoConfig, tempo};
 
 /// Beat tracking settings (librosa defaults).
@@ -121,7 +123,10 @@ fn local_score(env: &[f32], fpb: f64) -> Vec<f32> {
     let n = env.len() as i64;
     let k_len = window.len() as i64;
     let mid = k_len / 2;
+    // Frames are independent (each keeps librosa's own summation order), so they run in
+    // parallel.
     (0..n)
+        .into_par_iter()
         .map(|i| {
             let lo = (i + mid - n + 1).max(0);
             let hi = (i + mid).min(k_len);

@@ -28,7 +28,7 @@ use rayon::prelude::*;
 use crate::AudioError;
 use crate::beat::{BeatConfig, beat_track};
 use crate::decode::Audio;
-use crate::mel::{MelFilterbank, apply_top_db, db_f32};
+use crate::mel::{MelFilterbank, apply_top_db, db_f32, db_f32_fast};
 use crate::mfcc::{Dct, delta};
 use crate::onset::{Aggregate, onset_strength};
 use crate::resample::TARGET_RATE;
@@ -134,6 +134,7 @@ pub struct FeatureDetail {
 struct GridState {
     stft: StreamingStft,
     mel_power: Vec<f32>,
+    precision: Precision,
 }
 
 impl GridState {
@@ -141,6 +142,7 @@ impl GridState {
         Ok(Self {
             stft: StreamingStft::with_precision(grid, n_fft, precision)?,
             mel_power: Vec::new(),
+            precision,
         })
     }
 
@@ -148,7 +150,7 @@ impl GridState {
     fn push(&mut self, fb: &MelFilterbank, x: &[f32]) -> Result<(), AudioError> {
         self.stft
             .push_rows(x, fb.n_mels(), &mut self.mel_power, &|p, out| {
-                fb.apply_f32(p, out)
+                fb.apply_spectrum(p, out)
             })
     }
 
@@ -166,10 +168,17 @@ impl GridState {
         const CHUNK: usize = 1 << 14;
         let g2 = (gain * gain) as f32;
         let mut v = std::mem::take(&mut self.mel_power);
-        // librosa's power_to_db runs in float32 on a float32 spectrogram; so do we.
+        // librosa's power_to_db runs in float32 on a float32 spectrogram; so do we, with libm's
+        // logarithm on the exact grid and a vectorised one on the fast grid.
+        let fast = self.precision == Precision::F32;
         v.par_chunks_mut(CHUNK).for_each(|c| {
-            for x in c {
-                *x = db_f32(if g2 == 1.0 { *x } else { *x * g2 });
+            if g2 != 1.0 {
+                c.iter_mut().for_each(|x| *x *= g2);
+            }
+            if fast {
+                c.iter_mut().for_each(|x| *x = db_f32_fast(*x));
+            } else {
+                c.iter_mut().for_each(|x| *x = db_f32(*x));
             }
         });
         apply_top_db(&mut v, top_db);
@@ -186,6 +195,8 @@ pub struct FeatureExtractor {
     beat: Option<GridState>,
     tmp: Vec<f64>,
     tmp_beat: Vec<f64>,
+    /// Samples waiting for a full batch (see [`Self::BATCH_SAMPLES`]).
+    pending: Vec<f32>,
     pushed: u64,
 }
 
@@ -217,13 +228,22 @@ impl FeatureExtractor {
             fb,
             cfg,
             sample_rate,
+            pending: Vec::new(),
             pushed: 0,
         })
     }
 
+    /// Samples analysed together: callers push whatever their decoder yields (often a few
+    /// thousand samples), and each batch costs one fork-join of the thread pool, so small
+    /// batches leave cores idle. 2^18 samples (6 s at 44.1 kHz, 1 MB) keep both grids' frames
+    /// balanced over the cores.
+    pub const BATCH_SAMPLES: usize = 1 << 18;
+
     /// Samples held by the STFTs right now (bounded by the window plus one pushed block).
     pub fn buffered_samples(&self) -> usize {
-        self.feat.stft.buffered() + self.beat.as_ref().map_or(0, |b| b.stft.buffered())
+        self.pending.len()
+            + self.feat.stft.buffered()
+            + self.beat.as_ref().map_or(0, |b| b.stft.buffered())
     }
 
     /// Mel values stored so far (the only state that grows with the song's length).
@@ -233,7 +253,15 @@ impl FeatureExtractor {
 
     /// Adds samples. Non-finite samples are an error (they would poison every later frame).
     pub fn push(&mut self, samples: &[f32]) -> Result<(), AudioError> {
-        if let Some(i) = samples.iter().position(|s| !s.is_finite()) {
+        // A branch-free check first (it vectorises); the position only when something is off.
+        let all_finite = samples
+            .iter()
+            .fold(0u32, |bad, s| bad | u32::from(!s.is_finite()))
+            == 0;
+        if let Some(i) = (!all_finite)
+            .then(|| samples.iter().position(|s| !s.is_finite()))
+            .flatten()
+        {
             return Err(AudioError::NonFinite {
                 what: "audio".into(),
                 index: self.pushed as usize + i,
@@ -241,6 +269,27 @@ impl FeatureExtractor {
             });
         }
         self.pushed += samples.len() as u64;
+        if self.pending.is_empty() && samples.len() >= Self::BATCH_SAMPLES {
+            return self.analyse(samples);
+        }
+        self.pending.extend_from_slice(samples);
+        if self.pending.len() >= Self::BATCH_SAMPLES {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Analyses the pending samples.
+    fn flush(&mut self) -> Result<(), AudioError> {
+        let pending = std::mem::take(&mut self.pending);
+        self.analyse(&pending)?;
+        self.pending = pending;
+        self.pending.clear();
+        Ok(())
+    }
+
+    /// Runs both grids' STFT + mel over `samples`.
+    fn analyse(&mut self, samples: &[f32]) -> Result<(), AudioError> {
         let fb = &self.fb;
         match self.beat.as_mut() {
             // The two grids are independent; rayon balances their frames over the cores.
@@ -272,6 +321,7 @@ impl FeatureExtractor {
                 reason: "no samples".into(),
             });
         }
+        self.flush()?;
         let cfg = self.cfg;
         let n_mels = cfg.n_mels;
         let num_frames = self.feat.finish(&self.fb, &mut self.tmp)?;

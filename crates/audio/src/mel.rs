@@ -4,6 +4,9 @@
 //! htk=False, norm='slaney')` (weights computed in f64, stored as f32 as librosa does) and
 //! `librosa.power_to_db(S, ref=1.0, amin=1e-10, top_db=80.0)`.
 
+use crate::simd::{dot_f32, dot_f64_f32};
+use crate::stft::Spectrum;
+
 /// Hz to mel on the Slaney (Auditory Toolbox) scale: linear below 1 kHz (200/3 Hz per mel),
 /// logarithmic above (`librosa.hz_to_mel(f, htk=False)`).
 pub fn hz_to_mel(hz: f64) -> f64 {
@@ -96,10 +99,29 @@ impl MelFilterbank {
         }
     }
 
+    /// Mel power of a float32 power spectrum, summed in float32 (the fast beat-grid path;
+    /// the relative rounding error of a band sum is about 1e-6, far below what onset detection
+    /// notices).
+    pub fn apply_f32_power(&self, power: &[f32], out: &mut [f32]) {
+        for ((start, w), o) in self.bands.iter().zip(out.iter_mut()) {
+            *o = power
+                .get(*start..*start + w.len())
+                .map_or(0.0, |p| dot_f32(p, w));
+        }
+    }
+
+    /// Mel power of a spectrum in either precision, stored as f32.
+    pub fn apply_spectrum(&self, power: Spectrum<'_>, out: &mut [f32]) {
+        match power {
+            Spectrum::F64(p) => self.apply_f32(p, out),
+            Spectrum::F32(p) => self.apply_f32_power(p, out),
+        }
+    }
+
     fn band(&self, power: &[f64], start: usize, w: &[f32]) -> f64 {
-        power.get(start..start + w.len()).map_or(0.0, |p| {
-            p.iter().zip(w).map(|(p, w)| p * f64::from(*w)).sum()
-        })
+        power
+            .get(start..start + w.len())
+            .map_or(0.0, |p| dot_f64_f32(p, w))
     }
 }
 
@@ -116,6 +138,27 @@ pub fn db(x: f64) -> f64 {
 /// [`db`] in float32 arithmetic, as librosa computes it on a float32 spectrogram.
 pub fn db_f32(x: f32) -> f32 {
     10.0 * x.max(AMIN as f32).log10()
+}
+
+/// [`db_f32`] without libm: `ln x = e ln 2 + 2 atanh((m - 1) / (m + 1))` with `x = m 2^e`,
+/// `m` in `[sqrt(1/2), sqrt(2))` and five terms of the atanh series (truncation below 4e-10),
+/// written so that LLVM vectorises a loop over it. Agrees with `db_f32` to a few f32 ulps of
+/// the dB value (below 5e-7 of it, i.e. 5e-5 dB at 100 dB); used on the beat grid, whose
+/// 100 frames/s x 128 bands of logarithms were the largest cost after the FFTs. Infinite
+/// power is clamped to `f32::MAX` (385 dB).
+pub fn db_f32_fast(x: f32) -> f32 {
+    const DB_PER_NEPER: f32 = 10.0 / std::f32::consts::LN_10;
+    let x = x.clamp(AMIN as f32, f32::MAX);
+    let bits = x.to_bits();
+    let e = ((bits >> 23) & 0xff) as i32 - 127;
+    let m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000); // [1, 2)
+    let big = m > std::f32::consts::SQRT_2;
+    let (m, e) = if big { (0.5 * m, e + 1) } else { (m, e) };
+    let t = (m - 1.0) / (m + 1.0);
+    let t2 = t * t;
+    let series = 1.0 + t2 * (1.0 / 3.0 + t2 * (1.0 / 5.0 + t2 * (1.0 / 7.0 + t2 * (1.0 / 9.0))));
+    let ln = e as f32 * std::f32::consts::LN_2 + 2.0 * t * series;
+    ln * DB_PER_NEPER
 }
 
 /// `librosa.power_to_db(S, ref=1.0, amin=1e-10, top_db)` in place on dB values that were
@@ -167,6 +210,24 @@ mod tests {
         for (i, v) in out.iter().enumerate().skip(40) {
             assert!((v / bins_per_hz - 1.0).abs() < 0.05, "band {i}: {v}");
         }
+    }
+
+    #[test]
+    fn fast_db_matches_libm_over_the_whole_range() {
+        let mut worst = 0f32;
+        // Every 997th f32 bit pattern from below amin to f32::MAX, plus the edges.
+        let mut bits = 0x2000_0000u32;
+        while bits < 0x7f80_0000 {
+            let x = f32::from_bits(bits);
+            // Relative to the value (f32 ulps); at least 10 dB so values near 0 dB count too.
+            let rel = (db_f32_fast(x) - db_f32(x)).abs() / db_f32(x).abs().max(10.0);
+            worst = worst.max(rel);
+            bits += 997;
+        }
+        assert!(worst < 5e-7, "{worst}");
+        assert_eq!(db_f32_fast(0.0), db_f32(0.0));
+        assert!((db_f32_fast(1.0)).abs() < 1e-6);
+        assert!((db_f32_fast(f32::INFINITY) - 385.3).abs() < 0.1);
     }
 
     #[test]

@@ -3,6 +3,8 @@
 //! Equivalent: `librosa.feature.mfcc(S=power_to_db(mel), n_mfcc=13, dct_type=2, norm='ortho',
 //! lifter=0)` and `librosa.feature.delta(mfcc, width=9, order=1, axis=-1, mode='interp')`.
 
+use crate::simd::dot_f64_f32;
+
 use crate::AudioError;
 
 /// An orthonormal DCT-II matrix keeping the first `n_out` of `n_in` coefficients
@@ -38,11 +40,7 @@ impl Dct {
     /// Transforms one frame.
     pub fn apply(&self, x: &[f32], out: &mut [f32]) {
         for (row, o) in self.rows.iter().zip(out.iter_mut()) {
-            *o = row
-                .iter()
-                .zip(x)
-                .map(|(c, v)| c * f64::from(*v))
-                .sum::<f64>() as f32;
+            *o = dot_f64_f32(row, x) as f32;
         }
     }
 }

@@ -23,6 +23,7 @@ use realfft::num_complex::Complex;
 use realfft::{RealFftPlanner, RealToComplex};
 
 use crate::AudioError;
+use crate::power_fft::{PowerBuffers, PowerFft32};
 
 /// A frame grid: where frame `k` sits in a signal.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -89,7 +90,7 @@ pub enum Precision {
 }
 
 /// Samples [`StreamingStft::push`] buffers at a time (the rest of a longer push waits).
-const PUSH_BLOCK: usize = 1 << 15;
+const PUSH_BLOCK: usize = 1 << 18;
 
 enum Fft {
     F64 {
@@ -99,25 +100,33 @@ enum Fft {
         scratch: Vec<Complex<f64>>,
     },
     F32 {
-        fft: Arc<dyn RealToComplex<f32>>,
-        input: Vec<f32>,
-        spectrum: Vec<Complex<f32>>,
-        scratch: Vec<Complex<f32>>,
+        fft: Arc<PowerFft32>,
+        buffers: PowerBuffers,
+        power: Vec<f32>,
     },
+}
+
+/// A frame's power spectrum, in the precision of the FFT that made it.
+#[derive(Clone, Copy)]
+pub enum Spectrum<'a> {
+    /// float64 power (the librosa-exact path).
+    F64(&'a [f64]),
+    /// float32 power (the fast path).
+    F32(&'a [f32]),
 }
 
 /// A shared FFT plan; each thread makes its own [`Worker`] (buffers) from it.
 #[derive(Clone)]
 enum Plan {
     F64(Arc<dyn RealToComplex<f64>>),
-    F32(Arc<dyn RealToComplex<f32>>),
+    F32(Arc<PowerFft32>),
 }
 
 impl Plan {
     fn new(n_fft: usize, precision: Precision) -> Self {
         match precision {
             Precision::F64 => Plan::F64(RealFftPlanner::<f64>::new().plan_fft_forward(n_fft)),
-            Precision::F32 => Plan::F32(RealFftPlanner::<f32>::new().plan_fft_forward(n_fft)),
+            Precision::F32 => Plan::F32(Arc::new(PowerFft32::new(n_fft))),
         }
     }
 
@@ -130,9 +139,8 @@ impl Plan {
                 fft: Arc::clone(fft),
             },
             Plan::F32(fft) => Fft::F32 {
-                input: fft.make_input_vec(),
-                spectrum: fft.make_output_vec(),
-                scratch: fft.make_scratch_vec(),
+                buffers: fft.buffers(),
+                power: vec![0.0; n_fft / 2 + 1],
                 fft: Arc::clone(fft),
             },
         };
@@ -151,7 +159,18 @@ struct Worker {
     power: Vec<f64>,
 }
 
-/// The read-only state a frame needs: window, grid and the buffered samples.
+impl Worker {
+    /// The spectrum last computed into this worker.
+    fn spectrum(&self) -> Spectrum<'_> {
+        match &self.fft {
+            Fft::F64 { .. } => Spectrum::F64(&self.power),
+            Fft::F32 { power, .. } => Spectrum::F32(power),
+        }
+    }
+}
+
+/// The read-only state a frame needs: window, grid and the samples, which are the buffered
+/// tail of earlier pushes followed by the block being pushed (read in place, not copied).
 struct Frames<'a> {
     grid: FrameGrid,
     n_fft: usize,
@@ -159,6 +178,8 @@ struct Frames<'a> {
     window32: &'a [f32],
     buf: &'a [f32],
     buf_start: i64,
+    block: &'a [f32],
+    block_start: i64,
 }
 
 impl Frames<'_> {
@@ -166,29 +187,41 @@ impl Frames<'_> {
         self.grid.centre(k) - (self.n_fft / 2) as i64
     }
 
-    /// `|FFT|^2` of frame `k` into `w.power`.
-    fn power<'w>(&self, k: usize, w: &'w mut Worker) -> Result<&'w [f64], AudioError> {
+    /// Sample at absolute index `abs` (zero outside the signal).
+    fn sample(&self, abs: i64) -> f32 {
+        let from = |data: &[f32], data_start: i64| {
+            let rel = abs - data_start;
+            (rel >= 0)
+                .then(|| data.get(rel as usize).copied())
+                .flatten()
+        };
+        if abs < 0 {
+            return 0.0;
+        }
+        from(self.block, self.block_start)
+            .or_else(|| from(self.buf, self.buf_start))
+            .unwrap_or(0.0)
+    }
+
+    /// `|FFT|^2` of frame `k` into `w`'s buffers (read them with [`Worker::spectrum`]).
+    fn compute(&self, k: usize, w: &mut Worker) -> Result<(), AudioError> {
         let start = self.start(k);
-        let rel = start - self.buf_start;
-        // Fast path: the whole window lies in the buffer (every frame but the first and last
-        // few); only edge frames are assembled (with zero padding) in `frame` first.
-        let inside = start >= 0 && rel >= 0 && (rel as usize + self.n_fft) <= self.buf.len();
-        let samples: &[f32] = if inside {
-            let r = rel as usize;
-            &self.buf[r..r + self.n_fft]
+        let within = |data: &'_ [f32], data_start: i64| {
+            let rel = start - data_start;
+            (start >= 0 && rel >= 0 && rel as usize + self.n_fft <= data.len()).then_some(rel)
+        };
+        // Fast path: the whole window lies in the block or in the buffer (every frame but a
+        // few per block); only the others are assembled (with zero padding) in `frame` first.
+        let samples: &[f32] = if let Some(r) = within(self.block, self.block_start) {
+            &self.block[r as usize..r as usize + self.n_fft]
+        } else if let Some(r) = within(self.buf, self.buf_start) {
+            &self.buf[r as usize..r as usize + self.n_fft]
         } else {
             for (j, x) in w.frame.iter_mut().enumerate() {
-                let abs = start + j as i64;
-                let rel = abs - self.buf_start;
-                *x = if abs < 0 || rel < 0 {
-                    0.0
-                } else {
-                    self.buf.get(rel as usize).copied().unwrap_or(0.0)
-                };
+                *x = self.sample(start + j as i64);
             }
             &w.frame
         };
-        let fail = |e: realfft::FftError| AudioError::InvalidParameter(format!("FFT failed: {e}"));
         match &mut w.fft {
             Fft::F64 {
                 fft,
@@ -200,25 +233,35 @@ impl Frames<'_> {
                     *x = f64::from(*s) * win;
                 }
                 fft.process_with_scratch(input, spectrum, scratch)
-                    .map_err(fail)?;
+                    .map_err(|e| AudioError::InvalidParameter(format!("FFT failed: {e}")))?;
                 for (p, c) in w.power.iter_mut().zip(spectrum.iter()) {
                     *p = c.re * c.re + c.im * c.im;
                 }
             }
             Fft::F32 {
                 fft,
-                input,
-                spectrum,
-                scratch,
+                buffers,
+                power,
             } => {
-                for ((x, s), win) in input.iter_mut().zip(samples).zip(self.window32) {
-                    *x = s * win;
-                }
-                fft.process_with_scratch(input, spectrum, scratch)
-                    .map_err(fail)?;
-                for (p, c) in w.power.iter_mut().zip(spectrum.iter()) {
-                    *p = f64::from(c.re * c.re + c.im * c.im);
-                }
+                fft.power(samples, self.window32, buffers, power);
+            }
+        }
+        Ok(())
+    }
+
+    /// `|FFT|^2` of frame `k`, in the FFT's precision.
+    fn spectrum<'w>(&self, k: usize, w: &'w mut Worker) -> Result<Spectrum<'w>, AudioError> {
+        self.compute(k, w)?;
+        Ok(w.spectrum())
+    }
+
+    /// `|FFT|^2` of frame `k` in float64 (float32 spectra are widened).
+    fn power<'w>(&self, k: usize, w: &'w mut Worker) -> Result<&'w [f64], AudioError> {
+        self.compute(k, w)?;
+        if let Fft::F32 { power, .. } = &w.fft {
+            // Only the serial API widens float32 spectra (edge frames, tests).
+            for (o, v) in w.power.iter_mut().zip(power) {
+                *o = f64::from(*v);
             }
         }
         Ok(&w.power)
@@ -295,7 +338,8 @@ impl StreamingStft {
         self.grid.centre(k) - (self.n_fft / 2) as i64
     }
 
-    fn frames(&self) -> Frames<'_> {
+    /// The samples: the buffer, then `block` (the samples just counted in `pushed`).
+    fn frames<'a>(&'a self, block: &'a [f32]) -> Frames<'a> {
         Frames {
             grid: self.grid,
             n_fft: self.n_fft,
@@ -303,16 +347,26 @@ impl StreamingStft {
             window32: &self.window32,
             buf: &self.buf,
             buf_start: self.buf_start,
+            block,
+            block_start: self.pushed as i64 - block.len() as i64,
         }
     }
 
-    fn drop_consumed(&mut self) {
+    /// Keeps the samples later frames still need (from the next frame's start on): the
+    /// buffer covers `[buf_start, pushed)` again, at most about `n_fft` samples when the
+    /// block was longer than that.
+    fn keep_tail(&mut self, block: &[f32]) {
+        let block_start = self.pushed as i64 - block.len() as i64;
         let keep_from = self.frame_start(self.next_frame).max(self.buf_start);
-        let n = ((keep_from - self.buf_start) as usize).min(self.buf.len());
-        if n > 0 {
-            self.buf.drain(..n);
-            self.buf_start += n as i64;
+        let from_buf = (keep_from - self.buf_start).clamp(0, self.buf.len() as i64) as usize;
+        self.buf.drain(..from_buf);
+        self.buf_start += from_buf as i64;
+        let from_block = (keep_from - block_start).clamp(0, block.len() as i64) as usize;
+        if from_block > 0 {
+            self.buf.clear();
+            self.buf_start = block_start + from_block as i64;
         }
+        self.buf.extend_from_slice(&block[from_block..]);
     }
 
     /// Adds samples; calls `sink(frame_index, power)` for every frame whose window is complete.
@@ -321,13 +375,11 @@ impl StreamingStft {
         samples: &[f32],
         sink: &mut dyn FnMut(usize, &[f64]),
     ) -> Result<(), AudioError> {
-        // A whole song pushed at once would be copied into `buf` in one piece (tens of MB of
-        // fresh pages); feeding it in blocks keeps the buffer about one block long and hot in
-        // cache.
+        // Blocks keep each fork-join (push_rows) and the frame search bounded.
         for block in samples.chunks(PUSH_BLOCK) {
-            let ready = self.append(block);
-            self.emit_serial(ready, sink)?;
-            self.drop_consumed();
+            let ready = self.advance(block.len());
+            self.emit_serial(ready, block, sink)?;
+            self.keep_tail(block);
         }
         Ok(())
     }
@@ -340,20 +392,19 @@ impl StreamingStft {
         samples: &[f32],
         row_len: usize,
         rows: &mut Vec<f32>,
-        row: &(dyn Fn(&[f64], &mut [f32]) + Sync),
+        row: &(dyn Fn(Spectrum<'_>, &mut [f32]) + Sync),
     ) -> Result<(), AudioError> {
         for block in samples.chunks(PUSH_BLOCK) {
-            let ready = self.append(block);
-            self.emit_rows(ready, row_len, rows, row)?;
-            self.drop_consumed();
+            let ready = self.advance(block.len());
+            self.emit_rows(ready, block, row_len, rows, row)?;
+            self.keep_tail(block);
         }
         Ok(())
     }
 
-    /// Buffers `block` and returns the frames whose window is now complete.
-    fn append(&mut self, block: &[f32]) -> std::ops::Range<usize> {
-        self.buf.extend_from_slice(block);
-        self.pushed += block.len() as u64;
+    /// Counts `len` more samples and returns the frames whose window is now complete.
+    fn advance(&mut self, len: usize) -> std::ops::Range<usize> {
+        self.pushed += len as u64;
         let end = self.pushed as i64;
         let first = self.next_frame;
         let mut k = first;
@@ -366,11 +417,12 @@ impl StreamingStft {
     fn emit_serial(
         &mut self,
         ready: std::ops::Range<usize>,
+        block: &[f32],
         sink: &mut dyn FnMut(usize, &[f64]),
     ) -> Result<(), AudioError> {
         // Buffers per call (a few KB): cheap next to the FFTs of a pushed block.
         let mut w = self.plan.worker(self.n_fft);
-        let frames = self.frames();
+        let frames = self.frames(block);
         for k in ready.clone() {
             sink(k, frames.power(k, &mut w)?);
         }
@@ -381,14 +433,15 @@ impl StreamingStft {
     fn emit_rows(
         &mut self,
         ready: std::ops::Range<usize>,
+        block: &[f32],
         row_len: usize,
         rows: &mut Vec<f32>,
-        row: &(dyn Fn(&[f64], &mut [f32]) + Sync),
+        row: &(dyn Fn(Spectrum<'_>, &mut [f32]) + Sync),
     ) -> Result<(), AudioError> {
         use rayon::prelude::*;
         let first_row = rows.len();
         rows.resize(first_row + ready.len() * row_len, 0.0);
-        let frames = self.frames();
+        let frames = self.frames(block);
         let (plan, n_fft, k0) = (&self.plan, self.n_fft, ready.start);
         rows[first_row..]
             .par_chunks_mut(FRAMES_PER_TASK * row_len.max(1))
@@ -396,7 +449,10 @@ impl StreamingStft {
             .try_for_each(|(task, out)| -> Result<(), AudioError> {
                 let mut w = plan.worker(n_fft);
                 for (i, out) in out.chunks_exact_mut(row_len.max(1)).enumerate() {
-                    row(frames.power(k0 + task * FRAMES_PER_TASK + i, &mut w)?, out);
+                    row(
+                        frames.spectrum(k0 + task * FRAMES_PER_TASK + i, &mut w)?,
+                        out,
+                    );
                 }
                 Ok(())
             })?;
@@ -408,7 +464,7 @@ impl StreamingStft {
     /// `grid.num_frames(samples pushed)`.
     pub fn finish(&mut self, sink: &mut dyn FnMut(usize, &[f64])) -> Result<usize, AudioError> {
         let total = self.grid.num_frames(self.pushed);
-        self.emit_serial(self.next_frame..total, sink)?;
+        self.emit_serial(self.next_frame..total, &[], sink)?;
         Ok(total)
     }
 }

@@ -16,7 +16,10 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 use realfft::num_complex::Complex;
-use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
+use realfft::{ComplexToReal, RealFftPlanner};
+
+use crate::power_fft::PowerFft32;
+use crate::simd::avx2_dispatch;
 
 use crate::stft::hann_periodic;
 
@@ -68,39 +71,29 @@ pub fn mean_tempogram(env: &[f32], win: usize) -> Vec<f64> {
         p.extend((0..half).map(|j| (last * (half - 1 - j) as f64 / half as f64) as f32));
         p
     };
-    let window: Vec<f32> = hann_periodic(win).iter().map(|&w| w as f32).collect();
+    // The window padded with zeros to the FFT length: the frame's second half is ignored.
     let nfft = 2 * win;
-    let fwd: Arc<dyn RealToComplex<f32>> = RealFftPlanner::<f32>::new().plan_fft_forward(nfft);
+    let mut window: Vec<f32> = hann_periodic(win).iter().map(|&w| w as f32).collect();
+    window.resize(nfft, 0.0);
+    let fwd = PowerFft32::new(nfft);
     // Sum over `frames` of each frame's power spectrum divided by its energy.
     let part = |frames: std::ops::Range<usize>| -> Vec<f64> {
-        let mut buf = vec![0.0f32; nfft];
-        let mut spec: Vec<Complex<f32>> = fwd.make_output_vec();
-        let mut scratch = fwd.make_scratch_vec();
-        let mut acc = vec![0.0f64; spec.len()];
+        let mut bufs = fwd.buffers();
+        let mut frame = vec![0.0f32; nfft];
+        let mut power = vec![0.0f32; win + 1];
+        let mut acc = vec![0.0f64; win + 1];
         for t in frames {
-            let Some(frame) = padded.get(t..t + win) else {
+            let Some(x) = padded.get(t..t + win) else {
                 break;
             };
-            let mut energy = 0.0f64;
-            for (b, (x, w)) in buf.iter_mut().zip(frame.iter().zip(&window)) {
-                *b = x * w;
-                energy += f64::from(*b) * f64::from(*b);
-            }
+            let energy = windowed_energy(x, &window[..win]);
             // All-zero frames stay zero (librosa's normalisation leaves them alone).
             if energy <= 0.0 {
                 continue;
             }
-            buf[win..].fill(0.0);
-            if fwd
-                .process_with_scratch(&mut buf, &mut spec, &mut scratch)
-                .is_err()
-            {
-                continue;
-            }
-            let inv_energy = 1.0 / energy;
-            for (a, c) in acc.iter_mut().zip(&spec) {
-                *a += f64::from(c.norm_sqr()) * inv_energy;
-            }
+            frame[..win].copy_from_slice(x);
+            fwd.power(&frame, &window, &mut bufs, &mut power);
+            accumulate(&mut acc, &power, 1.0 / energy);
         }
         acc
     };
@@ -122,6 +115,37 @@ pub fn mean_tempogram(env: &[f32], win: usize) -> Vec<f64> {
     // realfft's inverse is unnormalised (a factor nfft); then the mean over the n frames.
     let scale = 1.0 / (nfft as f64 * n as f64);
     ac[..win].iter().map(|v| v * scale).collect()
+}
+
+avx2_dispatch! {
+    /// `acc += power * scale`, widened to f64.
+    fn accumulate(acc: &mut [f64], power: &[f32], scale: f64) {
+        for (a, p) in acc.iter_mut().zip(power) {
+            *a += f64::from(*p) * scale;
+        }
+    }
+}
+
+avx2_dispatch! {
+/// `sum (x w)^2`, the lag-0 autocorrelation of a windowed frame, in f64 with eight
+/// independent partial sums (so the loop vectorises; the order is fixed, so is the result).
+fn windowed_energy(x: &[f32], w: &[f32]) -> f64 {
+    let mut lanes = [0.0f64; 8];
+    let (xc, wc) = (x.chunks_exact(8), w.chunks_exact(8));
+    let tail: f64 = xc
+        .remainder()
+        .iter()
+        .zip(wc.remainder())
+        .map(|(x, w)| f64::from(x * w) * f64::from(x * w))
+        .sum();
+    for (x, w) in xc.zip(wc) {
+        for ((l, x), w) in lanes.iter_mut().zip(x).zip(w) {
+            let v = f64::from(x * w);
+            *l += v * v;
+        }
+    }
+    lanes.iter().sum::<f64>() + tail
+}
 }
 
 /// Window length in frames for `ac_size` seconds: `floor(floor(ac_size * sr) / hop)`.

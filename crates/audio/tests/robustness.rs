@@ -201,7 +201,7 @@ fn long_stream_memory_is_per_frame_not_per_sample() {
         for second in song.chunks(44_100) {
             fx.push(second).unwrap();
             assert!(
-                fx.buffered_samples() <= second.len() + 2 * 2048,
+                fx.buffered_samples() <= FeatureExtractor::BATCH_SAMPLES + 2 * 2048,
                 "{}",
                 fx.buffered_samples()
             );
@@ -209,10 +209,15 @@ fn long_stream_memory_is_per_frame_not_per_sample() {
     }
     let frames = minutes * 60 * 24 + 1;
     let beat_frames = minutes * 60 * 100 + 1;
-    // Every frame whose window is complete is stored as 128 mel floats, nothing else grows.
+    // Every frame whose window is complete is stored as 128 mel floats, nothing else grows
+    // (the last batch of samples may still be waiting).
     let stored = fx.stored_floats();
+    let waiting = FeatureExtractor::BATCH_SAMPLES * (24 + 100) / 44_100 + 1;
     assert!(stored <= (frames + beat_frames) * 128, "{stored}");
-    assert!(stored >= (frames + beat_frames - 4) * 128, "{stored}");
+    assert!(
+        stored >= (frames + beat_frames - 4 - waiting) * 128,
+        "{stored}"
+    );
     let f = fx.finish(1.0).unwrap();
     assert_eq!(f.num_frames, frames);
     assert!((f.tempo_bpm - 120.0).abs() < 1.5, "{}", f.tempo_bpm);
