@@ -4,7 +4,7 @@
 //! htk=False, norm='slaney')` (weights computed in f64, stored as f32 as librosa does) and
 //! `librosa.power_to_db(S, ref=1.0, amin=1e-10, top_db=80.0)`.
 
-use crate::simd::{dot_f32, dot_f64_f32};
+use crate::simd::{avx2_dispatch, dot_f32, dot_f64_f32};
 use crate::stft::Spectrum;
 
 /// Hz to mel on the Slaney (Auditory Toolbox) scale: linear below 1 kHz (200/3 Hz per mel),
@@ -37,7 +37,7 @@ pub fn mel_to_hz(mel: f64) -> f64 {
 /// A mel filterbank stored sparsely: each band keeps only its non-zero FFT bins.
 #[derive(Debug, Clone)]
 pub struct MelFilterbank {
-    bands: Vec<(usize, Vec<f32>)>,
+    bands: Vec<Band>,
     n_bins: usize,
 }
 
@@ -87,27 +87,19 @@ impl MelFilterbank {
 
     /// Mel power of one power-spectrum frame (`mel_basis @ S[:, t]`).
     pub fn apply(&self, power: &[f64], out: &mut [f64]) {
-        for ((start, w), o) in self.bands.iter().zip(out.iter_mut()) {
-            *o = self.band(power, *start, w);
-        }
+        mel_f64(&self.bands, power, out);
     }
 
     /// [`Self::apply`] rounded to f32 (how the mel power is stored).
     pub fn apply_f32(&self, power: &[f64], out: &mut [f32]) {
-        for ((start, w), o) in self.bands.iter().zip(out.iter_mut()) {
-            *o = self.band(power, *start, w) as f32;
-        }
+        mel_f64_to_f32(&self.bands, power, out);
     }
 
     /// Mel power of a float32 power spectrum, summed in float32 (the fast beat-grid path;
     /// the relative rounding error of a band sum is about 1e-6, far below what onset detection
     /// notices).
     pub fn apply_f32_power(&self, power: &[f32], out: &mut [f32]) {
-        for ((start, w), o) in self.bands.iter().zip(out.iter_mut()) {
-            *o = power
-                .get(*start..*start + w.len())
-                .map_or(0.0, |p| dot_f32(p, w));
-        }
+        mel_f32(&self.bands, power, out);
     }
 
     /// Mel power of a spectrum in either precision, stored as f32.
@@ -117,11 +109,32 @@ impl MelFilterbank {
             Spectrum::F32(p) => self.apply_f32_power(p, out),
         }
     }
+}
 
-    fn band(&self, power: &[f64], start: usize, w: &[f32]) -> f64 {
-        power
-            .get(start..start + w.len())
-            .map_or(0.0, |p| dot_f64_f32(p, w))
+/// One band: its first FFT bin and its non-zero weights.
+type Band = (usize, Vec<f32>);
+
+avx2_dispatch! {
+    fn mel_f64(bands: &[Band], power: &[f64], out: &mut [f64]) {
+        for ((start, w), o) in bands.iter().zip(out.iter_mut()) {
+            *o = power.get(*start..*start + w.len()).map_or(0.0, |p| dot_f64_f32(p, w));
+        }
+    }
+}
+
+avx2_dispatch! {
+    fn mel_f64_to_f32(bands: &[Band], power: &[f64], out: &mut [f32]) {
+        for ((start, w), o) in bands.iter().zip(out.iter_mut()) {
+            *o = power.get(*start..*start + w.len()).map_or(0.0, |p| dot_f64_f32(p, w)) as f32;
+        }
+    }
+}
+
+avx2_dispatch! {
+    fn mel_f32(bands: &[Band], power: &[f32], out: &mut [f32]) {
+        for ((start, w), o) in bands.iter().zip(out.iter_mut()) {
+            *o = power.get(*start..*start + w.len()).map_or(0.0, |p| dot_f32(p, w));
+        }
     }
 }
 

@@ -3,7 +3,7 @@
 //! Equivalent: `librosa.feature.mfcc(S=power_to_db(mel), n_mfcc=13, dct_type=2, norm='ortho',
 //! lifter=0)` and `librosa.feature.delta(mfcc, width=9, order=1, axis=-1, mode='interp')`.
 
-use crate::simd::dot_f64_f32;
+use crate::simd::{avx2_dispatch, dot_f64_f32};
 
 use crate::AudioError;
 
@@ -39,7 +39,13 @@ impl Dct {
 
     /// Transforms one frame.
     pub fn apply(&self, x: &[f32], out: &mut [f32]) {
-        for (row, o) in self.rows.iter().zip(out.iter_mut()) {
+        dct_rows(&self.rows, x, out);
+    }
+}
+
+avx2_dispatch! {
+    fn dct_rows(rows: &[Vec<f64>], x: &[f32], out: &mut [f32]) {
+        for (row, o) in rows.iter().zip(out.iter_mut()) {
             *o = dot_f64_f32(row, x) as f32;
         }
     }

@@ -58,18 +58,40 @@ pub fn onset_strength(
     env
 }
 
-/// Median with numpy's convention (mean of the two middle values for even lengths).
+/// Median with numpy's convention (mean of the two middle values for even lengths) of
+/// non-negative values. Spectral flux is zero in every band whose energy fell, often in half of
+/// them or more, so the zeros are counted first and only the positive values are searched
+/// (a selection, not a sort): the same value as a selection over all of them, found faster.
 fn median(v: &mut [f64]) -> f64 {
     let n = v.len();
     if n == 0 {
         return 0.0;
     }
-    // Selection, not a full sort: O(n) per frame.
-    let (below, mid, _) = v.select_nth_unstable_by(n / 2, f64::total_cmp);
-    let upper = *mid;
+    // Zeros to the front, positives after them.
+    let mut zeros = 0;
+    for i in 0..n {
+        if v[i] <= 0.0 {
+            v.swap(i, zeros);
+            zeros += 1;
+        }
+    }
+    let positive = &mut v[zeros..];
+    // The `k`-th smallest value (0-based) of all of them.
+    let mut nth = |k: usize| -> f64 {
+        if k < zeros {
+            return 0.0;
+        }
+        let (_, mid, _) = positive.select_nth_unstable_by(k - zeros, f64::total_cmp);
+        *mid
+    };
+    let upper = nth(n / 2);
     if n % 2 == 1 {
         upper
+    } else if n / 2 - 1 < zeros {
+        0.5 * upper
     } else {
+        // After selecting the upper middle, the lower one is the largest value before it.
+        let below = &positive[..n / 2 - zeros];
         let lower = below.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         0.5 * (lower + upper)
     }
@@ -97,6 +119,34 @@ mod tests {
         expect = vec![0f32; 8];
         expect[4] = 15.0;
         assert_eq!(med, expect);
+    }
+
+    #[test]
+    fn median_of_flux_equals_numpys_median() {
+        // Odd and even lengths, no zeros, a few, about half, most, all.
+        for n in [1usize, 2, 5, 8, 127, 128] {
+            for zero_every in [0usize, 7, 2, 1] {
+                let mut v: Vec<f64> = (0..n)
+                    .map(|i| {
+                        let zero =
+                            zero_every > 0 && (i % zero_every.max(1) == 0 || zero_every == 1);
+                        if zero {
+                            0.0
+                        } else {
+                            ((i * 37 % 101) as f64) * 0.25 + 0.5
+                        }
+                    })
+                    .collect();
+                let mut sorted = v.clone();
+                sorted.sort_by(f64::total_cmp);
+                let expect = if n % 2 == 1 {
+                    sorted[n / 2]
+                } else {
+                    0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
+                };
+                assert_eq!(median(&mut v), expect, "n {n}, zero every {zero_every}");
+            }
+        }
     }
 
     #[test]

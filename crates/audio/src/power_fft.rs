@@ -51,7 +51,9 @@ impl PowerFft32 {
     }
 
     /// `|DFT(samples * window)|^2` (`n / 2 + 1` bins, unnormalised DFT) into `power`.
-    /// `samples` and `window` hold `n` values; a shorter `power` gets the first bins only.
+    /// `samples` and `window` hold up to `n` values; the frame is zero past the shorter of
+    /// them (zero padding costs nothing). A shorter `power` gets the first bins
+    /// only.
     pub fn power(&self, samples: &[f32], window: &[f32], b: &mut PowerBuffers, power: &mut [f32]) {
         pack(samples, window, &mut b.packed);
         self.fft.process_with_scratch(&mut b.packed, &mut b.scratch);
@@ -60,14 +62,22 @@ impl PowerFft32 {
 }
 
 avx2_dispatch! {
-    /// `z[i] = x[2i] w[2i] + j x[2i + 1] w[2i + 1]`.
+    /// `z[i] = x[2i] w[2i] + j x[2i + 1] w[2i + 1]`, zero past the samples.
     fn pack(samples: &[f32], window: &[f32], packed: &mut [Complex<f32>]) {
-        for ((z, s), w) in packed
+        let len = samples.len().min(window.len()).min(2 * packed.len());
+        let (samples, window) = (&samples[..len], &window[..len]);
+        let (pairs, rest) = packed.split_at_mut(len / 2);
+        for ((z, s), w) in pairs
             .iter_mut()
             .zip(samples.chunks_exact(2))
             .zip(window.chunks_exact(2))
         {
             *z = Complex::new(s[0] * w[0], s[1] * w[1]);
+        }
+        rest.fill(Complex::new(0.0, 0.0));
+        // An odd length leaves one real sample for the next slot.
+        if let (Some(z), 1) = (rest.first_mut(), len % 2) {
+            z.re = samples[len - 1] * window[len - 1];
         }
     }
 }
@@ -120,6 +130,15 @@ mod tests {
             let fft = PowerFft32::new(n);
             let mut p = vec![0.0; n / 2 + 1];
             fft.power(&x, &w, &mut fft.buffers(), &mut p);
+            // Zero padding by a short frame equals explicit zeros.
+            let half = (n / 2) | 1; // odd: the last sample shares a slot with the padding
+            let half = half.min(n);
+            let mut padded = x[..half].to_vec();
+            padded.resize(n, 0.0);
+            let (mut a, mut b) = (vec![0.0; n / 2 + 1], vec![0.0; n / 2 + 1]);
+            fft.power(&x[..half], &w[..half], &mut fft.buffers(), &mut a);
+            fft.power(&padded, &w, &mut fft.buffers(), &mut b);
+            assert_eq!(a, b, "n {n}");
 
             let r2c = RealFftPlanner::<f64>::new().plan_fft_forward(n);
             let mut inp: Vec<f64> = x.iter().zip(&w).map(|(a, b)| f64::from(a * b)).collect();

@@ -30,37 +30,43 @@ macro_rules! avx2_dispatch {
 }
 pub(crate) use avx2_dispatch;
 
-avx2_dispatch! {
-    /// `sum p[i] w[i]` with eight partial sums (vectorised; fixed order).
-    pub(crate) fn dot_f32(p: &[f32], w: &[f32]) -> f32 {
-        let mut lanes = [0f32; 8];
-        let (pc, wc) = (p.chunks_exact(8), w.chunks_exact(8));
-        let tail: f32 = pc.remainder().iter().zip(wc.remainder()).map(|(p, w)| p * w).sum();
-        for (p, w) in pc.zip(wc) {
-            for ((l, p), w) in lanes.iter_mut().zip(p).zip(w) {
-                *l += p * w;
-            }
+// Inline building blocks for dispatched loops (a dispatch per call would cost more than a
+// short dot product).
+
+/// `sum p[i] w[i]` with eight partial sums (vectorised; fixed order).
+#[inline(always)]
+pub(crate) fn dot_f32(p: &[f32], w: &[f32]) -> f32 {
+    let mut lanes = [0f32; 8];
+    let (pc, wc) = (p.chunks_exact(8), w.chunks_exact(8));
+    let tail: f32 = pc
+        .remainder()
+        .iter()
+        .zip(wc.remainder())
+        .map(|(p, w)| p * w)
+        .sum();
+    for (p, w) in pc.zip(wc) {
+        for ((l, p), w) in lanes.iter_mut().zip(p).zip(w) {
+            *l += p * w;
         }
-        lanes.iter().sum::<f32>() + tail
     }
+    lanes.iter().sum::<f32>() + tail
 }
 
-avx2_dispatch! {
-    /// `sum p[i] w[i]` in f64 with four partial sums (vectorised; fixed order).
-    pub(crate) fn dot_f64_f32(p: &[f64], w: &[f32]) -> f64 {
-        let mut lanes = [0f64; 4];
-        let (pc, wc) = (p.chunks_exact(4), w.chunks_exact(4));
-        let tail: f64 = pc
-            .remainder()
-            .iter()
-            .zip(wc.remainder())
-            .map(|(p, w)| p * f64::from(*w))
-            .sum();
-        for (p, w) in pc.zip(wc) {
-            for ((l, p), w) in lanes.iter_mut().zip(p).zip(w) {
-                *l += p * f64::from(*w);
-            }
+/// `sum p[i] w[i]` in f64 with four partial sums (vectorised; fixed order).
+#[inline(always)]
+pub(crate) fn dot_f64_f32(p: &[f64], w: &[f32]) -> f64 {
+    let mut lanes = [0f64; 4];
+    let (pc, wc) = (p.chunks_exact(4), w.chunks_exact(4));
+    let tail: f64 = pc
+        .remainder()
+        .iter()
+        .zip(wc.remainder())
+        .map(|(p, w)| p * f64::from(*w))
+        .sum();
+    for (p, w) in pc.zip(wc) {
+        for ((l, p), w) in lanes.iter_mut().zip(p).zip(w) {
+            *l += p * f64::from(*w);
         }
-        lanes.iter().sum::<f64>() + tail
     }
+    lanes.iter().sum::<f64>() + tail
 }

@@ -78,9 +78,12 @@ pub fn hann_periodic(n: usize) -> Vec<f64> {
         .collect()
 }
 
-/// Arithmetic of the FFT. `F64` reproduces librosa (whose FFT runs in float64) to ~1e-6 dB
-/// even 80 dB below the loudest frame; `F32` is ~2.5x faster and errs by up to ~1e-2 dB in such
-/// quiet bands, which is harmless for onset detection (used on the beat grid).
+/// Arithmetic of the FFT and the mel sums. `F64` reproduces librosa (whose FFT runs in float64):
+/// on the parity set the dB mel spectrogram differs by at most 1.1e-5 dB. `F32` (the
+/// [`crate::power_fft`] transform, f32 mel sums, a vectorised logarithm) is ~2.5x faster and
+/// differs by up to 4.4e-4 dB, mostly in bands far below the frame's loudest bin: harmless for
+/// onset detection (the beat grid uses it), too close to the 1e-3 dB parity bound for the MFCC
+/// features.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Precision {
     /// float64 FFT (librosa-exact).

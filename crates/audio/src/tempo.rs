@@ -71,28 +71,25 @@ pub fn mean_tempogram(env: &[f32], win: usize) -> Vec<f64> {
         p.extend((0..half).map(|j| (last * (half - 1 - j) as f64 / half as f64) as f32));
         p
     };
-    // The window padded with zeros to the FFT length: the frame's second half is ignored.
+    // Each frame is zero-padded to twice its length (enough for the linear autocorrelation).
     let nfft = 2 * win;
-    let mut window: Vec<f32> = hann_periodic(win).iter().map(|&w| w as f32).collect();
-    window.resize(nfft, 0.0);
+    let window: Vec<f32> = hann_periodic(win).iter().map(|&w| w as f32).collect();
     let fwd = PowerFft32::new(nfft);
     // Sum over `frames` of each frame's power spectrum divided by its energy.
     let part = |frames: std::ops::Range<usize>| -> Vec<f64> {
         let mut bufs = fwd.buffers();
-        let mut frame = vec![0.0f32; nfft];
         let mut power = vec![0.0f32; win + 1];
         let mut acc = vec![0.0f64; win + 1];
         for t in frames {
             let Some(x) = padded.get(t..t + win) else {
                 break;
             };
-            let energy = windowed_energy(x, &window[..win]);
+            let energy = windowed_energy(x, &window);
             // All-zero frames stay zero (librosa's normalisation leaves them alone).
             if energy <= 0.0 {
                 continue;
             }
-            frame[..win].copy_from_slice(x);
-            fwd.power(&frame, &window, &mut bufs, &mut power);
+            fwd.power(x, &window, &mut bufs, &mut power);
             accumulate(&mut acc, &power, 1.0 / energy);
         }
         acc
