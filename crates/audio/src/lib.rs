@@ -32,6 +32,7 @@ pub mod onset;
 pub mod power_fft;
 pub mod resample;
 mod simd;
+pub mod sliding_dft;
 pub mod stft;
 pub mod synth;
 pub mod tempo;

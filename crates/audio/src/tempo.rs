@@ -18,8 +18,8 @@ use rayon::prelude::*;
 use realfft::num_complex::Complex;
 use realfft::{ComplexToReal, RealFftPlanner};
 
-use crate::power_fft::PowerFft32;
 use crate::simd::avx2_dispatch;
+use crate::sliding_dft::{RESEED_EVERY, SlidingHann};
 
 use crate::stft::hann_periodic;
 
@@ -54,8 +54,9 @@ impl Default for TempoConfig {
 /// autocorrelation is `r_t(0)`, the frame's energy. The inverse FFT is linear, so the mean of
 /// the normalised autocorrelations is the inverse FFT of the mean of `|FFT(frame_t)|^2 /
 /// r_t(0)`: the spectra are summed (in f64) and only one inverse FFT runs for the whole song
-/// instead of one per frame. The forward FFTs run in float32 (librosa runs its float32
-/// envelope through the FFT too; the result only feeds an argmax) in parallel.
+/// instead of one per frame. The frames' spectra come from a float32 sliding DFT
+/// ([`crate::sliding_dft`]; librosa runs its float32 envelope through the FFT too, and the
+/// result only feeds an argmax), in parallel.
 pub fn mean_tempogram(env: &[f32], win: usize) -> Vec<f64> {
     let n = env.len();
     if win == 0 || n == 0 {
@@ -71,25 +72,31 @@ pub fn mean_tempogram(env: &[f32], win: usize) -> Vec<f64> {
         p.extend((0..half).map(|j| (last * (half - 1 - j) as f64 / half as f64) as f32));
         p
     };
-    // Each frame is zero-padded to twice its length (enough for the linear autocorrelation).
+    // Each frame is zero-padded to twice its length (enough for the linear autocorrelation);
+    // its spectrum comes from a sliding DFT, re-seeded by an FFT every few frames.
     let nfft = 2 * win;
     let window: Vec<f32> = hann_periodic(win).iter().map(|&w| w as f32).collect();
-    let fwd = PowerFft32::new(nfft);
     // Sum over `frames` of each frame's power spectrum divided by its energy.
     let part = |frames: std::ops::Range<usize>| -> Vec<f64> {
-        let mut bufs = fwd.buffers();
+        let mut sliding = SlidingHann::new(win);
         let mut power = vec![0.0f32; win + 1];
         let mut acc = vec![0.0f64; win + 1];
+        let first = frames.start;
         for t in frames {
             let Some(x) = padded.get(t..t + win) else {
                 break;
             };
+            if (t - first).is_multiple_of(RESEED_EVERY) {
+                sliding.seed(x);
+            } else {
+                sliding.slide(padded[t - 1], x[win - 1]);
+            }
             let energy = windowed_energy(x, &window);
             // All-zero frames stay zero (librosa's normalisation leaves them alone).
             if energy <= 0.0 {
                 continue;
             }
-            fwd.power(x, &window, &mut bufs, &mut power);
+            sliding.power(&mut power);
             accumulate(&mut acc, &power, 1.0 / energy);
         }
         acc
