@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use choreo_audio::features::{FeatureConfig, FeatureExtractor};
 use choreo_audio::mel::MelFilterbank;
-use choreo_audio::stft::{FrameGrid, Precision, StreamingStft};
+use choreo_audio::stft::{FrameGrid, Precision, Spectrum, StreamingStft};
 
 fn best<T>(repeat: usize, mut f: impl FnMut() -> T) -> (f64, T) {
     let mut best = f64::INFINITY;
@@ -22,22 +22,17 @@ fn best<T>(repeat: usize, mut f: impl FnMut() -> T) -> (f64, T) {
     (best, out.unwrap_or_else(|| unreachable!()))
 }
 
+/// One grid's STFT + mel power, the way the extractor runs it (frames in parallel).
 fn stft_mel(samples: &[f32], fps: f64, precision: Precision) -> usize {
     let grid = FrameGrid::new(44_100, fps).unwrap_or_else(|e| panic!("{e}"));
     let fb = MelFilterbank::slaney(44_100, 2048, 128, 0.0, 22_050.0);
     let mut stft =
         StreamingStft::with_precision(grid, 2048, precision).unwrap_or_else(|e| panic!("{e}"));
-    let mut mel = vec![0.0; 128];
-    let mut n = 0;
-    let mut sink = |_: usize, p: &[f64]| {
-        fb.apply(p, &mut mel);
-        n += 1;
-    };
-    for c in samples.chunks(1 << 14) {
-        stft.push(c, &mut sink).unwrap_or_else(|e| panic!("{e}"));
-    }
-    stft.finish(&mut sink).unwrap_or_else(|e| panic!("{e}"));
-    n
+    let mut rows = Vec::new();
+    let row = |p: Spectrum<'_>, out: &mut [f32]| fb.apply_spectrum(p, out);
+    stft.push_rows(samples, 128, &mut rows, &row)
+        .unwrap_or_else(|e| panic!("{e}"));
+    rows.len() / 128
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -67,9 +62,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         f.beat_times.len()
     );
     let (t, n) = best(repeat, || stft_mel(&audio.samples, 24.0, Precision::F64));
-    println!("  stage: 24 fps STFT+mel f64 ({n} frames): {t:.3} s");
+    println!("  stage: 24 fps STFT+mel f64 ({n} frames, before the tail): {t:.3} s");
     let (t, n) = best(repeat, || stft_mel(&audio.samples, 100.0, Precision::F32));
-    println!("  stage: 100 fps STFT+mel f32 ({n} frames): {t:.3} s");
+    println!("  stage: 100 fps STFT+mel f32 ({n} frames, before the tail): {t:.3} s");
     let (t, _) = best(repeat, || -> Result<_, choreo_audio::AudioError> {
         let mut fx = FeatureExtractor::new(cfg, audio.sample_rate)?;
         fx.push(&audio.samples)?;
@@ -110,13 +105,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         stft.finish(&mut sink)?;
         mel
     };
-    let (t, _) = best(repeat, || {
-        beat_db
-            .iter()
-            .map(|&v| choreo_audio::mel::db_f32(std::hint::black_box(v)))
-            .sum::<f32>()
-    });
-    println!("  stage: dB of the beat grid (serial): {t:.3} s");
     let (t, _) = best(repeat, || {
         choreo_audio::onset::onset_strength(
             &beat_db,
