@@ -60,12 +60,6 @@ pub struct TrainConfig {
     /// A song's tempo is constant, so without it the pose history alone predicts the next
     /// motion beat; with a drifting tempo only the music can. 0 disables it.
     pub tempo_jitter: f32,
-    /// History augmentation: the pose history the model reads runs up to this many frames
-    /// ahead of or behind the music (a smooth offset, different per window), while the frame
-    /// it must predict stays the true, in-phase one. The history alone then cannot say when the
-    /// next motion beat falls, only the music can; at generation the model's own history drifts
-    /// the same way. 0 disables it.
-    pub history_jitter: f32,
 }
 
 impl Default for TrainConfig {
@@ -86,7 +80,6 @@ impl Default for TrainConfig {
             max_steps: None,
             init_from: None,
             tempo_jitter: 0.0,
-            history_jitter: 0.0,
         }
     }
 }
@@ -101,12 +94,6 @@ impl TrainConfig {
             return bad(format!(
                 "training window {} must be in 2..={} (the model window)",
                 self.window, model.window
-            ));
-        }
-        if !(0.0..=self.window as f32 / 8.0).contains(&self.history_jitter) {
-            return bad(format!(
-                "history_jitter must be between 0 and an eighth of the training window ({} frames)",
-                self.window / 8
             ));
         }
         if self.hop == Some(0) {
@@ -336,33 +323,6 @@ fn tempo_warped(
     out
 }
 
-/// History augmentation of `batch` (see [`TrainConfig::history_jitter`]): each window's input
-/// tokens become its own motion read at `t + d(t)`, `d(t) = a sin(2 pi t / period + phase)`,
-/// `|a| <= jitter`, period 48-240 frames (tokens interpolated linearly, the ends repeated);
-/// the original tokens become the targets. The music is untouched.
-fn jitter_history(batch: &mut Batch, pose_dims: usize, jitter: f32, rng: &mut ChaCha8Rng) {
-    let (t_len, p) = (batch.frames, pose_dims);
-    let clean = batch.tokens.clone();
-    for w in 0..batch.batch {
-        let amp = f64::from(jitter) * rng.random_range(-1.0..1.0);
-        let period = rng.random_range(48.0..240.0);
-        let phase = rng.random_range(0.0..std::f64::consts::TAU);
-        let src = &clean[w * t_len * p..(w + 1) * t_len * p];
-        let dst = &mut batch.tokens[w * t_len * p..(w + 1) * t_len * p];
-        for t in 0..t_len {
-            let d = amp * (std::f64::consts::TAU * t as f64 / period + phase).sin();
-            let s = (t as f64 + d).clamp(0.0, (t_len - 1) as f64);
-            let (i, f) = (s.floor() as usize, (s - s.floor()) as f32);
-            let j = (i + 1).min(t_len - 1);
-            for c in 0..p {
-                let (a, b) = (f32::from(src[i * p + c]), f32::from(src[j * p + c]));
-                dst[t * p + c] = (a + (b - a) * f).round() as u16;
-            }
-        }
-    }
-    batch.targets = Some(clean);
-}
-
 /// Mean validation loss (weighted by predicted frames) of `model` without dropout.
 pub fn validation_loss(
     model: &Tsmt,
@@ -527,7 +487,7 @@ pub fn train(
             let lo = state.batch_in_epoch * cfg.batch_size;
             let hi = (lo + cfg.batch_size).min(wins.len());
             let chosen: Vec<Win> = order[lo..hi].iter().map(|&i| wins[i]).collect();
-            let mut batch = if cfg.tempo_jitter > 0.0 {
+            let batch = if cfg.tempo_jitter > 0.0 {
                 let mut rng = ChaCha8Rng::seed_from_u64(
                     cfg.seed.wrapping_mul(0x2545_F491_4F6C_DD1D) ^ state.global_step,
                 );
@@ -546,12 +506,6 @@ pub fn train(
             } else {
                 make_batch(model, train, &chosen)?
             };
-            if cfg.history_jitter > 0.0 {
-                let mut rng = ChaCha8Rng::seed_from_u64(
-                    cfg.seed.wrapping_mul(0x9FB2_1C65_1E98_DF25) ^ state.global_step,
-                );
-                jitter_history(&mut batch, model.pose_dims, cfg.history_jitter, &mut rng);
-            }
             let mut drop = DropoutRng::new(
                 cfg.seed.wrapping_mul(0xD1B5_4A32_D192_ED03) ^ state.global_step,
                 model.dropout,

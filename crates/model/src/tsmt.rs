@@ -36,9 +36,6 @@ pub struct Batch {
     pub mfcc: Vec<f32>,
     /// `batch * frames` beat flags.
     pub beats: Vec<bool>,
-    /// The tokens to predict, when they differ from the input `tokens` (`batch * frames *
-    /// pose_dims`; history augmentation perturbs the inputs only). `None`: predict `tokens`.
-    pub targets: Option<Vec<u16>>,
 }
 
 impl Batch {
@@ -57,7 +54,6 @@ impl Batch {
             tokens: Vec::with_capacity(parts.len() * frames * p),
             mfcc: Vec::with_capacity(parts.len() * frames * m),
             beats: Vec::with_capacity(parts.len() * frames),
-            targets: None,
         };
         for (seq, start) in parts {
             let end = start + frames;
@@ -99,7 +95,6 @@ impl Batch {
             beats: (0..batch * frames)
                 .map(|_| rng.random_bool(beat_p))
                 .collect(),
-            targets: None,
         }
     }
 }
@@ -405,11 +400,14 @@ impl Tsmt {
     ) -> Result<Tensor<1>, ModelError> {
         let logits = self.logits_inner(batch, drop)?;
         let (bsz, t, p) = (batch.batch, batch.frames, self.cfg.pose_dims);
-        let source = batch.targets.as_deref().unwrap_or(&batch.tokens);
         let mut targets = Vec::with_capacity(bsz * (t - 1) * p);
         for w in 0..bsz {
             let base = w * t * p;
-            targets.extend(source[base + p..base + t * p].iter().map(|&v| v as i64));
+            targets.extend(
+                batch.tokens[base + p..base + t * p]
+                    .iter()
+                    .map(|&v| v as i64),
+            );
         }
         let targets =
             Tensor::<4, Int>::from_data(TensorData::new(targets, [bsz, t - 1, p, 1]), &self.device);
@@ -435,22 +433,13 @@ impl Tsmt {
         if b.tokens.len() != n * c.pose_dims
             || b.mfcc.len() != n * c.mfcc_dims
             || b.beats.len() != n
-            || b.targets
-                .as_ref()
-                .is_some_and(|t| t.len() != b.tokens.len())
         {
             return Err(ModelError::Input(format!(
                 "batch arrays do not match {} x {} frames",
                 b.batch, b.frames
             )));
         }
-        let targets = b.targets.iter().flatten();
-        if let Some(bad) = b
-            .tokens
-            .iter()
-            .chain(targets)
-            .find(|&&v| v as usize >= c.n_bins)
-        {
+        if let Some(bad) = b.tokens.iter().find(|&&v| v as usize >= c.n_bins) {
             return Err(ModelError::Input(format!(
                 "token {bad} is out of range for {} bins",
                 c.n_bins
