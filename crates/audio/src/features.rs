@@ -254,10 +254,11 @@ impl FeatureExtractor {
     /// Adds samples. Non-finite samples are an error (they would poison every later frame).
     pub fn push(&mut self, samples: &[f32]) -> Result<(), AudioError> {
         // A branch-free check first (it vectorises); the position only when something is off.
-        let all_finite = samples
-            .iter()
-            .fold(0u32, |bad, s| bad | u32::from(!s.is_finite()))
-            == 0;
+        let all_finite = samples.par_chunks(1 << 16).all(|c| {
+            c.iter()
+                .fold(0u32, |bad, s| bad | u32::from(!s.is_finite()))
+                == 0
+        });
         if let Some(i) = (!all_finite)
             .then(|| samples.iter().position(|s| !s.is_finite()))
             .flatten()

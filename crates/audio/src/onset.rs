@@ -38,7 +38,7 @@ pub fn onset_strength(
     // computed in parallel.
     if pad < t {
         env[pad..].par_iter_mut().enumerate().for_each_init(
-            || vec![0f64; n_mels],
+            || vec![0f32; n_mels],
             |flux, (i, out)| {
                 let Some(cur) = mel_db.get((i + lag) * n_mels..(i + lag + 1) * n_mels) else {
                     return;
@@ -46,10 +46,12 @@ pub fn onset_strength(
                 let prev = &mel_db[i * n_mels..(i + 1) * n_mels];
                 for ((f, c), p) in flux.iter_mut().zip(cur).zip(prev) {
                     // librosa subtracts in f32.
-                    *f = f64::from((c - p).max(0.0));
+                    *f = (c - p).max(0.0);
                 }
                 *out = match aggregate {
-                    Aggregate::Mean => (flux.iter().sum::<f64>() / n_mels as f64) as f32,
+                    Aggregate::Mean => {
+                        (flux.iter().map(|&v| f64::from(v)).sum::<f64>() / n_mels as f64) as f32
+                    }
                     Aggregate::Median => median(flux) as f32,
                 };
             },
@@ -62,7 +64,7 @@ pub fn onset_strength(
 /// non-negative values. Spectral flux is zero in every band whose energy fell, often in half of
 /// them or more, so the zeros are counted first and only the positive values are searched
 /// (a selection, not a sort): the same value as a selection over all of them, found faster.
-fn median(v: &mut [f64]) -> f64 {
+fn median(v: &mut [f32]) -> f64 {
     let n = v.len();
     if n == 0 {
         return 0.0;
@@ -81,8 +83,8 @@ fn median(v: &mut [f64]) -> f64 {
         if k < zeros {
             return 0.0;
         }
-        let (_, mid, _) = positive.select_nth_unstable_by(k - zeros, f64::total_cmp);
-        *mid
+        let (_, mid, _) = positive.select_nth_unstable_by(k - zeros, f32::total_cmp);
+        f64::from(*mid)
     };
     let upper = nth(n / 2);
     if n % 2 == 1 {
@@ -92,8 +94,8 @@ fn median(v: &mut [f64]) -> f64 {
     } else {
         // After selecting the upper middle, the lower one is the largest value before it.
         let below = &positive[..n / 2 - zeros];
-        let lower = below.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        0.5 * (lower + upper)
+        let lower = below.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        0.5 * (f64::from(lower) + upper)
     }
 }
 
@@ -126,23 +128,23 @@ mod tests {
         // Odd and even lengths, no zeros, a few, about half, most, all.
         for n in [1usize, 2, 5, 8, 127, 128] {
             for zero_every in [0usize, 7, 2, 1] {
-                let mut v: Vec<f64> = (0..n)
+                let mut v: Vec<f32> = (0..n)
                     .map(|i| {
                         let zero =
                             zero_every > 0 && (i % zero_every.max(1) == 0 || zero_every == 1);
                         if zero {
                             0.0
                         } else {
-                            ((i * 37 % 101) as f64) * 0.25 + 0.5
+                            ((i * 37 % 101) as f32) * 0.25 + 0.5
                         }
                     })
                     .collect();
                 let mut sorted = v.clone();
-                sorted.sort_by(f64::total_cmp);
+                sorted.sort_by(f32::total_cmp);
                 let expect = if n % 2 == 1 {
-                    sorted[n / 2]
+                    f64::from(sorted[n / 2])
                 } else {
-                    0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
+                    0.5 * (f64::from(sorted[n / 2 - 1]) + f64::from(sorted[n / 2]))
                 };
                 assert_eq!(median(&mut v), expect, "n {n}, zero every {zero_every}");
             }

@@ -21,8 +21,6 @@ use realfft::{ComplexToReal, RealFftPlanner};
 use crate::simd::avx2_dispatch;
 use crate::sliding_dft::{RESEED_EVERY, SlidingHann};
 
-use crate::stft::hann_periodic;
-
 /// Tempo estimation settings (librosa defaults).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TempoConfig {
@@ -75,28 +73,38 @@ pub fn mean_tempogram(env: &[f32], win: usize) -> Vec<f64> {
     // Each frame is zero-padded to twice its length (enough for the linear autocorrelation);
     // its spectrum comes from a sliding DFT, re-seeded by an FFT every few frames.
     let nfft = 2 * win;
-    let window: Vec<f32> = hann_periodic(win).iter().map(|&w| w as f32).collect();
     // Sum over `frames` of each frame's power spectrum divided by its energy.
     let part = |frames: std::ops::Range<usize>| -> Vec<f64> {
         let mut sliding = SlidingHann::new(win);
         let mut power = vec![0.0f32; win + 1];
         let mut acc = vec![0.0f64; win + 1];
         let first = frames.start;
+        // Non-zero samples where the window is not zero (all but the first), kept exactly: a
+        // frame that windows to zero contributes nothing (as in librosa), where the sliding
+        // state would hold rounding residue instead of 0.
+        let mut nonzero = 0usize;
         for t in frames {
             let Some(x) = padded.get(t..t + win) else {
                 break;
             };
             if (t - first).is_multiple_of(RESEED_EVERY) {
                 sliding.seed(x);
+                nonzero = x[1..].iter().filter(|&&v| v != 0.0).count();
             } else {
                 sliding.slide(padded[t - 1], x[win - 1]);
+                // x[1..] lost x[0] (was x[1] of the previous frame) and gained x[win - 1].
+                nonzero = nonzero + usize::from(x[win - 1] != 0.0) - usize::from(x[0] != 0.0);
             }
-            let energy = windowed_energy(x, &window);
-            // All-zero frames stay zero (librosa's normalisation leaves them alone).
-            if energy <= 0.0 {
+            if nonzero == 0 {
                 continue;
             }
             sliding.power(&mut power);
+            // The frame's energy r(0) by Parseval, from the same spectrum (bins 1 .. win - 1
+            // stand for two each in the full 2 win-point DFT).
+            let energy = parseval_energy(&power, nfft);
+            if energy <= 0.0 {
+                continue;
+            }
             accumulate(&mut acc, &power, 1.0 / energy);
         }
         acc
@@ -131,25 +139,24 @@ avx2_dispatch! {
 }
 
 avx2_dispatch! {
-/// `sum (x w)^2`, the lag-0 autocorrelation of a windowed frame, in f64 with eight
-/// independent partial sums (so the loop vectorises; the order is fixed, so is the result).
-fn windowed_energy(x: &[f32], w: &[f32]) -> f64 {
-    let mut lanes = [0.0f64; 8];
-    let (xc, wc) = (x.chunks_exact(8), w.chunks_exact(8));
-    let tail: f64 = xc
-        .remainder()
-        .iter()
-        .zip(wc.remainder())
-        .map(|(x, w)| f64::from(x * w) * f64::from(x * w))
-        .sum();
-    for (x, w) in xc.zip(wc) {
-        for ((l, x), w) in lanes.iter_mut().zip(x).zip(w) {
-            let v = f64::from(x * w);
-            *l += v * v;
+    /// `sum_k |X(k)|^2 / n` over the whole `n`-point DFT of a real frame, from its
+    /// `n / 2 + 1` non-negative bins, in f64 with four partial sums (fixed order).
+    fn parseval_energy(power: &[f32], n: usize) -> f64 {
+        let (Some(&first), Some(&last)) = (power.first(), power.last()) else {
+            return 0.0;
+        };
+        let inner = &power[1..power.len().saturating_sub(1).max(1)];
+        let mut lanes = [0f64; 4];
+        let chunks = inner.chunks_exact(4);
+        let tail: f64 = chunks.remainder().iter().map(|&v| f64::from(v)).sum();
+        for c in chunks {
+            for (l, v) in lanes.iter_mut().zip(c) {
+                *l += f64::from(*v);
+            }
         }
+        let inner_sum = lanes.iter().sum::<f64>() + tail;
+        (f64::from(first) + f64::from(last) + 2.0 * inner_sum) / n as f64
     }
-    lanes.iter().sum::<f64>() + tail
-}
 }
 
 /// Window length in frames for `ac_size` seconds: `floor(floor(ac_size * sr) / hop)`.
@@ -186,6 +193,7 @@ pub fn tempo(env: &[f32], sample_rate: u32, hop: f64, cfg: &TempoConfig) -> f64 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::stft::hann_periodic;
 
     fn pulses(frame_rate: f64, bpm: f64, secs: f64) -> Vec<f32> {
         let n = (frame_rate * secs) as usize;
@@ -205,6 +213,49 @@ mod tests {
             let t = tempo(&env, 44_100, 441.0, &TempoConfig::default());
             let lag = (6000.0 / bpm).round();
             assert!((t - 6000.0 / lag).abs() < 1e-9, "{bpm}: {t}");
+        }
+    }
+
+    /// librosa's steps written out directly: every frame's autocorrelation by a sum over lags
+    /// (f64), normalised by its lag-0 value, averaged.
+    fn direct_tempogram(env: &[f32], win: usize) -> Vec<f64> {
+        let (n, half) = (env.len(), win / 2);
+        let mut p: Vec<f64> = (0..half)
+            .map(|i| f64::from(env[0]) * i as f64 / half as f64)
+            .collect();
+        p.extend(env.iter().map(|&v| f64::from(v)));
+        p.extend((0..half).map(|j| f64::from(env[n - 1]) * (half - 1 - j) as f64 / half as f64));
+        let w = hann_periodic(win);
+        let mut mean = vec![0.0; win];
+        for t in 0..n {
+            let x: Vec<f64> = (0..win).map(|i| p[t + i] * w[i]).collect();
+            let r0: f64 = x.iter().map(|v| v * v).sum();
+            if r0 <= 0.0 {
+                continue;
+            }
+            for (lag, m) in mean.iter_mut().enumerate() {
+                let r: f64 = (0..win - lag).map(|i| x[i] * x[i + lag]).sum();
+                *m += r / r0 / n as f64;
+            }
+        }
+        mean
+    }
+
+    #[test]
+    fn tempogram_equals_the_direct_computation_across_silence() {
+        // Pulses, then a stretch of exact silence longer than the window, then pulses again.
+        let win = 64;
+        let env: Vec<f32> = (0..600)
+            .map(|i| match i {
+                200..=400 => 0.0,
+                _ if i % 13 == 0 => 3.0 + (i % 7) as f32,
+                _ => 0.1 * (i % 3) as f32,
+            })
+            .collect();
+        let fast = mean_tempogram(&env, win);
+        let slow = direct_tempogram(&env, win);
+        for (lag, (a, b)) in fast.iter().zip(&slow).enumerate() {
+            assert!((a - b).abs() < 2e-5, "lag {lag}: {a} vs {b}");
         }
     }
 
