@@ -64,21 +64,14 @@ impl PowerFft32 {
 avx2_dispatch! {
     /// `z[i] = x[2i] w[2i] + j x[2i + 1] w[2i + 1]`, zero past the samples.
     fn pack(samples: &[f32], window: &[f32], packed: &mut [Complex<f32>]) {
-        let len = samples.len().min(window.len()).min(2 * packed.len());
-        let (samples, window) = (&samples[..len], &window[..len]);
-        let (pairs, rest) = packed.split_at_mut(len / 2);
-        for ((z, s), w) in pairs
-            .iter_mut()
-            .zip(samples.chunks_exact(2))
-            .zip(window.chunks_exact(2))
-        {
-            *z = Complex::new(s[0] * w[0], s[1] * w[1]);
+        // Complex<f32> is two f32 (repr(C)): as a flat slice, packing is an elementwise product.
+        let flat: &mut [f32] = bytemuck::cast_slice_mut(packed);
+        let len = samples.len().min(window.len()).min(flat.len());
+        let (head, rest) = flat.split_at_mut(len);
+        for ((z, s), w) in head.iter_mut().zip(samples).zip(window) {
+            *z = s * w;
         }
-        rest.fill(Complex::new(0.0, 0.0));
-        // An odd length leaves one real sample for the next slot.
-        if let (Some(z), 1) = (rest.first_mut(), len % 2) {
-            z.re = samples[len - 1] * window[len - 1];
-        }
+        rest.fill(0.0);
     }
 }
 
