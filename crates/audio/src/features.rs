@@ -239,7 +239,8 @@ impl FeatureExtractor {
     /// balanced over the cores.
     pub const BATCH_SAMPLES: usize = 1 << 18;
 
-    /// Samples held by the STFTs right now (bounded by the window plus one pushed block).
+    /// Samples held right now: the batch waiting to be analysed (under
+    /// [`Self::BATCH_SAMPLES`]) plus each STFT's tail of about `n_fft`.
     pub fn buffered_samples(&self) -> usize {
         self.pending.len()
             + self.feat.stft.buffered()
@@ -253,7 +254,8 @@ impl FeatureExtractor {
 
     /// Adds samples. Non-finite samples are an error (they would poison every later frame).
     pub fn push(&mut self, samples: &[f32]) -> Result<(), AudioError> {
-        // A branch-free check first (it vectorises); the position only when something is off.
+        // A branch-free check first (it vectorises; big pushes are checked in parallel); the
+        // position only when something is off.
         let all_finite = samples.par_chunks(1 << 16).all(|c| {
             c.iter()
                 .fold(0u32, |bad, s| bad | u32::from(!s.is_finite()))

@@ -92,7 +92,8 @@ pub enum Precision {
     F32,
 }
 
-/// Samples [`StreamingStft::push`] buffers at a time (the rest of a longer push waits).
+/// Samples per block of a push: frames are computed block by block (one fork-join per block
+/// in [`StreamingStft::push_rows`]), reading the block in place.
 const PUSH_BLOCK: usize = 1 << 18;
 
 enum Fft {
