@@ -6,8 +6,9 @@
 //! time in its scalar untangling than in the FFT itself; here the untangling goes straight to
 //! `|X[k]|^2` in a loop LLVM vectorises, and the window multiply is fused into the packing.
 //! Same formula as realfft's (values agree to rounding). Used where float32 is enough: the
-//! beat grid's STFT and the tempogram. (In float64 the complex FFT itself dominates and this
-//! split measured no faster than realfft, so the librosa-exact feature grid keeps realfft.)
+//! beat grid's STFT (the tempogram's spectra come from [`crate::sliding_dft`]). In float64 the
+//! complex FFT itself dominates and this split measured only 7 % faster than realfft, so the
+//! librosa-exact feature grid keeps realfft.
 
 use std::sync::Arc;
 
@@ -112,7 +113,7 @@ mod tests {
 
     #[test]
     fn equals_realfft_power_for_window_lengths_in_use() {
-        // 2048: the STFT; 1600: the 100 fps tempogram (2 x 800 lags); 384: the 24 fps one.
+        // 2048: the STFT; 1600 and 384: other even lengths, one of them zero-padded below.
         for n in [2048usize, 1600, 384, 2] {
             let x: Vec<f32> = (0..n)
                 .map(|i| ((i * 7919 % 211) as f32 / 105.0 - 1.0) * 0.7)
