@@ -73,6 +73,10 @@ pub struct Args {
     /// not depend on the music shows up as the level to beat.
     #[arg(long)]
     shuffle_music: bool,
+    /// Number format of the sampler (see `choreo generate --help`), to check that a reduced
+    /// precision dances as well as f32.
+    #[arg(long, value_enum, default_value_t = crate::cmd_generate::PrecisionArg::F32)]
+    precision: crate::cmd_generate::PrecisionArg,
     /// Markdown report path (JSON is written beside it with the extension `.json`).
     #[arg(long, short)]
     output: PathBuf,
@@ -255,7 +259,8 @@ fn generate_all(
         .with_context(|| format!("loading the model checkpoint {}", model_dir.display()))?;
     let prep = Preprocessing::from_json(&ck.preprocessing)
         .context("the checkpoint's preprocessing is not a choreo corpus preprocessing")?;
-    let sampler = Sampler::new(&ck).context("building the sampler")?;
+    let sampler =
+        Sampler::with_precision(&ck, args.precision.into()).context("building the sampler")?;
     let dancers = args.dancers.max(1);
     // Pieces of music beyond the window count reuse windows: more dancers for the same key.
     let pieces = args.n.div_ceil(dancers);
@@ -485,6 +490,7 @@ mod tests {
             smooth: 0.0,
             beat_sync: false,
             shuffle_music: false,
+            precision: crate::cmd_generate::PrecisionArg::F32,
             output: output.clone(),
         };
         run(args(20)).unwrap();

@@ -79,7 +79,10 @@ pub struct Args {
     /// Number format of the sampler. f32 reproduces the trained model exactly; f16 keeps the
     /// weights and the attention cache in half precision (f32 arithmetic), which halves the
     /// memory read per frame, so large models sample up to ~2x faster, at about 1e-3 relative
-    /// error in the logits (a different dance for the same seed, of the same quality).
+    /// error in the logits (a different dance for the same seed, of the same quality). int8
+    /// quantizes the weights, the activations of the matrix products and the attention cache
+    /// (exact integer sums, on AMX or AVX-512 VNNI where the CPU has them), the fastest, at
+    /// about 1e-2 relative error in the logits.
     #[arg(long, value_enum, default_value_t = PrecisionArg::F32)]
     precision: PrecisionArg,
 }
@@ -89,6 +92,7 @@ pub struct Args {
 pub enum PrecisionArg {
     F32,
     F16,
+    Int8,
 }
 
 impl From<PrecisionArg> for Precision {
@@ -96,6 +100,7 @@ impl From<PrecisionArg> for Precision {
         match p {
             PrecisionArg::F32 => Precision::F32,
             PrecisionArg::F16 => Precision::F16,
+            PrecisionArg::Int8 => Precision::Int8,
         }
     }
 }

@@ -21,7 +21,7 @@ use rayon::prelude::*;
 
 use crate::config::TsmtConfig;
 use crate::kernels::{
-    Lane, Mat, Packed, dot, fast_exp, layer_norm_rows, madd, matmul, multiversion, to_f16,
+    Lane, Mat, Packed, fast_exp, layer_norm_rows, madd, matmul, multiversion, to_f16,
 };
 use crate::layout::{Head, Layout, Stream, sinusoid_table};
 
@@ -54,6 +54,13 @@ pub enum Precision {
     /// arithmetic: half the memory traffic, which bounds decoding, at about 1e-3 relative error
     /// in the logits.
     F16,
+    /// Int8 weights (a scale per output column) and int8 activations (a scale per row) in
+    /// the matrix products, summed exactly in i32 (AMX tiles for batches and AVX-512 VNNI for
+    /// one row where the CPU has them, a portable loop with the same sums elsewhere); products
+    /// with an inner dimension under 64 stay f32. Int8 KV cache with a scale per cached row.
+    /// A quarter of f32's bytes and far fewer instructions, at about 1e-2 relative error in
+    /// the logits (mean KL from f32 4e-4 nats on the default model).
+    Int8,
 }
 
 /// Weights plus position tables, ready for decoding.
@@ -61,8 +68,9 @@ pub(crate) struct Engine {
     pub cfg: TsmtConfig,
     pub layout: Layout,
     w: Vec<Vec<f32>>,
-    /// `w`'s matrices packed for one-row products (in half precision for `Precision::F16`);
-    /// `None` for vectors.
+    /// `w`'s matrices packed for one-row products (in half precision for `Precision::F16`;
+    /// for `Precision::Int8`, quantized for all products where the inner dimension is at least
+    /// `int8::MIN_INNER`); `None` for vectors.
     packed: Vec<Option<Packed>>,
     precision: Precision,
     pos_pose: Vec<f32>,
@@ -73,28 +81,144 @@ pub(crate) struct Engine {
 enum KvBuf {
     F32(Vec<f32>),
     F16(Vec<u16>),
+    /// Int8 with one scale per stored row (a head's keys or values of one position).
+    I8 {
+        q: Vec<i8>,
+        scale: Vec<f32>,
+    },
 }
 
 impl KvBuf {
-    fn new(len: usize, precision: Precision) -> Self {
+    /// A buffer of `len` values in `rows` rows.
+    fn new(len: usize, rows: usize, precision: Precision) -> Self {
         match precision {
             Precision::F32 => KvBuf::F32(vec![0.0; len]),
             Precision::F16 => KvBuf::F16(vec![0; len]),
+            Precision::Int8 => KvBuf::I8 {
+                q: vec![0; len],
+                scale: vec![0.0; rows],
+            },
         }
     }
 
-    fn store(&mut self, off: usize, src: &[f32]) {
+    /// Stores the keys (`part` 1) or values (`part` 2) of a pass: row `b * m + j` of `qkv`
+    /// (`[n * m, 3 h dk]`: queries, keys, values) becomes position `len + j` of sequence b.
+    /// One sequence per task when there are several.
+    fn store_pass(&mut self, part: usize, qkv: &[f32], pass: PassShape) {
+        let PassShape {
+            n, h, dk, cap, m, ..
+        } = pass;
+        let per = h * cap * dk;
+        let width = 3 * h * dk;
+        let rows = |b: usize| &qkv[b * m * width..(b + 1) * m * width];
+        let parallel = n > 1 && n * m * h * dk >= 1 << 12;
+        let quantize = |v: f32, inv: f32| {
+            // Round half away from zero without a libm call per value.
+            let r = v * inv;
+            (r + 0.5f32.copysign(r)) as i8
+        };
         match self {
-            KvBuf::F32(b) => b[off..off + src.len()].copy_from_slice(src),
-            KvBuf::F16(b) => b[off..off + src.len()]
-                .iter_mut()
-                .zip(src)
-                .for_each(|(d, &v)| *d = to_f16(v)),
+            KvBuf::F32(buf) => {
+                let one = |(b, buf): (usize, &mut [f32])| {
+                    store_sequence(buf, None, rows(b), part, pass, |v, _| v)
+                };
+                if parallel {
+                    buf[..n * per].par_chunks_mut(per).enumerate().for_each(one);
+                } else {
+                    buf[..n * per].chunks_mut(per).enumerate().for_each(one);
+                }
+            }
+            KvBuf::F16(buf) => {
+                let one = |(b, buf): (usize, &mut [u16])| {
+                    store_sequence(buf, None, rows(b), part, pass, |v, _| to_f16(v))
+                };
+                if parallel {
+                    buf[..n * per].par_chunks_mut(per).enumerate().for_each(one);
+                } else {
+                    buf[..n * per].chunks_mut(per).enumerate().for_each(one);
+                }
+            }
+            KvBuf::I8 { q, scale } => {
+                let one = |(b, (buf, sc)): (usize, (&mut [i8], &mut [f32]))| {
+                    store_sequence(buf, Some(sc), rows(b), part, pass, quantize)
+                };
+                let (q, scale) = (&mut q[..n * per], &mut scale[..n * h * cap]);
+                if parallel {
+                    q.par_chunks_mut(per)
+                        .zip(scale.par_chunks_mut(h * cap))
+                        .enumerate()
+                        .for_each(one);
+                } else {
+                    q.chunks_mut(per)
+                        .zip(scale.chunks_mut(h * cap))
+                        .enumerate()
+                        .for_each(one);
+                }
+            }
         }
     }
 }
 
-/// Per-layer key/value cache, `[n, heads, capacity, d_head]`.
+/// Sizes of a pass that adds `m` positions after the first `len` to `n` sequences whose
+/// caches hold `cap` positions of `h` heads of width `dk`.
+#[derive(Clone, Copy)]
+struct PassShape {
+    n: usize,
+    h: usize,
+    dk: usize,
+    cap: usize,
+    m: usize,
+    len: usize,
+}
+
+/// [`KvBuf::store_pass`] for one sequence: its `m` rows of `qkv` into `buf` (`[h, cap, dk]`,
+/// keys blocked as [`KvCache`] says), with `convert(value, 127 / row max)`; int8 caches also
+/// keep each row's scale in `scales` (`[h, cap]`).
+fn store_sequence<T>(
+    buf: &mut [T],
+    mut scales: Option<&mut [f32]>,
+    rows: &[f32],
+    part: usize,
+    pass: PassShape,
+    convert: impl Fn(f32, f32) -> T,
+) {
+    let PassShape {
+        h, dk, cap, len, ..
+    } = pass;
+    let hd = h * dk;
+    for (j, row) in rows.chunks_exact(3 * hd).enumerate() {
+        let pos = len + j;
+        for hh in 0..h {
+            let src = &row[part * hd + hh * dk..part * hd + (hh + 1) * dk];
+            let mut inv = 0.0;
+            if let Some(sc) = scales.as_deref_mut() {
+                let amax = src.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+                sc[hh * cap + pos] = amax / 127.0;
+                inv = if amax > 0.0 { 127.0 / amax } else { 0.0 };
+            }
+            let head = hh * cap * dk;
+            if part == 1 {
+                let key = head + (pos / KEY_BLOCK) * dk * KEY_BLOCK + pos % KEY_BLOCK;
+                for (i, &v) in src.iter().enumerate() {
+                    buf[key + i * KEY_BLOCK] = convert(v, inv);
+                }
+            } else {
+                let dst = &mut buf[head + pos * dk..head + (pos + 1) * dk];
+                for (d, &v) in dst.iter_mut().zip(src) {
+                    *d = convert(v, inv);
+                }
+            }
+        }
+    }
+}
+
+/// Positions per block of the key cache. Keys are stored transposed within a block
+/// (`[dk, KEY_BLOCK]`), so one query's scores for a whole block come out of `dk`
+/// multiply-adds on full SIMD registers, without a horizontal sum per position.
+const KEY_BLOCK: usize = 16;
+
+/// Per-layer key/value cache: values `[n, heads, capacity, d_head]`, keys `[n, heads,
+/// capacity / KEY_BLOCK, d_head, KEY_BLOCK]` (see [`KEY_BLOCK`]).
 struct KvCache {
     k: KvBuf,
     v: KvBuf,
@@ -121,6 +245,7 @@ struct StreamState {
 
 impl StreamState {
     fn new(s: &Stream, d_in: usize, n: usize, cap: usize, precision: Precision) -> Self {
+        let cap = cap.div_ceil(KEY_BLOCK) * KEY_BLOCK;
         let (h, dk) = s.blocks.first().map_or((1, 1), |b| (b.n_heads, b.d_head));
         let di = s.blocks.first().map_or(1, |b| b.ff1.d_out);
         StreamState {
@@ -131,8 +256,8 @@ impl StreamState {
                 .blocks
                 .iter()
                 .map(|_| KvCache {
-                    k: KvBuf::new(n * h * cap * dk, precision),
-                    v: KvBuf::new(n * h * cap * dk, precision),
+                    k: KvBuf::new(n * h * cap * dk, n * h * cap, precision),
+                    v: KvBuf::new(n * h * cap * dk, n * h * cap, precision),
                 })
                 .collect(),
             inp: vec![0.0; n * CHUNK * d_in],
@@ -161,8 +286,17 @@ impl Engine {
             .zip(&weights)
             .map(|(spec, w)| {
                 let [k, n] = spec.shape;
-                (k > 1 && n >= 16 && w.len() == k * n)
-                    .then(|| Packed::new(w, k, n, precision == Precision::F16))
+                (k > 1 && n >= 16 && w.len() == k * n).then(|| match precision {
+                    Precision::F32 => Packed::new(w, k, n, false),
+                    Precision::F16 => Packed::new(w, k, n, true),
+                    Precision::Int8 if k >= crate::int8::MIN_INNER => {
+                        Packed::Int8(crate::int8::QuantMat::new(w, k, n))
+                    }
+                    // A short inner dimension has too few terms for the rounding errors to
+                    // average out (the official head's rank-10 product flipped a fifth of the
+                    // most likely bins); those products are cheap, so they stay in f32.
+                    Precision::Int8 => Packed::new(w, k, n, false),
+                })
             })
             .collect();
         Engine {
@@ -262,23 +396,23 @@ impl Engine {
                 false,
             );
             let cache = &mut st.layers[li];
-            for r in 0..rows {
-                let (b, j) = (r / m, r % m);
-                let row = &st.qkv[r * 3 * hd..(r + 1) * 3 * hd];
-                for hh in 0..h {
-                    let off = ((b * h + hh) * cap + len + j) * dk;
-                    cache.k.store(off, &row[hd + hh * dk..hd + (hh + 1) * dk]);
-                    cache
-                        .v
-                        .store(off, &row[2 * hd + hh * dk..2 * hd + (hh + 1) * dk]);
-                }
-            }
+            let pass = PassShape {
+                n,
+                h,
+                dk,
+                cap,
+                m,
+                len,
+            };
+            cache.k.store_pass(1, &st.qkv, pass);
+            cache.v.store_pass(2, &st.qkv, pass);
             let scale = 1.0 / (dk as f32).sqrt();
             let (qkv, kc, vc) = (&st.qkv, &cache.k, &cache.v);
             let attend = |r: usize, out: &mut [f32], scores: &mut [f32]| {
                 let (b, j) = (r / m, r % m);
                 let q = &qkv[r * 3 * hd..r * 3 * hd + hd];
                 let span = b * h * cap * dk..(b + 1) * h * cap * dk;
+                let rows = b * h * cap..(b + 1) * h * cap;
                 let l = len + j + 1;
                 let shape = AttnShape {
                     h,
@@ -293,6 +427,14 @@ impl Engine {
                     }
                     (KvBuf::F16(k), KvBuf::F16(v)) => {
                         attend_row_f16(q, &k[span.clone()], &v[span], shape, out, scores)
+                    }
+                    (KvBuf::I8 { q: k, scale: ks }, KvBuf::I8 { q: v, scale: vs }) => {
+                        let (k, v) = (&k[span.clone()], &v[span]);
+                        let scales = RowScales {
+                            k: &ks[rows.clone()],
+                            v: &vs[rows],
+                        };
+                        attend_row_i8(q, k, v, scales, shape, out, scores)
                     }
                     _ => unreachable!("keys and values share one precision"),
                 }
@@ -362,6 +504,14 @@ impl Engine {
     }
 }
 
+/// Per-row scales of an int8 cache, `[h, cap]` for one sequence: a cached key or value is
+/// its stored int8 row times its scale.
+#[derive(Clone, Copy)]
+struct RowScales<'a> {
+    k: &'a [f32],
+    v: &'a [f32],
+}
+
 /// Sizes of one sequence's attention: `h` heads of width `dk`, a cache of `cap` positions of
 /// which the first `l` are attended, scores scaled by `scale`.
 #[derive(Clone, Copy)]
@@ -374,12 +524,14 @@ struct AttnShape {
 }
 
 /// Causal attention of one sequence's new query (`q`: `[h * dk]`) over its `l` cached keys
-/// and values (`[h, cap, dk]`), softmax(q k / sqrt(dk)) v per head, into `out` (`[h * dk]`).
+/// and values (see [`KvCache`]; `cap` a multiple of [`KEY_BLOCK`]), softmax(q k / sqrt(dk)) v
+/// per head, into `out` (`[h * dk]`).
 #[inline(always)]
 fn attend_row_impl<const FMA: bool, T: Lane>(
     q: &[f32],
     kc: &[T],
     vc: &[T],
+    scales: Option<RowScales>,
     shape: AttnShape,
     out: &mut [f32],
     scores: &mut [f32],
@@ -394,15 +546,42 @@ fn attend_row_impl<const FMA: bool, T: Lane>(
     for hh in 0..h {
         let q = &q[hh * dk..(hh + 1) * dk];
         let base = hh * cap * dk;
-        let sc = &mut scores[hh * cap..hh * cap + l];
-        for (j, s) in sc.iter_mut().enumerate() {
-            *s = dot::<FMA, T>(q, &kc[base + j * dk..base + (j + 1) * dk]) * scale;
+        let head_scores = &mut scores[hh * cap..(hh + 1) * cap];
+        for (blk, sc) in head_scores[..l].chunks_mut(KEY_BLOCK).enumerate() {
+            let keys = &kc[base + blk * dk * KEY_BLOCK..base + (blk + 1) * dk * KEY_BLOCK];
+            // Four partial sums (by d mod 4) so the multiply-add chains overlap.
+            let mut acc = [[0.0f32; KEY_BLOCK]; 4];
+            let (q4, k4) = (q.chunks_exact(4), keys.chunks_exact(4 * KEY_BLOCK));
+            let (q_rest, k_rest) = (q4.remainder(), k4.remainder());
+            for (qs, rows) in q4.zip(k4) {
+                for (u, (a, row)) in acc.iter_mut().zip(rows.chunks_exact(KEY_BLOCK)).enumerate() {
+                    for (a, k) in a.iter_mut().zip(row) {
+                        *a = madd::<FMA>(qs[u], k.get(), *a);
+                    }
+                }
+            }
+            for ((a, &qd), row) in acc
+                .iter_mut()
+                .zip(q_rest)
+                .zip(k_rest.chunks_exact(KEY_BLOCK))
+            {
+                for (a, k) in a.iter_mut().zip(row) {
+                    *a = madd::<FMA>(qd, k.get(), *a);
+                }
+            }
+            for (i, s) in sc.iter_mut().enumerate() {
+                *s = ((acc[0][i] + acc[1][i]) + (acc[2][i] + acc[3][i])) * scale;
+                if let Some(rs) = scales {
+                    *s *= rs.k[hh * cap + blk * KEY_BLOCK + i];
+                }
+            }
         }
+        let sc = &mut head_scores[..l];
         let inv = exp_shifted(sc);
         let o = &mut out[hh * dk..(hh + 1) * dk];
         o.fill(0.0);
         for (j, &p) in sc.iter().enumerate() {
-            let p = p * inv;
+            let p = p * inv * scales.map_or(1.0, |rs| rs.v[hh * cap + j]);
             let v = &vc[base + j * dk..base + (j + 1) * dk];
             for (o, v) in o.iter_mut().zip(v) {
                 *o = madd::<FMA>(p, v.get(), *o);
@@ -421,7 +600,7 @@ multiversion! {
         out: &mut [f32],
         scores: &mut [f32],
     ) {
-        attend_row_impl::<FMA, f32>(q, kc, vc, shape, out, scores)
+        attend_row_impl::<FMA, f32>(q, kc, vc, None, shape, out, scores)
     }
 }
 
@@ -450,23 +629,78 @@ fn attend_row_f16(
     #[cfg(target_arch = "x86_64")]
     {
         if crate::kernels::has_avx512() && shape.dk.is_multiple_of(16) {
-            // SAFETY: the CPU has AVX-512F; the kernel's raw loads stay inside rows it slices
-            // (with bounds checks) to `dk`, a multiple of 16, values.
-            unsafe { attend_row_f16_avx512(q, kc, vc, shape, out, scores) };
+            // SAFETY: the CPU has AVX-512F; the kernel checks every length it reads.
+            unsafe { attend_row_avx512(q, kc, vc, None, shape, out, scores) };
             return;
         }
     }
     attend_row_f16_portable(q, kc, vc, shape, out, scores)
 }
 
-/// [`attend_row_impl`] for an f16 cache in AVX-512: 16 lanes per step, keys and values
-/// widened by `vcvtph2ps`. Needs `dk` to be a multiple of 16.
+/// [`attend_row_impl`] over an int8 cache, in AVX-512 where the CPU has it and the head width
+/// is a multiple of 16.
+fn attend_row_i8(
+    q: &[f32],
+    kc: &[i8],
+    vc: &[i8],
+    scales: RowScales,
+    shape: AttnShape,
+    out: &mut [f32],
+    scores: &mut [f32],
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if crate::kernels::has_avx512() && shape.dk.is_multiple_of(16) {
+            // SAFETY: the CPU has AVX-512F; the kernel checks every length it reads.
+            unsafe { attend_row_avx512(q, kc, vc, Some(scales), shape, out, scores) };
+            return;
+        }
+    }
+    attend_row_i8_portable(q, kc, vc, scales, shape, out, scores)
+}
+
+/// A cache element type that AVX-512 widens to f32, 16 at a time.
+#[cfg(target_arch = "x86_64")]
+trait Widen: Copy {
+    /// The 16 values at `p` as f32.
+    ///
+    /// # Safety
+    /// AVX-512F, and 16 values readable at `p`.
+    unsafe fn widen16(p: *const Self) -> std::arch::x86_64::__m512;
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Widen for u16 {
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn widen16(p: *const u16) -> std::arch::x86_64::__m512 {
+        use std::arch::x86_64::*;
+        // SAFETY: the caller guarantees 16 readable values.
+        unsafe { _mm512_cvtph_ps(_mm256_loadu_si256(p.cast())) }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Widen for i8 {
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn widen16(p: *const i8) -> std::arch::x86_64::__m512 {
+        use std::arch::x86_64::*;
+        // SAFETY: the caller guarantees 16 readable values.
+        unsafe { _mm512_cvtepi32_ps(_mm512_cvtepi8_epi32(_mm_loadu_si128(p.cast()))) }
+    }
+}
+
+/// [`attend_row_impl`] for an f16 or int8 cache in AVX-512: a block of 16 scores per register,
+/// the weighted sum of values held in registers across all positions (two interleaved sets,
+/// so the chains overlap). Needs `dk` to be a multiple of 16.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn attend_row_f16_avx512(
+unsafe fn attend_row_avx512<T: Widen>(
     q: &[f32],
-    kc: &[u16],
-    vc: &[u16],
+    kc: &[T],
+    vc: &[T],
+    scales: Option<RowScales>,
     shape: AttnShape,
     out: &mut [f32],
     scores: &mut [f32],
@@ -479,38 +713,113 @@ unsafe fn attend_row_f16_avx512(
         l,
         scale,
     } = shape;
-    let lanes = dk / 16;
+    assert!(
+        dk.is_multiple_of(16)
+            && cap.is_multiple_of(KEY_BLOCK)
+            && l <= cap
+            && kc.len() >= h * cap * dk
+            && vc.len() >= h * cap * dk
+            && q.len() >= h * dk
+            && out.len() >= h * dk
+            && scores.len() >= h * cap
+            && scales.is_none_or(|s| s.k.len() >= h * cap && s.v.len() >= h * cap)
+    );
     for hh in 0..h {
         let qh = &q[hh * dk..(hh + 1) * dk];
         let base = hh * cap * dk;
-        let sc = &mut scores[hh * cap..hh * cap + l];
-        for (j, s) in sc.iter_mut().enumerate() {
-            let key = &kc[base + j * dk..base + (j + 1) * dk];
-            let mut acc = _mm512_setzero_ps();
-            for c in 0..lanes {
-                // SAFETY: 16 values at 16 c are within the dk-long rows.
-                unsafe {
-                    let k = _mm512_cvtph_ps(_mm256_loadu_si256(key.as_ptr().add(16 * c).cast()));
-                    acc = _mm512_fmadd_ps(_mm512_loadu_ps(qh.as_ptr().add(16 * c)), k, acc);
+        let head_scores = &mut scores[hh * cap..(hh + 1) * cap];
+        for blk in 0..l.div_ceil(KEY_BLOCK) {
+            let mut acc = [_mm512_setzero_ps(); 4];
+            // SAFETY: block blk holds dk rows of 16 keys inside the head's cap * dk values
+            // (l <= cap, checked), q has dk values, and a whole block of scores (and of key
+            // scales) fits in the head's cap.
+            unsafe {
+                let keys = kc.as_ptr().add(base + blk * dk * KEY_BLOCK);
+                for d in (0..dk).step_by(4) {
+                    for (u, a) in acc.iter_mut().enumerate() {
+                        let k = T::widen16(keys.add((d + u) * KEY_BLOCK));
+                        *a = _mm512_fmadd_ps(_mm512_set1_ps(*qh.get_unchecked(d + u)), k, *a);
+                    }
                 }
+                let sum =
+                    _mm512_add_ps(_mm512_add_ps(acc[0], acc[1]), _mm512_add_ps(acc[2], acc[3]));
+                let mut mul = _mm512_set1_ps(scale);
+                if let Some(rs) = scales {
+                    let ks = _mm512_loadu_ps(rs.k.as_ptr().add(hh * cap + blk * KEY_BLOCK));
+                    mul = _mm512_mul_ps(mul, ks);
+                }
+                _mm512_storeu_ps(
+                    head_scores.as_mut_ptr().add(blk * KEY_BLOCK),
+                    _mm512_mul_ps(sum, mul),
+                );
             }
-            *s = _mm512_reduce_add_ps(acc) * scale;
         }
+        let sc = &mut head_scores[..l];
         let inv = exp_shifted(sc);
+        if let Some(rs) = scales {
+            // An int8 value row's scale joins its attention weight.
+            sc.iter_mut()
+                .zip(&rs.v[hh * cap..hh * cap + l])
+                .for_each(|(p, s)| *p *= s);
+        }
         let o = &mut out[hh * dk..(hh + 1) * dk];
-        o.fill(0.0);
-        for (j, &p) in sc.iter().enumerate() {
-            let pv = _mm512_set1_ps(p * inv);
-            let val = &vc[base + j * dk..base + (j + 1) * dk];
-            for c in 0..lanes {
-                // SAFETY: as above, within the dk-long rows.
-                unsafe {
-                    let v = _mm512_cvtph_ps(_mm256_loadu_si256(val.as_ptr().add(16 * c).cast()));
-                    let dst = o.as_mut_ptr().add(16 * c);
-                    _mm512_storeu_ps(dst, _mm512_fmadd_ps(pv, v, _mm512_loadu_ps(dst)));
+        let values = &vc[base..base + cap * dk];
+        let lanes = dk / 16;
+        for c in (0..lanes).step_by(4) {
+            // SAFETY: lanes c .. c + w of every row are within the dk-wide rows and within o.
+            unsafe {
+                match (lanes - c).min(4) {
+                    1 => weighted_values::<T, 1>(sc, inv, values, dk, 16 * c, o),
+                    2 => weighted_values::<T, 2>(sc, inv, values, dk, 16 * c, o),
+                    3 => weighted_values::<T, 3>(sc, inv, values, dk, 16 * c, o),
+                    _ => weighted_values::<T, 4>(sc, inv, values, dk, 16 * c, o),
                 }
             }
         }
+    }
+}
+
+/// `o[c0 .. c0 + 16 L] = inv * sum_j p[j] v[j][c0 ..]` over value rows of width `dk`, with
+/// 2 L accumulators in registers (even and odd positions).
+///
+/// # Safety
+/// AVX-512F; `c0 + 16 L <= dk`, `o.len() >= c0 + 16 L`, `values.len() >= p.len() * dk`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn weighted_values<T: Widen, const L: usize>(
+    p: &[f32],
+    inv: f32,
+    values: &[T],
+    dk: usize,
+    c0: usize,
+    o: &mut [f32],
+) {
+    use std::arch::x86_64::*;
+    let mut even = [_mm512_setzero_ps(); L];
+    let mut odd = [_mm512_setzero_ps(); L];
+    // SAFETY (both loops): the caller guarantees the rows and lanes exist.
+    let row = |j: usize, u: usize| unsafe { T::widen16(values.as_ptr().add(j * dk + c0 + 16 * u)) };
+    let pairs = p.len() / 2;
+    for i in 0..pairs {
+        let (pe, po) = (_mm512_set1_ps(p[2 * i]), _mm512_set1_ps(p[2 * i + 1]));
+        for u in 0..L {
+            even[u] = _mm512_fmadd_ps(pe, row(2 * i, u), even[u]);
+            odd[u] = _mm512_fmadd_ps(po, row(2 * i + 1, u), odd[u]);
+        }
+    }
+    if p.len() % 2 == 1 {
+        let j = p.len() - 1;
+        let pj = _mm512_set1_ps(p[j]);
+        for (u, e) in even.iter_mut().enumerate() {
+            *e = _mm512_fmadd_ps(pj, row(j, u), *e);
+        }
+    }
+    let scale = _mm512_set1_ps(inv);
+    for (u, (e, o2)) in even.iter().zip(&odd).enumerate() {
+        let sum = _mm512_mul_ps(_mm512_add_ps(*e, *o2), scale);
+        // SAFETY: the caller guarantees o holds these lanes.
+        unsafe { _mm512_storeu_ps(o.as_mut_ptr().add(c0 + 16 * u), sum) };
     }
 }
 
@@ -524,7 +833,22 @@ multiversion! {
         out: &mut [f32],
         scores: &mut [f32],
     ) {
-        attend_row_impl::<FMA, u16>(q, kc, vc, shape, out, scores)
+        attend_row_impl::<FMA, u16>(q, kc, vc, None, shape, out, scores)
+    }
+}
+
+multiversion! {
+    /// [`attend_row_impl`] over an int8 cache.
+    fn attend_row_i8_portable(
+        q: &[f32],
+        kc: &[i8],
+        vc: &[i8],
+        scales: RowScales,
+        shape: AttnShape,
+        out: &mut [f32],
+        scores: &mut [f32],
+    ) {
+        attend_row_impl::<FMA, i8>(q, kc, vc, Some(scales), shape, out, scores)
     }
 }
 
@@ -671,19 +995,25 @@ impl<'e> Decoder<'e> {
         let emb = e.w(l.tok_emb);
         let a = l.audio_in.dim;
         let single = l.audio.is_none() && a > 0;
-        for r in 0..n * m {
+        let (frames, aemb) = (self.frames, &self.aemb);
+        let embed = |(r, row): (usize, &mut [f32])| {
             let (b, f) = (r / m, f0 + r % m);
             let toks = &history[(f * n + b) * p..(f * n + b + 1) * p];
-            let row = &mut self.pose.inp[r * d_in..(r + 1) * d_in];
             for (ci, &tok) in toks.iter().enumerate() {
                 let tok = (tok as usize).min(c.n_bins - 1);
                 row[ci * de..(ci + 1) * de].copy_from_slice(&emb[tok * de..(tok + 1) * de]);
             }
             if single {
                 // Single-stream: the audio of the frame being predicted (f + 1) joins the input.
-                let g = (f + 1).min(self.frames - 1);
-                row[p * de..p * de + a].copy_from_slice(&self.aemb[g * a..(g + 1) * a]);
+                let g = (f + 1).min(frames - 1);
+                row[p * de..p * de + a].copy_from_slice(&aemb[g * a..(g + 1) * a]);
             }
+        };
+        let rows = &mut self.pose.inp[..n * m * d_in];
+        if n * m >= 256 {
+            rows.par_chunks_mut(d_in).enumerate().for_each(embed);
+        } else {
+            rows.chunks_mut(d_in).enumerate().for_each(embed);
         }
         let pi = &l.pose_in;
         matmul(
@@ -810,8 +1140,20 @@ fn audio_input(e: &Engine, aemb: &[f32], f0: usize, m: usize, s: usize, st: &mut
 
 /// The post-LN residual step of a block: `x = LayerNorm(x + delta)` row by row.
 fn add_and_norm(x: &mut [f32], delta: &[f32], d: usize, g: &[f32], b: &[f32], eps: f32) {
-    x.iter_mut().zip(delta).for_each(|(x, t)| *x += t);
-    layer_norm_rows(x, d, g, b, eps);
+    let rows = |(x, delta): (&mut [f32], &[f32])| {
+        x.iter_mut().zip(delta).for_each(|(x, t)| *x += t);
+        layer_norm_rows(x, d, g, b, eps);
+    };
+    // Big batches (many dancers, re-encoding) in one chunk of rows per thread.
+    let threads = rayon::current_num_threads();
+    if x.len() >= 1 << 14 && threads > 1 {
+        let chunk = (x.len() / d).div_ceil(threads) * d;
+        x.par_chunks_mut(chunk)
+            .zip(delta.par_chunks(chunk))
+            .for_each(rows);
+    } else {
+        rows((x, delta));
+    }
 }
 
 #[cfg(test)]
@@ -821,13 +1163,21 @@ mod tests {
 
     #[test]
     fn dancers_decoded_together_match_each_decoded_alone() {
+        // In int8 a batch goes through other kernels (AMX tiles) than one row (VNNI), which
+        // must give the same sums.
+        for precision in [Precision::F32, Precision::Int8] {
+            decode_together_and_alone(precision);
+        }
+    }
+
+    fn decode_together_and_alone(precision: Precision) {
         // Window 16 slides every 8 frames, so the kept frames are re-encoded in multi-position
         // passes whose rows interleave the dancers.
         let cfg = TsmtConfig {
             window: 16,
             ..TsmtConfig::tiny()
         };
-        let e = Engine::new(&cfg, Layout::new(&cfg).init(2), Precision::F32);
+        let e = Engine::new(&cfg, Layout::new(&cfg).init(2), precision);
         let (n, frames, p) = (3, 40, cfg.pose_dims);
         let mfcc: Vec<f32> = (0..frames * cfg.mfcc_dims)
             .map(|i| (i as f32 * 0.37).sin())
@@ -852,20 +1202,21 @@ mod tests {
                     .zip(&all[b * row..(b + 1) * row])
                     .map(|(a, c)| (a - c).abs())
                     .fold(0.0f32, f32::max);
-                assert!(worst <= 1e-4, "frame {t} dancer {b}: {worst}");
+                assert!(worst <= 1e-4, "{precision:?} frame {t} dancer {b}: {worst}");
             }
         }
     }
 
-    #[test]
-    fn half_precision_logits_stay_close_to_f32() {
+    /// Decodes 40 frames of a tiny model in f32 and in `precision`; returns the largest
+    /// logit difference, the largest |logit| and the share (%) of equal argmaxes.
+    fn compare_with_f32(precision: Precision) -> (f32, f32, f64) {
         let cfg = TsmtConfig {
             window: 16,
             ..TsmtConfig::tiny()
         };
         let weights = Layout::new(&cfg).init(4);
         let full = Engine::new(&cfg, weights.clone(), Precision::F32);
-        let half = Engine::new(&cfg, weights, Precision::F16);
+        let other = Engine::new(&cfg, weights, precision);
         let (frames, p) = (40, cfg.pose_dims);
         let mfcc: Vec<f32> = (0..frames * cfg.mfcc_dims)
             .map(|i| (i as f32 * 0.21).cos())
@@ -875,7 +1226,7 @@ mod tests {
             .map(|i| ((i * 17 + 5) % cfg.n_bins) as u16)
             .collect();
         let mut a = Decoder::new(&full, 1, &mfcc, &beats, frames);
-        let mut b = Decoder::new(&half, 1, &mfcc, &beats, frames);
+        let mut b = Decoder::new(&other, 1, &mfcc, &beats, frames);
         let (mut worst, mut scale, mut same_argmax, mut rows) = (0.0f32, 0.0f32, 0, 0);
         for t in 1..frames {
             let la = a.step(t, &hist).to_vec();
@@ -890,6 +1241,15 @@ mod tests {
                 rows += 1;
             }
         }
+        (worst, scale, same_argmax as f64 * 100.0 / rows as f64)
+    }
+
+    #[test]
+    fn half_precision_logits_stay_close_to_f32() {
+        let (worst, scale, same) = compare_with_f32(Precision::F16);
+        eprintln!(
+            "f16 against f32: max |diff| {worst} (logits up to {scale}), {same:.1} % same argmax"
+        );
         // Half precision rounds each weight and cached key/value by at most 2^-11 relative.
         assert!(
             worst > 0.0,
@@ -899,10 +1259,23 @@ mod tests {
             worst <= 5e-3 * scale.max(1.0),
             "max |f16 - f32| {worst} (logits up to {scale})"
         );
-        assert!(
-            same_argmax * 100 >= rows * 98,
-            "{same_argmax} of {rows} argmaxes agree"
+        assert!(same >= 98.0, "{same:.1} % of argmaxes agree");
+    }
+
+    #[test]
+    fn int8_logits_stay_close_to_f32() {
+        let (worst, scale, same) = compare_with_f32(Precision::Int8);
+        eprintln!(
+            "int8 against f32: max |diff| {worst} (logits up to {scale}), {same:.1} % same argmax"
         );
+        // Each weight and activation rounds by up to 1/254 of its column's or row's largest
+        // magnitude; the errors of a sum of many terms mostly cancel.
+        assert!(worst > 0.0, "the int8 engine read no int8 data");
+        assert!(
+            worst <= 3e-2 * scale.max(1.0),
+            "max |int8 - f32| {worst} (logits up to {scale})"
+        );
+        assert!(same >= 95.0, "{same:.1} % of argmaxes agree");
     }
 
     #[test]

@@ -75,6 +75,9 @@ pub(crate) enum Packed {
     F32(Vec<f32>),
     /// IEEE half precision (raw bits): half the bytes to read.
     F16(Vec<u16>),
+    /// Int8 with a scale per column, in its own layout (see [`crate::int8`]); used by batched
+    /// products too.
+    Int8(crate::int8::QuantMat),
 }
 
 impl Packed {
@@ -129,7 +132,7 @@ pub(crate) fn from_f16(h: u16) -> f32 {
     f32::from_bits(magnitude.to_bits() | (((h & 0x8000) as u32) << 16))
 }
 
-/// An element of a cache or weight buffer: f32, or f16 stored as raw bits.
+/// An element of a cache or weight buffer: f32, f16 stored as raw bits, or int8.
 pub(crate) trait Lane: Copy + Send + Sync {
     fn get(self) -> f32;
 }
@@ -145,6 +148,14 @@ impl Lane for u16 {
     #[inline(always)]
     fn get(self) -> f32 {
         from_f16(self)
+    }
+}
+
+impl Lane for i8 {
+    /// The quantized value; its scale is applied by the caller.
+    #[inline(always)]
+    fn get(self) -> f32 {
+        f32::from(self)
     }
 }
 
@@ -180,11 +191,15 @@ pub(crate) fn matmul<'a>(
         out.chunks_exact_mut(n)
             .for_each(|r| r.iter_mut().zip(b).for_each(|(o, b)| *o += b));
     }
+    if let Some(Packed::Int8(q)) = packed {
+        crate::int8::matmul_int8(x, m, q, out);
+        return;
+    }
     if m == 1 {
         match packed {
             Some(Packed::F32(p)) => vecmat_packed(&x[..k], p, out, panel_f32),
             Some(Packed::F16(p)) => vecmat_packed(&x[..k], p, out, panel_f16),
-            None => vecmat(&x[..k], w, n, out),
+            Some(Packed::Int8(_)) | None => vecmat(&x[..k], w, n, out),
         }
         return;
     }
@@ -360,36 +375,6 @@ multiversion! {
     }
 }
 
-/// Dot product.
-#[inline(always)]
-pub(crate) fn dot<const FMA: bool, T: Lane>(a: &[f32], b: &[T]) -> f32 {
-    // 32 independent accumulators: the compiler keeps them in four SIMD registers, so four
-    // multiply-add chains run at once instead of one chain waiting on each add's latency (the
-    // attention scores are dot products of 128-wide rows, where one chain was 4x slower).
-    // `chunks_exact` removes the bounds checks that would block vectorisation.
-    const W: usize = 32;
-    let mut acc = [0.0f32; W];
-    let (ca, cb) = (a.chunks_exact(W), b.chunks_exact(W));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for l in 0..W {
-            acc[l] = madd::<FMA>(x[l], y[l].get(), acc[l]);
-        }
-    }
-    for (i, (x, y)) in ra.iter().zip(rb).enumerate() {
-        acc[i] = madd::<FMA>(*x, y.get(), acc[i]);
-    }
-    // Pairwise reduction of the lanes, also vectorisable.
-    let mut half = W / 2;
-    while half > 0 {
-        for l in 0..half {
-            acc[l] += acc[l + half];
-        }
-        half /= 2;
-    }
-    acc[0]
-}
-
 /// `e^x` for `x <= 0` (clamped below at -87), relative error below 3e-7: Cody-Waite reduction
 /// `x = n ln2 + r` with |r| <= ln2 / 2 (ln2 split in two parts so `r` stays exact), a degree-7
 /// Taylor polynomial for `e^r`, and `2^n` built from exponent bits. Branch-free so loops over it
@@ -495,21 +480,6 @@ mod tests {
             if half {
                 // The half copy is really what was read.
                 assert!(out.iter().zip(&exact).any(|(a, b)| (a - b).abs() > 1e-5));
-            }
-        }
-    }
-
-    #[test]
-    fn dot_matches_naive_sum_for_every_remainder() {
-        for len in [0, 1, 7, 31, 32, 33, 128, 131] {
-            let a: Vec<f32> = (0..len).map(|i| (i as f32 * 0.7).sin()).collect();
-            let b: Vec<f32> = (0..len).map(|i| (i as f32 * 1.3).cos()).collect();
-            let want: f64 = a.iter().zip(&b).map(|(x, y)| *x as f64 * *y as f64).sum();
-            for got in [dot::<false, f32>(&a, &b), dot::<true, f32>(&a, &b)] {
-                assert!(
-                    (got as f64 - want).abs() < 1e-5,
-                    "len {len}: {got} vs {want}"
-                );
             }
         }
     }

@@ -12,7 +12,7 @@
 //! - [`tsmt`]: the burn model (forward, loss) used for training and as the reference forward;
 //! - [`train`]: the resumable training loop (`adam`: its optimiser);
 //! - [`checkpoint`]: atomic checkpoint folders (safetensors + JSON);
-//! - `engine` + `kernels`: the fused KV-cached decode step; `token_sampler`: per-coordinate draws;
+//! - `engine` + `kernels` (+ `int8`): the fused KV-cached decode step; `token_sampler`: per-coordinate draws;
 //! - [`sample`]: [`Sampler`], N dancers per song with a sliding window;
 //! - [`bench`](mod@bench): the figures behind `choreo bench model`.
 //!
@@ -36,6 +36,7 @@ mod engine;
 mod error;
 #[cfg(test)]
 mod gradcheck;
+mod int8;
 mod kernels;
 pub(crate) mod layout;
 pub mod sample;

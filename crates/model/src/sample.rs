@@ -135,7 +135,17 @@ impl Sampler {
     pub fn generate(
         &self,
         req: &GenerateRequest,
-        progress: &mut dyn FnMut(usize),
+        progress: &mut (dyn FnMut(usize) + Send),
+    ) -> Result<Vec<Vec<u16>>, ModelError> {
+        // The decoding loop runs on a worker of the thread pool, so it takes part in its own
+        // parallel steps instead of handing each one to the pool and sleeping until it ends.
+        rayon::scope(|_| self.generate_on_pool(req, progress))
+    }
+
+    fn generate_on_pool(
+        &self,
+        req: &GenerateRequest,
+        progress: &mut (dyn FnMut(usize) + Send),
     ) -> Result<Vec<Vec<u16>>, ModelError> {
         let k = self.check(req)?;
         let c = &self.engine.cfg;

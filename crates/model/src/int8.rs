@@ -1,0 +1,575 @@
+//! Int8 matrix products of the fused engine ([`crate::Precision::Int8`]).
+//!
+//! Weights are quantized once, symmetrically, with one scale per output column. Activations are
+//! quantized at each product, one scale per row, and stored as `u8` (value + 128) because the
+//! CPU's byte dot products multiply unsigned by signed bytes; the offset is removed afterwards
+//! with each column's weight sum. The products themselves are sums of integers in i32, so they
+//! are exact: AMX tiles, AVX-512 VNNI and the portable loop give bit-identical results, and the
+//! only error is the rounding to 8 bits.
+//!
+//! Layout: columns in panels of [`PANEL`]; inside a panel, rows in groups of 4, each group 64
+//! columns x 4 bytes (the 4 rows of a column side by side). That is the operand layout of both
+//! `vpdpbusd` (a 64-byte load is 16 columns x 4 rows) and an AMX `tdpbusd` B tile (16 rows of
+//! 64 bytes at a stride of one group), so one copy of the weights serves every kernel. The
+//! inner dimension is padded with zero weights to a multiple of [`KBLOCK`].
+
+use std::cell::RefCell;
+
+use rayon::prelude::*;
+
+use crate::kernels::{PANEL, madd};
+
+/// Smallest inner dimension the engine quantizes (see `Engine::new`): with fewer terms the
+/// rounding errors of a sum do not average out.
+pub(crate) const MIN_INNER: usize = 64;
+/// Inner-dimension block of one AMX tile row (64 bytes), and the padding unit of `k`.
+const KBLOCK: usize = 64;
+/// Bytes of one group of 4 rows of a panel.
+const GROUP: usize = 4 * PANEL;
+/// Rows of one AMX tile; the batched kernel works on two of them at once.
+const TILE_ROWS: usize = 16;
+/// Work (multiply-adds) above which a product is split over the threads.
+const PARALLEL_WORK: usize = 1 << 21;
+/// Activations above which their quantization is split over the threads.
+const PARALLEL_QUANTIZE: usize = 1 << 14;
+
+/// A weight matrix `[k, n]` quantized to int8 and packed (see the module docs).
+pub(crate) struct QuantMat {
+    k: usize,
+    n: usize,
+    /// `k` rounded up to a multiple of [`KBLOCK`].
+    kp: usize,
+    /// `n.div_ceil(PANEL)` panels of `kp * PANEL` bytes.
+    data: Vec<i8>,
+    /// Dequantization scale of each column (padded to whole panels).
+    scale: Vec<f32>,
+    /// Sum of each column's quantized weights, to remove the activations' +128 offset.
+    colsum: Vec<i32>,
+}
+
+impl QuantMat {
+    /// Quantizes row-major `w` (`[k, n]`, finite).
+    pub fn new(w: &[f32], k: usize, n: usize) -> QuantMat {
+        let kp = k.div_ceil(KBLOCK) * KBLOCK;
+        let panels = n.div_ceil(PANEL);
+        let mut data = vec![0i8; panels * kp * PANEL];
+        let mut scale = vec![0.0f32; panels * PANEL];
+        let mut colsum = vec![0i32; panels * PANEL];
+        for c in 0..n {
+            let amax = (0..k).fold(0.0f32, |m, i| m.max(w[i * n + c].abs()));
+            let s = if amax > 0.0 { amax / 127.0 } else { 1.0 };
+            scale[c] = s;
+            let (p, cc) = (c / PANEL, c % PANEL);
+            for i in 0..k {
+                let q = (w[i * n + c] / s).round().clamp(-127.0, 127.0) as i8;
+                colsum[c] += i32::from(q);
+                data[p * kp * PANEL + (i / 4) * GROUP + cc * 4 + i % 4] = q;
+            }
+        }
+        QuantMat {
+            k,
+            n,
+            kp,
+            data,
+            scale,
+            colsum,
+        }
+    }
+
+    fn panel(&self, p: usize) -> &[i8] {
+        &self.data[p * self.kp * PANEL..(p + 1) * self.kp * PANEL]
+    }
+
+    /// Adds `row_scale * scale[c] * (acc[c] - 128 colsum[c])` for the columns of panel `p` to
+    /// `out` (that panel's slice of one output row).
+    fn dequantize_into(&self, p: usize, acc: &[i32], row_scale: f32, out: &mut [f32]) {
+        let c0 = p * PANEL;
+        let cols = out.len();
+        let (s, cs) = (&self.scale[c0..c0 + cols], &self.colsum[c0..c0 + cols]);
+        for (((o, &a), &s), &cs) in out.iter_mut().zip(acc).zip(s).zip(cs) {
+            *o += row_scale * s * (a - 128 * cs) as f32;
+        }
+    }
+}
+
+thread_local! {
+    /// Quantized activations and their row scales, reused across products (no allocation per
+    /// decode step once they have grown).
+    static SCRATCH: RefCell<(Vec<u8>, Vec<f32>)> = const { RefCell::new((Vec::new(), Vec::new())) };
+}
+
+/// `out[m, n] += x[m, k] @ w`, with `w` quantized.
+pub(crate) fn matmul_int8(x: &[f32], m: usize, q: &QuantMat, out: &mut [f32]) {
+    debug_assert!(x.len() >= m * q.k && out.len() >= m * q.n);
+    let batched = m > 1 && amx::available();
+    // AMX works on pairs of 16-row tiles: pad the rows with zeros (128) to a multiple of 32.
+    let rows = if batched {
+        m.div_ceil(2 * TILE_ROWS) * 2 * TILE_ROWS
+    } else {
+        m
+    };
+    SCRATCH.with_borrow_mut(|(xq, scales)| {
+        xq.clear();
+        xq.resize(rows * q.kp, 128);
+        scales.clear();
+        scales.resize(rows, 0.0);
+        let quantize = |((row, dst), s): ((&[f32], &mut [u8]), &mut f32)| {
+            *s = quantize_row(row, dst);
+        };
+        let rows_in = x[..m * q.k].chunks_exact(q.k);
+        if m >= 8 && m * q.k >= PARALLEL_QUANTIZE && rayon::current_num_threads() > 1 {
+            x[..m * q.k]
+                .par_chunks_exact(q.k)
+                .zip(xq.par_chunks_exact_mut(q.kp))
+                .zip(scales.par_iter_mut())
+                .for_each(quantize);
+        } else {
+            rows_in
+                .zip(xq.chunks_exact_mut(q.kp))
+                .zip(scales.iter_mut())
+                .for_each(quantize);
+        }
+        let out = &mut out[..m * q.n];
+        if batched {
+            amx::matmul(xq, scales, m, q, out);
+        } else {
+            rows_matmul(xq, scales, m, q, out);
+        }
+    });
+}
+
+crate::kernels::multiversion! {
+    /// Quantizes one row to `u8` (value / scale + 128, in 1..=255, ties rounded up) and
+    /// returns the scale.
+    fn quantize_row(x: &[f32], dst: &mut [u8]) -> f32 {
+        let amax = x.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        if amax == 0.0 || !amax.is_finite() {
+            dst[..x.len()].fill(128);
+            return if amax == 0.0 { 0.0 } else { f32::NAN };
+        }
+        let inv = 127.0 / amax;
+        // v * inv + 128.5 lies in [1.5, 255.5]: truncating it rounds to nearest, in one
+        // vectorised conversion (a rounding call per value cost more than the product).
+        for (d, &v) in dst.iter_mut().zip(x) {
+            *d = madd::<FMA>(v, inv, 128.5) as u8;
+        }
+        amax / 127.0
+    }
+}
+
+/// The product row by row with the one-row kernel, panel-major so a panel is read from memory
+/// once for all rows; big products split their panels over the threads.
+fn rows_matmul(xq: &[u8], scales: &[f32], m: usize, q: &QuantMat, out: &mut [f32]) {
+    let (kp, n) = (q.kp, q.n);
+    let panels = n.div_ceil(PANEL);
+    let run = |p: usize, write: &mut dyn FnMut(usize, &[i32])| {
+        let panel = q.panel(p);
+        let mut acc = [0i32; PANEL];
+        for r in 0..m {
+            panel_dot(&xq[r * kp..(r + 1) * kp], panel, &mut acc);
+            write(r, &acc);
+        }
+    };
+    if m == 1 {
+        // One row: output panels are disjoint slices.
+        let work = |(p, y): (usize, &mut [f32])| {
+            run(p, &mut |_, acc| q.dequantize_into(p, acc, scales[0], y));
+        };
+        if q.k * n >= PARALLEL_WORK && rayon::current_num_threads() > 1 {
+            out.par_chunks_mut(PANEL).enumerate().for_each(work);
+        } else {
+            out.chunks_mut(PANEL).enumerate().for_each(work);
+        }
+        return;
+    }
+    for p in 0..panels {
+        let c0 = p * PANEL;
+        let c1 = (c0 + PANEL).min(n);
+        run(p, &mut |r, acc| {
+            q.dequantize_into(p, acc, scales[r], &mut out[r * n + c0..r * n + c1]);
+        });
+    }
+}
+
+/// `acc[c] = sum_i x[i] * panel[i][c]` over one panel (`x`: `kp` offset bytes).
+fn panel_dot(x: &[u8], panel: &[i8], acc: &mut [i32; PANEL]) {
+    #[cfg(target_arch = "x86_64")]
+    if vnni_available() {
+        // SAFETY: the CPU has AVX-512F + VNNI; the kernel checks the lengths it reads.
+        unsafe { panel_dot_vnni(x, panel, acc) };
+        return;
+    }
+    panel_dot_portable(x, panel, acc)
+}
+
+/// [`panel_dot`] in plain Rust: the reference the fast kernels must equal bit for bit.
+fn panel_dot_portable(x: &[u8], panel: &[i8], acc: &mut [i32; PANEL]) {
+    acc.fill(0);
+    for (xs, grp) in x.chunks_exact(4).zip(panel.chunks_exact(GROUP)) {
+        for (c, w) in grp.chunks_exact(4).enumerate() {
+            acc[c] += (0..4)
+                .map(|r| i32::from(xs[r]) * i32::from(w[r]))
+                .sum::<i32>();
+        }
+    }
+}
+
+/// Whether this CPU has AVX-512 VNNI byte dot products (checked once).
+#[cfg(target_arch = "x86_64")]
+fn vnni_available() -> bool {
+    use std::sync::OnceLock;
+    static HAS: OnceLock<bool> = OnceLock::new();
+    *HAS.get_or_init(|| crate::kernels::has_avx512() && is_x86_feature_detected!("avx512vnni"))
+}
+
+/// [`panel_dot`] with `vpdpbusd`: each instruction adds 4 rows x 16 columns; two groups of
+/// rows at a time into separate accumulators, so the dependency chains overlap.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vnni")]
+unsafe fn panel_dot_vnni(x: &[u8], panel: &[i8], acc: &mut [i32; PANEL]) {
+    use std::arch::x86_64::*;
+    let groups = x.len() / 4;
+    assert!(groups.is_multiple_of(2) && panel.len() >= groups * GROUP);
+    let mut a = [_mm512_setzero_si512(); 8];
+    for g in (0..groups).step_by(2) {
+        // SAFETY: groups g and g + 1 are within x (4 bytes each) and within the panel (checked).
+        unsafe {
+            let x0 = _mm512_set1_epi32(x.as_ptr().add(4 * g).cast::<i32>().read_unaligned());
+            let x1 = _mm512_set1_epi32(x.as_ptr().add(4 * g + 4).cast::<i32>().read_unaligned());
+            let w0 = panel.as_ptr().add(g * GROUP);
+            let w1 = w0.add(GROUP);
+            for j in 0..4 {
+                a[j] = _mm512_dpbusd_epi32(a[j], x0, _mm512_loadu_si512(w0.add(64 * j).cast()));
+                a[4 + j] =
+                    _mm512_dpbusd_epi32(a[4 + j], x1, _mm512_loadu_si512(w1.add(64 * j).cast()));
+            }
+        }
+    }
+    for j in 0..4 {
+        // SAFETY: acc holds 4 x 16 lanes.
+        unsafe {
+            let sum = _mm512_add_epi32(a[j], a[4 + j]);
+            _mm512_storeu_si512(acc.as_mut_ptr().add(16 * j).cast(), sum);
+        }
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn vnni_available() -> bool {
+    false
+}
+
+/// Batched products on Intel AMX tiles (`tdpbusd`: a 16 x 64 byte tile times a 64 x 16 byte
+/// tile, 16,384 multiply-adds per instruction). Rust has no stable AMX intrinsics, so the
+/// instructions are written as inline assembly.
+#[cfg(all(target_arch = "x86_64", target_os = "linux"))]
+mod amx {
+    use std::arch::asm;
+    use std::sync::OnceLock;
+
+    use rayon::prelude::*;
+
+    use super::{GROUP, KBLOCK, PANEL, PARALLEL_WORK, QuantMat, TILE_ROWS};
+
+    /// Whether the CPU has AMX with int8 and Linux granted this process the tile state.
+    pub fn available() -> bool {
+        static HAS: OnceLock<bool> = OnceLock::new();
+        *HAS.get_or_init(|| {
+            // CPUID leaf 7: EDX bit 24 is AMX-TILE, bit 25 AMX-INT8.
+            let leaf = std::arch::x86_64::__cpuid_count(7, 0);
+            if leaf.edx & (3 << 24) != 3 << 24 {
+                return false;
+            }
+            const ARCH_REQ_XCOMP_PERM: libc::c_long = 0x1023;
+            const XFEATURE_XTILEDATA: libc::c_long = 18;
+            // SAFETY: a plain system call with integer arguments.
+            unsafe {
+                libc::syscall(
+                    libc::SYS_arch_prctl,
+                    ARCH_REQ_XCOMP_PERM,
+                    XFEATURE_XTILEDATA,
+                ) == 0
+            }
+        })
+    }
+
+    /// Tile configuration (palette 1): eight tiles of 16 rows x 64 bytes. Tiles 0-3 accumulate
+    /// a 2 x 2 block of i32 results, 4-5 hold activation rows, 6-7 weight columns.
+    #[repr(C, align(64))]
+    struct Config([u8; 64]);
+
+    fn config() -> Config {
+        let mut c = [0u8; 64];
+        c[0] = 1;
+        for t in 0..8 {
+            c[16 + 2 * t] = 64;
+            c[48 + t] = TILE_ROWS as u8;
+        }
+        Config(c)
+    }
+
+    /// `out[m, n] += dequantized(xq @ q)`; `xq` holds `m` rounded up to 32 rows of `q.kp`
+    /// bytes, `scales` the same number of row scales.
+    pub fn matmul(xq: &[u8], scales: &[f32], m: usize, q: &QuantMat, out: &mut [f32]) {
+        let block_rows = 2 * TILE_ROWS;
+        let blocks = m.div_ceil(block_rows);
+        assert!(xq.len() >= blocks * block_rows * q.kp && scales.len() >= blocks * block_rows);
+        let n = q.n;
+        let run = |(b, out): (usize, &mut [f32])| {
+            let r0 = b * block_rows;
+            // SAFETY: AMX is available (the caller checked); `block` reads 32 rows of xq from
+            // r0 (checked above) and whole panels of q.
+            unsafe {
+                block(
+                    &xq[r0 * q.kp..],
+                    &scales[r0..],
+                    q,
+                    out,
+                    (m - r0).min(block_rows),
+                )
+            };
+        };
+        let chunk = block_rows * n;
+        if blocks > 1 && m * n * q.k >= PARALLEL_WORK && rayon::current_num_threads() > 1 {
+            out.par_chunks_mut(chunk).enumerate().for_each(run);
+        } else {
+            out.chunks_mut(chunk).enumerate().for_each(run);
+        }
+    }
+
+    /// One block of 32 activation rows (`rows` of them real) against every panel of `q`,
+    /// added to `out` (`rows` output rows).
+    unsafe fn block(xq: &[u8], scales: &[f32], q: &QuantMat, out: &mut [f32], rows: usize) {
+        let (kp, n) = (q.kp, q.n);
+        let cfg = config();
+        let mut tile = [[0i32; TILE_ROWS * TILE_ROWS]; 4];
+        // SAFETY: the configuration is valid for palette 1; AMX state was granted.
+        unsafe { asm!("ldtilecfg [{}]", in(reg) cfg.0.as_ptr(), options(nostack, readonly)) };
+        let a0 = xq.as_ptr();
+        // SAFETY: the caller guarantees 32 rows of kp bytes.
+        let a1 = unsafe { a0.add(TILE_ROWS * kp) };
+        for p in 0..n.div_ceil(PANEL) {
+            let panel = q.panel(p).as_ptr();
+            for half in 0..2 {
+                // SAFETY (whole block): every tile load reads 16 rows of 64 bytes: activation
+                // rows r0..r0+16 at kb*64 (kp bytes per row), weight groups kb*16..kb*16+16 of
+                // the panel at byte 64 * (2 half + j), all inside the buffers; the stores write
+                // 16 x 16 i32 into `tile`.
+                unsafe {
+                    asm!(
+                        "tilezero tmm0",
+                        "tilezero tmm1",
+                        "tilezero tmm2",
+                        "tilezero tmm3",
+                        options(nomem, nostack)
+                    );
+                    for kb in 0..kp / KBLOCK {
+                        let b0 = panel.add(kb * 16 * GROUP + 64 * 2 * half);
+                        asm!(
+                            "tileloadd tmm4, [{a0} + {sa}*1]",
+                            "tileloadd tmm5, [{a1} + {sa}*1]",
+                            "tileloadd tmm6, [{b0} + {sb}*1]",
+                            "tileloadd tmm7, [{b1} + {sb}*1]",
+                            "tdpbusd tmm0, tmm4, tmm6",
+                            "tdpbusd tmm1, tmm4, tmm7",
+                            "tdpbusd tmm2, tmm5, tmm6",
+                            "tdpbusd tmm3, tmm5, tmm7",
+                            a0 = in(reg) a0.add(kb * KBLOCK),
+                            a1 = in(reg) a1.add(kb * KBLOCK),
+                            b0 = in(reg) b0,
+                            b1 = in(reg) b0.add(64),
+                            sa = in(reg) kp,
+                            sb = in(reg) GROUP,
+                            options(nostack, readonly),
+                        );
+                    }
+                    asm!(
+                        "tilestored [{t0} + {s}*1], tmm0",
+                        "tilestored [{t1} + {s}*1], tmm1",
+                        "tilestored [{t2} + {s}*1], tmm2",
+                        "tilestored [{t3} + {s}*1], tmm3",
+                        t0 = in(reg) tile[0].as_mut_ptr(),
+                        t1 = in(reg) tile[1].as_mut_ptr(),
+                        t2 = in(reg) tile[2].as_mut_ptr(),
+                        t3 = in(reg) tile[3].as_mut_ptr(),
+                        s = in(reg) 4 * TILE_ROWS,
+                        options(nostack),
+                    );
+                }
+                // Tile 2 i + j: rows 16 i.., columns 16 (2 half + j).. of the panel.
+                for (t, res) in tile.iter().enumerate() {
+                    let (i, j) = (t / 2, t % 2);
+                    let c0 = p * PANEL + TILE_ROWS * (2 * half + j);
+                    if c0 >= n {
+                        continue;
+                    }
+                    let cols = (n - c0).min(TILE_ROWS);
+                    let (s, cs) = (&q.scale[c0..c0 + cols], &q.colsum[c0..c0 + cols]);
+                    for r in 0..TILE_ROWS {
+                        let row = i * TILE_ROWS + r;
+                        if row >= rows {
+                            break;
+                        }
+                        let acc = &res[r * TILE_ROWS..r * TILE_ROWS + cols];
+                        let o = &mut out[row * n + c0..row * n + c0 + cols];
+                        let rs = scales[row];
+                        for (((o, &a), &s), &cs) in o.iter_mut().zip(acc).zip(s).zip(cs) {
+                            *o += rs * s * (a - 128 * cs) as f32;
+                        }
+                    }
+                }
+            }
+        }
+        // SAFETY: releases this thread's tile state (configured above).
+        unsafe { asm!("tilerelease", options(nomem, nostack)) };
+    }
+
+    /// The i32 sums of `xq` (32 rows) against panel `p`, by AMX: for the tests.
+    #[cfg(test)]
+    pub fn panel_sums(xq: &[u8], q: &QuantMat, p: usize) -> Vec<[i32; PANEL]> {
+        // Scale 1 and a zero offset make `block`'s output the raw sums (as f32, exact below
+        // 2^24), through the same code path.
+        let ones = QuantMat {
+            k: q.k,
+            n: PANEL,
+            kp: q.kp,
+            data: q.panel(p).to_vec(),
+            scale: vec![1.0; PANEL],
+            colsum: vec![0; PANEL],
+        };
+        let mut out = vec![0.0f32; 2 * TILE_ROWS * PANEL];
+        // SAFETY: tests call this only where `available()`; xq holds 32 rows of kp bytes.
+        unsafe { block(xq, &[1.0; 2 * TILE_ROWS], &ones, &mut out, 2 * TILE_ROWS) };
+        out.chunks_exact(PANEL)
+            .map(|r| std::array::from_fn(|c| r[c] as i32))
+            .collect()
+    }
+}
+
+#[cfg(not(all(target_arch = "x86_64", target_os = "linux")))]
+mod amx {
+    use super::QuantMat;
+
+    pub fn available() -> bool {
+        false
+    }
+
+    pub fn matmul(_: &[u8], _: &[f32], _: usize, _: &QuantMat, _: &mut [f32]) {
+        unreachable!("AMX is never reported available here")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lcg(seed: u64) -> impl FnMut() -> f32 {
+        let mut s = seed;
+        move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+        }
+    }
+
+    #[test]
+    fn quantized_product_is_close_to_f32() {
+        let mut r = lcg(3);
+        for &(m, k, n) in &[
+            (1, 256, 300),
+            (1, 10, 300),
+            (3, 100, 70),
+            (40, 256, 200),
+            (64, 1024, 256),
+        ] {
+            let w: Vec<f32> = (0..k * n).map(|_| r()).collect();
+            let x: Vec<f32> = (0..m * k).map(|_| r() * 3.0).collect();
+            let q = QuantMat::new(&w, k, n);
+            let mut out = vec![0.5f32; m * n];
+            matmul_int8(&x, m, &q, &mut out);
+            for i in 0..m {
+                for c in 0..n {
+                    let exact: f32 = (0..k).map(|j| x[i * k + j] * w[j * n + c]).sum::<f32>() + 0.5;
+                    // Both operands round by half a step of 1/127 of their row's or column's
+                    // largest value; over k terms the errors average out.
+                    let tol = 3.0 * 3.0 * (k as f32).sqrt() / 127.0;
+                    let got = out[i * n + c];
+                    assert!(
+                        (got - exact).abs() <= tol,
+                        "({m},{k},{n}) [{i},{c}]: {got} vs {exact}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn batched_products_equal_row_by_row_products() {
+        // With AMX the batch goes through tiles; without it, through the one-row kernel.
+        let mut r = lcg(5);
+        let (k, n) = (96, 130);
+        let w: Vec<f32> = (0..k * n).map(|_| r()).collect();
+        let q = QuantMat::new(&w, k, n);
+        for m in [2, 31, 33] {
+            let x: Vec<f32> = (0..m * k).map(|_| r() * 2.0).collect();
+            let mut batched = vec![0.25f32; m * n];
+            matmul_int8(&x, m, &q, &mut batched);
+            let mut by_rows = vec![0.25f32; m * n];
+            let mut xq = vec![128u8; m * q.kp];
+            let scales: Vec<f32> = x
+                .chunks_exact(k)
+                .zip(xq.chunks_exact_mut(q.kp))
+                .map(|(row, dst)| quantize_row(row, dst))
+                .collect();
+            rows_matmul(&xq, &scales, m, &q, &mut by_rows);
+            assert_eq!(batched, by_rows, "m = {m}");
+        }
+    }
+
+    #[test]
+    fn zero_rows_give_exactly_the_bias() {
+        let w: Vec<f32> = (0..64 * 80).map(|i| (i as f32 * 0.37).sin()).collect();
+        let q = QuantMat::new(&w, 64, 80);
+        for m in [1, 5] {
+            let mut out = vec![2.0f32; m * 80];
+            matmul_int8(&vec![0.0; m * 64], m, &q, &mut out);
+            assert!(out.iter().all(|&v| v == 2.0));
+        }
+    }
+
+    #[test]
+    fn every_kernel_gives_the_same_integer_sums() {
+        let mut r = lcg(11);
+        let (k, n) = (200, 100);
+        let w: Vec<f32> = (0..k * n).map(|_| r()).collect();
+        let q = QuantMat::new(&w, k, n);
+        let mut xq = vec![0u8; 2 * TILE_ROWS * q.kp];
+        xq.iter_mut().for_each(|b| *b = ((r() + 1.0) * 127.9) as u8);
+        for p in 0..n.div_ceil(PANEL) {
+            let panel = q.panel(p);
+            // Reference straight from the quantized weights, not through the packing.
+            let mut reference = vec![[0i32; PANEL]; 2 * TILE_ROWS];
+            for (row, out) in reference.iter_mut().enumerate() {
+                for (c, o) in out.iter_mut().enumerate() {
+                    for i in 0..k {
+                        let wq = panel[(i / 4) * GROUP + c * 4 + i % 4];
+                        *o += i32::from(xq[row * q.kp + i]) * i32::from(wq);
+                    }
+                }
+            }
+            for (row, want) in reference.iter().enumerate() {
+                let x = &xq[row * q.kp..(row + 1) * q.kp];
+                let mut got = [0i32; PANEL];
+                panel_dot_portable(x, panel, &mut got);
+                assert_eq!(&got, want, "portable, panel {p} row {row}");
+                panel_dot(x, panel, &mut got);
+                assert_eq!(&got, want, "dispatched one-row kernel, panel {p} row {row}");
+            }
+            #[cfg(all(target_arch = "x86_64", target_os = "linux"))]
+            if amx::available() {
+                assert_eq!(amx::panel_sums(&xq, &q, p), reference, "AMX, panel {p}");
+            }
+        }
+    }
+}
