@@ -77,6 +77,8 @@ pub struct Args {
     /// precision dances as well as f32.
     #[arg(long, value_enum, default_value_t = crate::cmd_generate::PrecisionArg::F32)]
     precision: crate::cmd_generate::PrecisionArg,
+    #[command(flatten)]
+    bones: crate::cmd_generate::BoneArgs,
     /// Markdown report path (JSON is written beside it with the extension `.json`).
     #[arg(long, short)]
     output: PathBuf,
@@ -261,6 +263,7 @@ fn generate_all(
         .context("the checkpoint's preprocessing is not a choreo corpus preprocessing")?;
     let sampler =
         Sampler::with_precision(&ck, args.precision.into()).context("building the sampler")?;
+    let bones = args.bones.constraint(&prep, 0.0)?;
     let dancers = args.dancers.max(1);
     // Pieces of music beyond the window count reuse windows: more dancers for the same key.
     let pieces = args.n.div_ceil(dancers);
@@ -303,6 +306,7 @@ fn generate_all(
             top_k: None,
             top_p: None,
             seed: args.seed.wrapping_add(k as u64),
+            bones: bones.clone(),
         };
         let dances = sampler
             .generate(&req, &mut |_| {})
@@ -396,11 +400,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             ", retimed to the beat"
         } else {
             ""
-        } + if args.shuffle_music {
-            "; control: each dance hears the music of another window"
-        } else {
-            ""
-        },
+        } + &format!(", {:?} sampler", args.precision)
+            + &match args.bones.bone_tolerance {
+                Some(t) if t > 0.0 => {
+                    format!(", bone constraint {t} ({} redraws)", args.bones.bone_redraws)
+                }
+                _ => String::new(),
+            }
+            + if args.shuffle_music {
+                "; control: each dance hears the music of another window"
+            } else {
+                ""
+            },
     );
     notes.push(format!(
         "generation {gen_s:.1} s; metrics {eval_s:.1} s for {} + {} dances",
@@ -491,6 +502,10 @@ mod tests {
             beat_sync: false,
             shuffle_music: false,
             precision: crate::cmd_generate::PrecisionArg::F32,
+            bones: crate::cmd_generate::BoneArgs {
+                bone_tolerance: None,
+                bone_redraws: 8,
+            },
             output: output.clone(),
         };
         run(args(20)).unwrap();

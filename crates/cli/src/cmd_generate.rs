@@ -3,7 +3,8 @@
 //!
 //! Pipeline: `choreo_audio::analyze_file_with` (decode, 44.1 kHz, -23 LUFS, MFCC + delta and
 //! beats at 24 fps) -> `choreo_data::prep::Preprocessing` (MFCC standardisation, seed pose) ->
-//! `choreo_model::Sampler` (KV-cached autoregressive sampling, all dancers in one batch) ->
+//! `choreo_model::Sampler` (KV-cached autoregressive sampling, all dancers in one batch, joints
+//! redrawn where a bone stretches past `--bone-tolerance`) ->
 //! tokens decoded to root-relative poses, root height from floor contact, dancers spaced
 //! on a grid -> Hodrick-Prescott smoothing (`--smooth`) -> retiming onto the beats
 //! (`choreo_data::retime`, unless `--no-beat-sync`) -> `choreo_motion::io::write` (atomic, so an existing OUT is never half-written).
@@ -12,13 +13,16 @@ use anyhow::{Context, bail};
 use choreo_audio::{FeatureConfig, NormalizeConfig};
 use choreo_data::prep::Preprocessing;
 use choreo_data::retime::{RetimeParams, beat_sync};
-use choreo_model::{Checkpoint, GenerateRequest, Precision, Sampler};
+use choreo_model::{BoneConstraint, Checkpoint, GenerateRequest, Precision, Sampler};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Frames per second of the model and of every generated motion.
 const FPS: f64 = 24.0;
+/// `--bone-tolerance` of `generate`: halves the bone-length drift of the default model's
+/// samples (0.129 -> 0.056) and raises Coherence 0.60 -> 0.68 (models/default/README.md).
+const DEFAULT_BONE_TOLERANCE: f32 = 0.05;
 /// Distance between neighbouring dancers on the floor grid (metres).
 const SPACING_M: f32 = 1.5;
 
@@ -85,6 +89,49 @@ pub struct Args {
     /// about 1e-2 relative error in the logits.
     #[arg(long, value_enum, default_value_t = PrecisionArg::F32)]
     precision: PrecisionArg,
+    #[command(flatten)]
+    bones: BoneArgs,
+}
+
+/// The sampler's bone-length constraint, shared by `generate` and `eval`.
+#[derive(Clone, Debug, clap::Args)]
+pub struct BoneArgs {
+    /// Redraw a sampled joint whose bone to its parent is longer or shorter than the model's
+    /// reference length (the median over its real seed poses) by more than this fraction.
+    /// Each coordinate is sampled on its own, so an unlikely draw can stretch a limb; the
+    /// redraws come from the same distributions. 0 turns the constraint off. Default: 0.05 for
+    /// `generate`, off for `eval` (which scores the model's own samples unless asked).
+    #[arg(long, allow_negative_numbers = true)]
+    pub bone_tolerance: Option<f32>,
+    /// Redraws of a joint before the draw closest to the reference length is kept.
+    #[arg(long, default_value_t = 8)]
+    pub bone_redraws: usize,
+}
+
+impl BoneArgs {
+    /// The constraint for a model's preprocessing, if one was asked for (`default`: the
+    /// command's tolerance when none was given).
+    pub fn constraint(
+        &self,
+        prep: &Preprocessing,
+        default: f32,
+    ) -> anyhow::Result<Option<BoneConstraint>> {
+        let tolerance = self.bone_tolerance.unwrap_or(default);
+        if tolerance == 0.0 {
+            return Ok(None);
+        }
+        if !(tolerance > 0.0 && tolerance.is_finite()) {
+            bail!("--bone-tolerance {tolerance} must be a positive fraction (or 0 for none)");
+        }
+        let r = prep.bone_reference()?;
+        Ok(Some(BoneConstraint {
+            bin_values: r.bin_values,
+            bones: r.bones,
+            lengths: r.lengths,
+            tolerance,
+            max_redraws: self.bone_redraws,
+        }))
+    }
 }
 
 /// `--precision` values.
@@ -198,6 +245,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         top_k: args.top_k,
         top_p: None,
         seed: args.seed,
+        bones: args.bones.constraint(&prep, DEFAULT_BONE_TOLERANCE)?,
     };
     bar.set_message("dancing");
     bar.set_length(frames as u64);

@@ -75,14 +75,45 @@ fn sample_song_to_bvh_from_any_folder() {
 }
 
 #[test]
-fn half_precision_sampling_dances_too_and_is_reproducible() {
+fn reduced_precision_sampling_dances_too_and_is_reproducible() {
     let dir = tempfile::tempdir().unwrap();
-    let args = ["--seconds", "10", "--seed", "3", "--precision", "f16"];
-    generate(dir.path(), "half.bvh", &args);
-    generate(dir.path(), "half-again.bvh", &args);
-    let read = |f: &str| std::fs::read(dir.path().join(f)).unwrap();
-    assert_eq!(read("half.bvh"), read("half-again.bvh"));
-    assert_standing_dance(&dir.path().join("half.bvh"), 240);
+    for precision in ["f16", "int8"] {
+        let args = ["--seconds", "10", "--seed", "3", "--precision", precision];
+        let (first, again) = (format!("{precision}.bvh"), format!("{precision}-again.bvh"));
+        generate(dir.path(), &first, &args);
+        generate(dir.path(), &again, &args);
+        let read = |f: &str| std::fs::read(dir.path().join(f)).unwrap();
+        assert_eq!(read(&first), read(&again), "{precision}");
+        assert_standing_dance(&dir.path().join(&first), 240);
+    }
+}
+
+#[test]
+fn the_bone_constraint_keeps_limbs_their_length() {
+    // Raw samples (no smoothing, no retiming) written as joint positions, so bone lengths are
+    // the sampled ones (a BVH would make them rigid).
+    let dir = tempfile::tempdir().unwrap();
+    let raw = [
+        "--seconds",
+        "10",
+        "--seed",
+        "2",
+        "--smooth",
+        "0",
+        "--no-beat-sync",
+    ];
+    let drift = |out: &str, extra: &[&str]| {
+        let args: Vec<&str> = raw.iter().chain(extra).copied().collect();
+        generate(dir.path(), out, &args);
+        let m = choreo_motion::io::read(&dir.path().join(out)).unwrap();
+        choreo_eval::bones::bone_length_drift(&m).unwrap()
+    };
+    let off = drift("off.npz", &["--bone-tolerance", "0"]);
+    let on = drift("on.npz", &[]);
+    assert!(
+        on < 0.7 * off,
+        "bone-length drift {on} with the constraint, {off} without"
+    );
 }
 
 #[test]
@@ -215,6 +246,10 @@ fn bad_arguments_are_explained() {
         (
             vec!["generate", s, "-o", "x.bvh", "--model", "no-model-here"],
             "no-model-here",
+        ),
+        (
+            vec!["generate", s, "-o", "x.bvh", "--bone-tolerance", "-0.1"],
+            "--bone-tolerance",
         ),
     ] {
         let out = choreo(&args, dir.path());

@@ -58,6 +58,7 @@ fn reduced_precisions_predict_what_f32_predicts() {
         top_k: None,
         top_p: None,
         seed: 1,
+        bones: None,
     };
     let tokens = reference.generate(&request, &mut |_| {}).unwrap().remove(0);
     let seq = Sequence {

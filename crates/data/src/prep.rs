@@ -47,6 +47,19 @@ pub struct Preprocessing {
     pub corpus_test_minutes: f64,
 }
 
+/// The skeleton as the model's tokens see it, for the sampler's bone-length constraint.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoneReference {
+    /// `48 * N_BINS`: the root-relative value (m) token `t` of coordinate `d` decodes to, at
+    /// `d * N_BINS + t`.
+    pub bin_values: Vec<f32>,
+    /// `(parent, child)` joints of the 48-d pose (H36M joints 1..17 as 0..16), parents first;
+    /// `None` is the root.
+    pub bones: Vec<(Option<usize>, usize)>,
+    /// Median length (m) of each bone over the seed poses (real training poses).
+    pub lengths: Vec<f32>,
+}
+
 /// One window as model arrays: `tokens` T*48, `mfcc` T*26 normalised, `beats` T.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Encoded {
@@ -182,6 +195,57 @@ impl Preprocessing {
         out
     }
 
+    /// Token values, bones and reference bone lengths (see [`BoneReference`]).
+    pub fn bone_reference(&self) -> Result<BoneReference, DataError> {
+        let n = self.quantizer.n_bins();
+        let mut bin_values = vec![0f32; POSE_DIMS * n];
+        let mut frame = [0f32; POSE_DIMS];
+        for t in 0..n {
+            self.quantizer.decode(&[t as u16; POSE_DIMS], &mut frame);
+            for (d, &v) in frame.iter().enumerate() {
+                bin_values[d * n + t] = v;
+            }
+        }
+        let skeleton = Skeleton::h36m();
+        let bones: Vec<(Option<usize>, usize)> = (1..skeleton.len())
+            .filter_map(|j| {
+                let p = skeleton.parent(j)?;
+                Some(((p > 0).then(|| p - 1), j - 1))
+            })
+            .collect();
+        if self.seed_poses.is_empty() {
+            return Err(DataError::corrupt(
+                "preprocessing.json",
+                "no seed poses to measure bone lengths on",
+            ));
+        }
+        let lengths = bones
+            .iter()
+            .map(|&(p, c)| {
+                let mut l: Vec<f32> = self
+                    .seed_poses
+                    .iter()
+                    .map(|pose| {
+                        let at = |j: Option<usize>| {
+                            j.map_or([0.0; 3], |j| {
+                                [pose[3 * j], pose[3 * j + 1], pose[3 * j + 2]]
+                            })
+                        };
+                        let (a, b) = (at(p), at(Some(c)));
+                        (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f32>().sqrt()
+                    })
+                    .collect();
+                l.sort_by(f32::total_cmp);
+                l[l.len() / 2]
+            })
+            .collect();
+        Ok(BoneReference {
+            bin_values,
+            bones,
+            lengths,
+        })
+    }
+
     /// Generated tokens (`frames * 48`) to an H36M motion at 24 fps standing at floor position
     /// `(x, z)`: each frame's root height puts its lowest joint at [`Self::floor_clearance`].
     pub fn decode(&self, tokens: &[u16], x: f32, z: f32) -> Result<Motion, DataError> {
@@ -272,6 +336,34 @@ mod tests {
         let low = rel2[0].chunks_exact(3).map(|c| c[1]).fold(0f32, f32::min);
         assert!((root2[0][1] + low - p.floor_clearance).abs() < 1e-5);
         assert_eq!(p.seed_tokens(0).len(), 48);
+    }
+
+    #[test]
+    fn bone_reference_measures_the_skeleton_the_tokens_encode() {
+        let p = Preprocessing::fit(&corpus()).unwrap();
+        let r = p.bone_reference().unwrap();
+        assert_eq!(r.bones.len(), 16);
+        assert_eq!(r.bin_values.len(), 48 * 300);
+        let mut frame = [0f32; 48];
+        p.quantizer.decode(&[137; 48], &mut frame);
+        for (d, &v) in frame.iter().enumerate() {
+            assert_eq!(r.bin_values[d * 300 + 137], v);
+        }
+        // The test dances only move the wrists, so every other bone keeps its rest length.
+        let skeleton = Skeleton::h36m();
+        let wrists = [choreo_motion::h36m::LWRIST, choreo_motion::h36m::RWRIST];
+        for (&(_, child), &len) in r.bones.iter().zip(&r.lengths) {
+            let j = child + 1;
+            if wrists.contains(&j) {
+                continue;
+            }
+            let o = skeleton.joints()[j].offset;
+            let rest = (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt();
+            assert!(
+                (len - rest).abs() < 1e-4,
+                "bone to joint {j}: {len} vs {rest}"
+            );
+        }
     }
 
     #[test]

@@ -11,6 +11,7 @@
 //! | kinetic features (FID_k, Div_k) | [`kinetic`] | AIST++ / fairmotion |
 //! | 32 geometric features (FID_g, Div_g) | [`geometric`] | Müller et al. 2005, AIST++ |
 //! | PFC | [`pfc`] | EDGE (Tseng et al. 2023) |
+//! | bone-length drift | [`bones`] | (choreo: checks the sampler's bone constraint) |
 //! | the paper's table, Markdown + JSON | [`report`] | |
 //!
 //! Metric functions take a [`Motion`](choreo_motion::Motion) on the canonical 17-joint skeleton
@@ -45,6 +46,7 @@
 //! ```
 
 pub mod bas;
+pub mod bones;
 pub mod diversity;
 mod error;
 pub mod fid;

@@ -20,7 +20,7 @@ use crate::diversity::{
     intra_sequence_diversity, mean_pairwise_distance, normalize_by_reference, same_music_diversity,
 };
 use crate::motion_beats::{BEAT_TOLERANCE_FRAMES, beat_prf, motion_beats};
-use crate::{EvalError, bas, fid, geometric, kinetic, pfc, plausibility};
+use crate::{EvalError, bas, bones, fid, geometric, kinetic, pfc, plausibility};
 
 /// One dance to evaluate: its motion (H36M), its music's beat times (seconds) and the key of
 /// its music (generated dances share the key of the ground-truth window they accompany).
@@ -105,6 +105,9 @@ pub struct Row {
     pub bas_fact: f64,
     pub bas_bailando: f64,
     pub pfc: f64,
+    /// Mean bone-length drift ([`crate::bones`]); absent in reports written before it existed.
+    #[serde(default)]
+    pub bone_drift: f64,
 }
 
 /// The whole report.
@@ -134,6 +137,7 @@ struct PerDance {
     beats: Vec<usize>,
     bas_fact: f64,
     bas_bailando: f64,
+    bone_drift: f64,
     kinetic: Vec<f64>,
     geometric: Vec<f64>,
 }
@@ -162,6 +166,7 @@ fn measure(
                 beats: motion_beats(m)?,
                 bas_fact: bas::bas_fact(m, &s.music_beats)?,
                 bas_bailando: bas::bas_bailando(m, &s.music_beats)?,
+                bone_drift: bones::bone_length_drift(m)?,
                 kinetic: kinetic::kinetic_features(m)?,
                 geometric: geometric::geometric_features(m)?,
             })
@@ -266,6 +271,7 @@ fn row(
         bas_fact: mean(per.iter().map(|d| d.bas_fact)),
         bas_bailando: mean(per.iter().map(|d| d.bas_bailando)),
         pfc: pfc::pfc(&motions)?,
+        bone_drift: mean(per.iter().map(|d| d.bone_drift)),
     })
 }
 
@@ -362,12 +368,12 @@ impl Report {
         }
         s.push_str("\n## AIST++ protocol\n\n");
         s.push_str(
-            "| | FID_k↓ | FID_g↓ | Div_k↑ | Div_g↑ | BAS (FACT)↑ | BAS (Bailando)↑ | PFC↓ |\n",
+            "| | FID_k↓ | FID_g↓ | Div_k↑ | Div_g↑ | BAS (FACT)↑ | BAS (Bailando)↑ | PFC↓ | Bone drift↓ |\n",
         );
-        s.push_str("|---|---|---|---|---|---|---|---|\n");
+        s.push_str("|---|---|---|---|---|---|---|---|---|\n");
         for (name, r) in [("Ground truth", &self.ground_truth), ("Model", &self.model)] {
             s.push_str(&format!(
-                "| {name} | {} | {} | {} | {} | {} | {} | {} |\n",
+                "| {name} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                 cell(Some(r.fid_k)),
                 cell(Some(r.fid_g)),
                 cell(Some(r.div_k)),
@@ -375,6 +381,7 @@ impl Report {
                 cell(Some(r.bas_fact)),
                 cell(Some(r.bas_bailando)),
                 cell(Some(r.pfc)),
+                cell(Some(r.bone_drift)),
             ));
         }
         s.push('\n');
@@ -396,7 +403,8 @@ impl Report {
             "Beat P/R/F: Kim et al. motion beats of each dance against those of the ground-truth \
              dance for the same music, ±2 frames. BAS (FACT) scores motion beats against music \
              beats, BAS (Bailando) music beats against motion beats (σ = 3 frames @ 60 fps). \
-             FID_k/FID_g/Div use features z-scored by the ground truth. PFC ×10⁴ (EDGE).\n",
+             FID_k/FID_g/Div use features z-scored by the ground truth. PFC ×10⁴ (EDGE). Bone \
+             drift: mean |bone length / its median over the dance − 1| (0 for rigid bones).\n",
         );
         if self.ground_truth_dances <= crate::kinetic::KINETIC_DIMS {
             s.push_str(&format!(

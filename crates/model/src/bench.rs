@@ -117,6 +117,7 @@ fn random_request(cfg: &TsmtConfig, frames: usize, dancers: usize) -> GenerateRe
         top_k: None,
         top_p: None,
         seed: 1,
+        bones: None,
     }
 }
 

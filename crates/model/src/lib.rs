@@ -13,7 +13,8 @@
 //! - [`train`]: the resumable training loop (`adam`: its optimiser);
 //! - [`checkpoint`]: atomic checkpoint folders (safetensors + JSON);
 //! - `engine` + `kernels` (+ `int8`): the fused KV-cached decode step; `token_sampler`: per-coordinate draws;
-//! - [`sample`]: [`Sampler`], N dancers per song with a sliding window;
+//! - [`sample`]: [`Sampler`], N dancers per song with a sliding window (`bones`: the optional
+//!   bone-length constraint);
 //! - [`bench`](mod@bench): the figures behind `choreo bench model`.
 //!
 //! ```no_run
@@ -29,6 +30,7 @@
 
 mod adam;
 pub mod bench;
+mod bones;
 pub mod checkpoint;
 pub mod classifier;
 pub mod config;
@@ -45,6 +47,7 @@ mod token_sampler;
 pub mod train;
 pub mod tsmt;
 
+pub use bones::BoneConstraint;
 pub use checkpoint::Checkpoint;
 pub use config::{AudioFeatures, HeadKind, StreamConfig, Streams, TsmtConfig};
 pub use error::ModelError;

@@ -10,7 +10,7 @@ use rayon::prelude::*;
 pub use crate::engine::Precision;
 use crate::engine::{Decoder, Engine};
 use crate::token_sampler::{SamplingParams, TokenSampler};
-use crate::{Checkpoint, ModelError, Sequence, TsmtConfig, heard_audio};
+use crate::{BoneConstraint, Checkpoint, ModelError, Sequence, TsmtConfig, heard_audio};
 
 /// What to generate.
 #[derive(Clone, Debug)]
@@ -34,6 +34,8 @@ pub struct GenerateRequest {
     pub top_p: Option<f32>,
     /// Seed of all randomness.
     pub seed: u64,
+    /// Redraw joints whose bones stretch or shrink beyond a tolerance (`None`: plain sampling).
+    pub bones: Option<BoneConstraint>,
 }
 
 type DancerSampler = (TokenSampler, ChaCha8Rng);
@@ -119,6 +121,9 @@ impl Sampler {
                 req.temperature
             ));
         }
+        if let Some(b) = &req.bones {
+            b.validate(c.pose_dims, c.n_bins)?;
+        }
         if req.top_k == Some(0) {
             return bad("top_k must be at least 1".into());
         }
@@ -179,6 +184,9 @@ impl Sampler {
             let draw = |((out, lg), (s, rng)): ((&mut [u16], &[f32]), &mut DancerSampler)| {
                 for (o, l) in out.iter_mut().zip(lg.chunks_exact(nb)) {
                     *o = s.sample(l, rng);
+                }
+                if let Some(bones) = &req.bones {
+                    bones.enforce(out, lg, nb, s, rng);
                 }
             };
             if n > 1 {
@@ -251,6 +259,7 @@ mod tests {
             top_k: None,
             top_p: Some(0.95),
             seed,
+            bones: None,
         }
     }
 

@@ -113,6 +113,7 @@ fn overfits_two_real_clips_and_greedy_sampling_reproduces_them() {
             top_k: None,
             top_p: None,
             seed: 0,
+            bones: None,
         };
         let out = sampler.generate(&req, &mut |_| {}).unwrap().remove(0);
         let decoded = q2.decode_all(&out).unwrap();
