@@ -143,6 +143,15 @@ mod tests {
         }
     }
 
+    fn plain_sampler() -> TokenSampler {
+        let params = SamplingParams {
+            temperature: 1.0,
+            top_k: None,
+            top_p: None,
+        };
+        TokenSampler::new(params, 10)
+    }
+
     #[test]
     fn stretched_bones_are_redrawn_from_the_model_distribution() {
         let bc = chain();
@@ -155,14 +164,7 @@ mod tests {
             logits[d * 10 + tokens[d] as usize] = 0.0;
         }
         logits[3 * 10 + 8] = -1.0;
-        let mut sampler = TokenSampler::new(
-            SamplingParams {
-                temperature: 1.0,
-                top_k: None,
-                top_p: None,
-            },
-            10,
-        );
+        let mut sampler = plain_sampler();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let left = bc.enforce(&mut tokens, &logits, 10, &mut sampler, &mut rng);
         assert_eq!(left, 0);
@@ -178,14 +180,7 @@ mod tests {
         for d in 0..6 {
             logits[d * 10 + tokens[d] as usize] = 0.0;
         }
-        let mut sampler = TokenSampler::new(
-            SamplingParams {
-                temperature: 1.0,
-                top_k: None,
-                top_p: None,
-            },
-            10,
-        );
+        let mut sampler = plain_sampler();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         assert_eq!(
             bc.enforce(&mut tokens, &logits, 10, &mut sampler, &mut rng),
