@@ -12,7 +12,8 @@
 //! - [`tsmt`]: the burn model (forward, loss) used for training and as the reference forward;
 //! - [`train`]: the resumable training loop (`adam`: its optimiser);
 //! - [`checkpoint`]: atomic checkpoint folders (safetensors + JSON);
-//! - `engine` + `kernels` (+ `int8`): the fused KV-cached decode step; `token_sampler`: per-coordinate draws;
+//! - `engine` + `kernels` + `int8`: the fused KV-cached decode step (f32, f16 or int8);
+//!   `token_sampler`: per-coordinate draws;
 //! - [`sample`]: [`Sampler`], N dancers per song with a sliding window (`bones`: the optional
 //!   bone-length constraint);
 //! - [`bench`](mod@bench): the figures behind `choreo bench model`.
