@@ -76,11 +76,11 @@ impl BoneConstraint {
         })
     }
 
-    /// Relative length error of bone `b` with its child at `child`.
-    fn error(&self, tokens: &[u16], b: usize, child: [f32; 3], n_bins: usize) -> f32 {
-        let parent = self.bones[b]
-            .0
-            .map_or([0.0; 3], |p| self.joint(tokens, p, n_bins));
+    /// Relative length error of bone `b` in the frame `tokens`.
+    fn error(&self, tokens: &[u16], b: usize, n_bins: usize) -> f32 {
+        let (parent, child) = self.bones[b];
+        let parent = parent.map_or([0.0; 3], |p| self.joint(tokens, p, n_bins));
+        let child = self.joint(tokens, child, n_bins);
         let len = (0..3)
             .map(|c| (child[c] - parent[c]).powi(2))
             .sum::<f32>()
@@ -101,7 +101,7 @@ impl BoneConstraint {
     ) -> usize {
         let mut left = 0;
         for (b, &(_, child)) in self.bones.iter().enumerate() {
-            let mut best = self.error(tokens, b, self.joint(tokens, child, n_bins), n_bins);
+            let mut best = self.error(tokens, b, n_bins);
             let mut tries = 0;
             while best > self.tolerance && tries < self.max_redraws {
                 tries += 1;
@@ -112,7 +112,7 @@ impl BoneConstraint {
                 let mut kept = [0u16; 3];
                 kept.copy_from_slice(&tokens[3 * child..3 * child + 3]);
                 tokens[3 * child..3 * child + 3].copy_from_slice(&draw);
-                let err = self.error(tokens, b, self.joint(tokens, child, n_bins), n_bins);
+                let err = self.error(tokens, b, n_bins);
                 if err < best {
                     best = err;
                 } else {

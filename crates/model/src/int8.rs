@@ -80,10 +80,9 @@ impl QuantMat {
         &self.data[p * self.kp * PANEL..(p + 1) * self.kp * PANEL]
     }
 
-    /// Adds `row_scale * scale[c] * (acc[c] - 128 colsum[c])` for the columns of panel `p` to
-    /// `out` (that panel's slice of one output row).
-    fn dequantize_into(&self, p: usize, acc: &[i32], row_scale: f32, out: &mut [f32]) {
-        let c0 = p * PANEL;
+    /// Adds `row_scale * scale[c] * (acc[i] - 128 colsum[c])`, `c = c0 + i`, to `out[i]` (the
+    /// slice of one output row from column `c0`).
+    fn dequantize_into(&self, c0: usize, acc: &[i32], row_scale: f32, out: &mut [f32]) {
         let cols = out.len();
         let (s, cs) = (&self.scale[c0..c0 + cols], &self.colsum[c0..c0 + cols]);
         for (((o, &a), &s), &cs) in out.iter_mut().zip(acc).zip(s).zip(cs) {
@@ -102,29 +101,33 @@ thread_local! {
 pub(crate) fn matmul_int8(x: &[f32], m: usize, q: &QuantMat, out: &mut [f32]) {
     debug_assert!(x.len() >= m * q.k && out.len() >= m * q.n);
     let batched = m > 1 && amx::available();
-    // AMX works on pairs of 16-row tiles: pad the rows with zeros (128) to a multiple of 32.
+    // AMX works on pairs of 16-row tiles, so a batch is read as a multiple of 32 rows. The
+    // bytes past each row's k values and the rows past m are never cleared: they meet zero
+    // weights or give outputs nobody reads.
     let rows = if batched {
         m.div_ceil(2 * TILE_ROWS) * 2 * TILE_ROWS
     } else {
         m
     };
     SCRATCH.with_borrow_mut(|(xq, scales)| {
-        xq.clear();
-        xq.resize(rows * q.kp, 128);
-        scales.clear();
-        scales.resize(rows, 0.0);
+        if xq.len() < rows * q.kp {
+            xq.resize(rows * q.kp, 128);
+        }
+        if scales.len() < rows {
+            scales.resize(rows, 0.0);
+        }
+        let (xq, scales) = (&mut xq[..rows * q.kp], &mut scales[..rows]);
         let quantize = |((row, dst), s): ((&[f32], &mut [u8]), &mut f32)| {
             *s = quantize_row(row, dst);
         };
-        let rows_in = x[..m * q.k].chunks_exact(q.k);
+        let x = &x[..m * q.k];
         if m >= 8 && m * q.k >= PARALLEL_QUANTIZE && rayon::current_num_threads() > 1 {
-            x[..m * q.k]
-                .par_chunks_exact(q.k)
+            x.par_chunks_exact(q.k)
                 .zip(xq.par_chunks_exact_mut(q.kp))
                 .zip(scales.par_iter_mut())
                 .for_each(quantize);
         } else {
-            rows_in
+            x.chunks_exact(q.k)
                 .zip(xq.chunks_exact_mut(q.kp))
                 .zip(scales.iter_mut())
                 .for_each(quantize);
@@ -161,19 +164,12 @@ crate::kernels::multiversion! {
 /// once for all rows; big products split their panels over the threads.
 fn rows_matmul(xq: &[u8], scales: &[f32], m: usize, q: &QuantMat, out: &mut [f32]) {
     let (kp, n) = (q.kp, q.n);
-    let panels = n.div_ceil(PANEL);
-    let run = |p: usize, write: &mut dyn FnMut(usize, &[i32])| {
-        let panel = q.panel(p);
-        let mut acc = [0i32; PANEL];
-        for r in 0..m {
-            panel_dot(&xq[r * kp..(r + 1) * kp], panel, &mut acc);
-            write(r, &acc);
-        }
-    };
     if m == 1 {
         // One row: output panels are disjoint slices.
         let work = |(p, y): (usize, &mut [f32])| {
-            run(p, &mut |_, acc| q.dequantize_into(p, acc, scales[0], y));
+            let mut acc = [0i32; PANEL];
+            panel_dot(&xq[..kp], q.panel(p), &mut acc);
+            q.dequantize_into(p * PANEL, &acc, scales[0], y);
         };
         if q.k * n >= PARALLEL_WORK && rayon::current_num_threads() > 1 {
             out.par_chunks_mut(PANEL).enumerate().for_each(work);
@@ -182,12 +178,13 @@ fn rows_matmul(xq: &[u8], scales: &[f32], m: usize, q: &QuantMat, out: &mut [f32
         }
         return;
     }
-    for p in 0..panels {
-        let c0 = p * PANEL;
-        let c1 = (c0 + PANEL).min(n);
-        run(p, &mut |r, acc| {
-            q.dequantize_into(p, acc, scales[r], &mut out[r * n + c0..r * n + c1]);
-        });
+    let mut acc = [0i32; PANEL];
+    for p in 0..n.div_ceil(PANEL) {
+        let (c0, c1) = (p * PANEL, ((p + 1) * PANEL).min(n));
+        for r in 0..m {
+            panel_dot(&xq[r * kp..(r + 1) * kp], q.panel(p), &mut acc);
+            q.dequantize_into(c0, &acc, scales[r], &mut out[r * n + c0..r * n + c1]);
+        }
     }
 }
 
@@ -404,18 +401,11 @@ mod amx {
                         continue;
                     }
                     let cols = (n - c0).min(TILE_ROWS);
-                    let (s, cs) = (&q.scale[c0..c0 + cols], &q.colsum[c0..c0 + cols]);
-                    for r in 0..TILE_ROWS {
+                    for r in 0..TILE_ROWS.min(rows.saturating_sub(i * TILE_ROWS)) {
                         let row = i * TILE_ROWS + r;
-                        if row >= rows {
-                            break;
-                        }
                         let acc = &res[r * TILE_ROWS..r * TILE_ROWS + cols];
                         let o = &mut out[row * n + c0..row * n + c0 + cols];
-                        let rs = scales[row];
-                        for (((o, &a), &s), &cs) in o.iter_mut().zip(acc).zip(s).zip(cs) {
-                            *o += rs * s * (a - 128 * cs) as f32;
-                        }
+                        q.dequantize_into(c0, acc, scales[row], o);
                     }
                 }
             }
