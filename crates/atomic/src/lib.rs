@@ -28,10 +28,19 @@ pub fn write_with(path: &Path, fill: impl FnOnce(&mut File) -> io::Result<()>) -
             "the output path names no file",
         ));
     }
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".choreo-")
-        .suffix(".tmp")
-        .tempfile_in(dir)?;
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(".choreo-").suffix(".tmp");
+    // A temporary file is private (0600); the output should get the mode a plain `File::create`
+    // gives (0666 less the umask), or keep the mode of the file it replaces.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        builder.permissions(std::fs::Permissions::from_mode(0o666));
+    }
+    let mut tmp = builder.tempfile_in(dir)?;
+    if let Ok(old) = std::fs::metadata(path) {
+        tmp.as_file().set_permissions(old.permissions())?;
+    }
     fill(tmp.as_file_mut())?;
     tmp.as_file_mut().sync_all()?;
     // On failure `persist` hands the temporary file back; dropping it deletes it.
@@ -71,6 +80,23 @@ mod tests {
         write(&out, b"one").unwrap();
         write(&out, b"two").unwrap();
         assert_eq!(std::fs::read(&out).unwrap(), b"two");
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn outputs_get_ordinary_permissions_and_replacements_keep_theirs() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("dance.bvh");
+        write(&out, b"one").unwrap();
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        // The same mode as a file made by `File::create` (0666 less this process's umask).
+        let plain = dir.path().join("plain");
+        File::create(&plain).unwrap();
+        assert_eq!(mode(&out), mode(&plain));
+        std::fs::set_permissions(&out, std::fs::Permissions::from_mode(0o640)).unwrap();
+        write(&out, b"two").unwrap();
+        assert_eq!(mode(&out), 0o640);
     }
 
     #[test]
