@@ -79,6 +79,11 @@ pub struct Args {
     precision: crate::cmd_generate::PrecisionArg,
     #[command(flatten)]
     bones: crate::cmd_generate::BoneArgs,
+    /// Also measure whether the model listens: its teacher-forced loss on the split's windows
+    /// with their own music and with another window's music (about 30 s more). A gain near 0
+    /// means the music does not change what the model predicts.
+    #[arg(long)]
+    music_gain: bool,
     /// Markdown report path (JSON is written beside it with the extension `.json`).
     #[arg(long, short)]
     output: PathBuf,
@@ -341,6 +346,36 @@ fn generate_all(
     Ok((ground_truth, generated))
 }
 
+/// [`choreo_model::train::music_gain`] of the model on `windows`.
+fn music_gain(
+    model_dir: &Path,
+    windows: &[&Window],
+) -> anyhow::Result<Option<choreo_eval::report::MusicGain>> {
+    let ck = Checkpoint::load(model_dir)
+        .with_context(|| format!("loading the model checkpoint {}", model_dir.display()))?;
+    let prep = Preprocessing::from_json(&ck.preprocessing)
+        .context("the checkpoint's preprocessing is not a choreo corpus preprocessing")?;
+    let seqs = windows
+        .iter()
+        .map(|w| {
+            let e = prep
+                .encode(w)
+                .with_context(|| format!("encoding window of {}", w.song))?;
+            Ok(choreo_model::Sequence {
+                tokens: e.tokens,
+                mfcc: e.mfcc,
+                beats: e.beats,
+            })
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let gain = choreo_model::train::music_gain(&ck, &seqs, ck.config.window, 16)
+        .context("measuring the music gain")?;
+    Ok(gain.map(|g| choreo_eval::report::MusicGain {
+        with_own_music: f64::from(g.with_own_music),
+        with_other_music: f64::from(g.with_other_music),
+    }))
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     let split = match args.split.as_str() {
         "val" | "test" => Split::Test,
@@ -418,6 +453,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         generated.len(),
         ground_truth.len()
     ));
+    if args.music_gain {
+        report.music_gain = music_gain(&args.model, &windows)?;
+    }
     report.notes = notes;
     let json = report
         .write(&args.output)
@@ -506,6 +544,7 @@ mod tests {
                 bone_tolerance: None,
                 bone_redraws: 8,
             },
+            music_gain: false,
             output: output.clone(),
         };
         run(args(20)).unwrap();
@@ -548,6 +587,22 @@ mod tests {
         let raw_json: serde_json::Value = serde_json::from_str(&raw_json).unwrap();
         assert_ne!(post_json["model"]["fid_k"], raw_json["model"]["fid_k"]);
         assert_eq!(post_json["ground_truth"], raw_json["ground_truth"]);
+        assert!(raw_json.get("music_gain").is_none_or(|g| g.is_null()));
+
+        // The listening measurement: the tiny model's teacher-forced loss with the right and with
+        // other music, both finite, in the report and its JSON.
+        let mut listen = args(0);
+        listen.music_gain = true;
+        run(listen).unwrap();
+        let md4 = std::fs::read_to_string(&output).unwrap();
+        assert!(md4.contains("music gain"), "{md4}");
+        let listen_json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(output.with_extension("json")).unwrap())
+                .unwrap();
+        for key in ["with_own_music", "with_other_music"] {
+            let v = listen_json["music_gain"][key].as_f64().unwrap();
+            assert!(v.is_finite() && v > 0.0, "{key} = {v}");
+        }
 
         let mut bad = args(0);
         bad.split = "holdout".into();

@@ -110,6 +110,21 @@ pub struct Row {
     pub bone_drift: f64,
 }
 
+/// Teacher-forced held-out loss (nats per coordinate) of the model with each window's own music
+/// and with another window's music.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MusicGain {
+    pub with_own_music: f64,
+    pub with_other_music: f64,
+}
+
+impl MusicGain {
+    /// Loss saved by hearing the right music (positive when the model listens).
+    pub fn gain(&self) -> f64 {
+        self.with_other_music - self.with_own_music
+    }
+}
+
 /// The whole report.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Report {
@@ -119,6 +134,10 @@ pub struct Report {
     pub ground_truth_dances: usize,
     pub seconds_per_dance: f64,
     pub classifier: Option<ClassifierInfo>,
+    /// Teacher-forced held-out loss with the right and with other music (`choreo eval
+    /// --music-gain`); absent when not measured.
+    #[serde(default)]
+    pub music_gain: Option<MusicGain>,
     /// Free-form provenance lines (model, corpus, split, seed) shown under the tables.
     pub notes: Vec<String>,
 }
@@ -330,6 +349,7 @@ pub fn evaluate(
         ground_truth_dances: ground_truth.len(),
         seconds_per_dance: mean(generated.iter().map(|s| s.motion.duration_seconds())),
         classifier: embedder.and_then(|e| e.accuracy()),
+        music_gain: None,
         notes: Vec::new(),
     })
 }
@@ -406,6 +426,15 @@ impl Report {
              FID_k/FID_g/Div use features z-scored by the ground truth. PFC ×10⁴ (EDGE). Bone \
              drift: mean |bone length / its median over the dance − 1| (0 for rigid bones).\n",
         );
+        if let Some(g) = &self.music_gain {
+            s.push_str(&format!(
+                "\nListening (teacher-forced held-out loss, nats per coordinate): {:.4} with each \
+                 window's own music, {:.4} with another window's music; music gain {:.4}.\n",
+                g.with_own_music,
+                g.with_other_music,
+                g.gain()
+            ));
+        }
         if self.ground_truth_dances <= crate::kinetic::KINETIC_DIMS {
             s.push_str(&format!(
                 "\nCaution: {} ground-truth dances for {} kinetic and {} geometric dimensions: the \

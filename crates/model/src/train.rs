@@ -345,6 +345,52 @@ pub fn validation_loss(
     Ok(Some((total / weight) as f32))
 }
 
+/// How much a model listens: its teacher-forced loss (nats per coordinate) on `seqs` with their
+/// own music and with the music of the sequence half the list away. Near-equal losses mean the
+/// music does not change the model's next-frame predictions.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MusicGain {
+    pub with_own_music: f32,
+    pub with_other_music: f32,
+}
+
+/// [`MusicGain`] of a saved model on `seqs` (windows of at most `window` frames, `batch_size`
+/// at a time); `None` for fewer than two sequences.
+pub fn music_gain(
+    ck: &Checkpoint,
+    seqs: &[Sequence],
+    window: usize,
+    batch_size: usize,
+) -> Result<Option<MusicGain>, ModelError> {
+    let n = seqs.len();
+    if n < 2 {
+        return Ok(None);
+    }
+    let p = ck.config.pose_dims;
+    let m = ck.config.mfcc_dims;
+    let other: Vec<Sequence> = (0..n)
+        .map(|i| {
+            let (own, heard) = (&seqs[i], &seqs[(i + n / 2) % n]);
+            let t = own.frames().min(heard.frames());
+            Sequence {
+                tokens: own.tokens[..t * p].to_vec(),
+                mfcc: heard.mfcc[..t * m].to_vec(),
+                beats: heard.beats[..t].to_vec(),
+            }
+        })
+        .collect();
+    let net = Tsmt::from_weights(&ck.config, &ck.weights, &training_device())?.detached();
+    let window = window.min(ck.config.window);
+    let own = validation_loss(&net, seqs, window, batch_size)?;
+    let heard = validation_loss(&net, &other, window, batch_size)?;
+    Ok(own
+        .zip(heard)
+        .map(|(with_own_music, with_other_music)| MusicGain {
+            with_own_music,
+            with_other_music,
+        }))
+}
+
 /// The device training runs on: burn's pure-Rust `flex` CPU backend with autodiff.
 pub fn training_device() -> Device {
     Device::flex().autodiff()

@@ -2,7 +2,7 @@
 //! model learns to read it. Here one coordinate jumps on every beat, and the beats fall at random,
 //! so the pose history cannot predict them.
 
-use choreo_model::train::{TrainConfig, train};
+use choreo_model::train::{TrainConfig, music_gain, train};
 use choreo_model::{AudioFeatures, Checkpoint, Sampler, Sequence, TsmtConfig};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -82,14 +82,18 @@ fn a_beat_only_the_music_announces_is_learned_with_audio_and_not_without() {
             summary.final_train_loss
         );
         let hits = beat_hits(&run_dir.join("checkpoint"), &held_out);
-        (dir, hits)
+        let ck = Checkpoint::load(&run_dir.join("checkpoint")).unwrap();
+        let held_out_set: Vec<Sequence> = (100..104).map(sequence).collect();
+        let gain = music_gain(&ck, &held_out_set, FRAMES, 4).unwrap().unwrap();
+        eprintln!("{name}: {gain:?}");
+        (dir, hits, gain.with_other_music - gain.with_own_music)
     };
-    let (_a, with_audio) = run(&TsmtConfig::tiny(), "audio");
+    let (_a, with_audio, gain_with_audio) = run(&TsmtConfig::tiny(), "audio");
     let no_audio_cfg = TsmtConfig {
         audio_features: AudioFeatures::None,
         ..TsmtConfig::tiny()
     };
-    let (_b, without) = run(&no_audio_cfg, "none");
+    let (_b, without, gain_without) = run(&no_audio_cfg, "none");
     eprintln!("beat frames predicted: with audio {with_audio:.3}, without {without:.3}");
     assert!(
         with_audio >= 0.9,
@@ -99,4 +103,11 @@ fn a_beat_only_the_music_announces_is_learned_with_audio_and_not_without() {
         without <= 0.5,
         "without audio {without:.3} of beats predicted"
     );
+    // The music gain tells the two apart: other music costs the listening model dearly (a
+    // wrong beat flips coordinate 0 on a fifth of the frames) and a deaf model nothing.
+    assert!(
+        gain_with_audio > 0.01,
+        "music gain with audio {gain_with_audio}"
+    );
+    assert_eq!(gain_without, 0.0);
 }
