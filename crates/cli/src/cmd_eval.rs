@@ -355,24 +355,12 @@ fn music_gain(
         .with_context(|| format!("loading the model checkpoint {}", model_dir.display()))?;
     let prep = Preprocessing::from_json(&ck.preprocessing)
         .context("the checkpoint's preprocessing is not a choreo corpus preprocessing")?;
-    let seqs = windows
-        .iter()
-        .map(|w| {
-            let e = prep
-                .encode(w)
-                .with_context(|| format!("encoding window of {}", w.song))?;
-            Ok(choreo_model::Sequence {
-                tokens: e.tokens,
-                mfcc: e.mfcc,
-                beats: e.beats,
-            })
-        })
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    let seqs = crate::cmd_train::sequences(&prep, windows.iter().copied())?;
     let gain = choreo_model::train::music_gain(&ck, &seqs, ck.config.window, 16)
         .context("measuring the music gain")?;
-    Ok(gain.map(|g| choreo_eval::report::MusicGain {
-        with_own_music: f64::from(g.with_own_music),
-        with_other_music: f64::from(g.with_other_music),
+    Ok(gain.map(|(own, other)| choreo_eval::report::MusicGain {
+        with_own_music: f64::from(own),
+        with_other_music: f64::from(other),
     }))
 }
 
@@ -492,19 +480,7 @@ mod tests {
         let corpus_dir = tmp.path().join("corpus");
         corpus.save(&corpus_dir).unwrap();
         let prep = Preprocessing::fit(&corpus).unwrap();
-        let seqs = |split| -> Vec<choreo_model::Sequence> {
-            corpus
-                .windows(split)
-                .map(|w| {
-                    let e = prep.encode(w).unwrap();
-                    choreo_model::Sequence {
-                        tokens: e.tokens,
-                        mfcc: e.mfcc,
-                        beats: e.beats,
-                    }
-                })
-                .collect()
-        };
+        let seqs = |split| crate::cmd_train::sequences(&prep, corpus.windows(split)).unwrap();
         let run_dir = tmp.path().join("run");
         let tc = TrainConfig {
             epochs: 1,

@@ -6,7 +6,7 @@
 
 use anyhow::{Context, bail};
 use choreo_data::prep::Preprocessing;
-use choreo_data::{Corpus, Split};
+use choreo_data::{Corpus, Split, Window};
 use choreo_model::train::{TrainConfig, TrainProgress, train};
 use choreo_model::{Checkpoint, Sequence, TsmtConfig};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -106,6 +106,25 @@ fn load_file(path: &Path) -> anyhow::Result<TrainFile> {
     toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))
 }
 
+/// Corpus windows as the model reads them: quantized poses, normalised MFCCs, beat flags.
+pub(crate) fn sequences<'a>(
+    prep: &Preprocessing,
+    windows: impl Iterator<Item = &'a Window>,
+) -> anyhow::Result<Vec<Sequence>> {
+    windows
+        .map(|w| {
+            let e = prep
+                .encode(w)
+                .with_context(|| format!("encoding a window of {}", w.song))?;
+            Ok(Sequence {
+                tokens: e.tokens,
+                mfcc: e.mfcc,
+                beats: e.beats,
+            })
+        })
+        .collect()
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     let file = load_file(&args.config)?;
     let model = model_config(&file)?;
@@ -124,20 +143,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         )
     })?;
     let prep = Preprocessing::fit(&corpus)?;
-    let encode = |split| -> anyhow::Result<Vec<Sequence>> {
-        corpus
-            .windows(split)
-            .map(|w| {
-                let e = prep.encode(w)?;
-                Ok(Sequence {
-                    tokens: e.tokens,
-                    mfcc: e.mfcc,
-                    beats: e.beats,
-                })
-            })
-            .collect()
-    };
-    let (train_seqs, val_seqs) = (encode(Split::Train)?, encode(Split::Test)?);
+    let (train_seqs, val_seqs) = (
+        sequences(&prep, corpus.windows(Split::Train))?,
+        sequences(&prep, corpus.windows(Split::Test))?,
+    );
     println!(
         "corpus {}: {} train / {} held-out windows ({:.1} / {:.1} min of music)",
         file.corpus.display(),

@@ -346,22 +346,15 @@ pub fn validation_loss(
 }
 
 /// How much a model listens: its teacher-forced loss (nats per coordinate) on `seqs` with their
-/// own music and with the music of the sequence half the list away. Near-equal losses mean the
-/// music does not change the model's next-frame predictions.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct MusicGain {
-    pub with_own_music: f32,
-    pub with_other_music: f32,
-}
-
-/// [`MusicGain`] of a saved model on `seqs` (windows of at most `window` frames, `batch_size`
-/// at a time); `None` for fewer than two sequences.
+/// own music and with the music of the sequence half the list away, as `(own, other)`. Near-equal
+/// losses mean the music does not change the model's next-frame predictions. Windows of at most
+/// `window` frames, `batch_size` at a time; `None` for fewer than two sequences.
 pub fn music_gain(
     ck: &Checkpoint,
     seqs: &[Sequence],
     window: usize,
     batch_size: usize,
-) -> Result<Option<MusicGain>, ModelError> {
+) -> Result<Option<(f32, f32)>, ModelError> {
     let n = seqs.len();
     if n < 2 {
         return Ok(None);
@@ -383,12 +376,7 @@ pub fn music_gain(
     let window = window.min(ck.config.window);
     let own = validation_loss(&net, seqs, window, batch_size)?;
     let heard = validation_loss(&net, &other, window, batch_size)?;
-    Ok(own
-        .zip(heard)
-        .map(|(with_own_music, with_other_music)| MusicGain {
-            with_own_music,
-            with_other_music,
-        }))
+    Ok(own.zip(heard))
 }
 
 /// The device training runs on: burn's pure-Rust `flex` CPU backend with autodiff.

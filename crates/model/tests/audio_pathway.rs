@@ -84,9 +84,9 @@ fn a_beat_only_the_music_announces_is_learned_with_audio_and_not_without() {
         let hits = beat_hits(&run_dir.join("checkpoint"), &held_out);
         let ck = Checkpoint::load(&run_dir.join("checkpoint")).unwrap();
         let held_out_set: Vec<Sequence> = (100..104).map(sequence).collect();
-        let gain = music_gain(&ck, &held_out_set, FRAMES, 4).unwrap().unwrap();
-        eprintln!("{name}: {gain:?}");
-        (dir, hits, gain.with_other_music - gain.with_own_music)
+        let (own, other) = music_gain(&ck, &held_out_set, FRAMES, 4).unwrap().unwrap();
+        eprintln!("{name}: loss {own} with its own music, {other} with other music");
+        (dir, hits, other - own)
     };
     let (_a, with_audio, gain_with_audio) = run(&TsmtConfig::tiny(), "audio");
     let no_audio_cfg = TsmtConfig {
