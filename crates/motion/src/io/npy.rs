@@ -217,8 +217,13 @@ pub fn write_npy<W: Write>(w: &mut W, motion: &Motion) -> std::io::Result<()> {
 /// Writes positions and skeleton as a `.npz` archive (see the module docs for the arrays).
 pub fn write_npz<W: Write + Seek>(w: &mut W, motion: &Motion) -> std::io::Result<()> {
     let mut npz = npyz::npz::NpzWriter::new(w);
-    let opts =
-        || zip::write::FileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+    // A fixed entry time (the zip epoch, 1980-01-01) instead of the clock's: the same dance
+    // gives the same bytes, as every other output format does.
+    let opts = || {
+        zip::write::FileOptions::default()
+            .compression_method(zip::CompressionMethod::Deflated)
+            .last_modified_time(zip::DateTime::default())
+    };
     let sk = motion.skeleton();
     {
         let mut a = npz
