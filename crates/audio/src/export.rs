@@ -21,7 +21,7 @@ fn put<T: npyz::AutoSerialize + Clone>(
     data: &[T],
 ) -> std::io::Result<()> {
     let mut w = npz
-        .array::<T>(name, Default::default())?
+        .array::<T>(name, crate::npz_entry())?
         .default_dtype()
         .shape(shape)
         .begin_nd()?;

@@ -152,3 +152,9 @@ pub fn analyze_file_with(
         gain,
     })
 }
+
+/// Options of an `.npz` entry: a fixed entry time (the zip epoch, 1980-01-01) instead of the
+/// clock's, so the same input gives the same bytes.
+pub(crate) fn npz_entry() -> zip::write::FileOptions {
+    zip::write::FileOptions::default().last_modified_time(zip::DateTime::default())
+}

@@ -1,20 +1,13 @@
 //! `choreo eval`: generate dances for held-out music and score them against the ground truth with
-//! every metric of the paper and of the AIST++ protocol (`choreo_eval`).
+//! every metric of the paper and of the AIST++ protocol (`choreo::evaluate`).
 
-use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::path::PathBuf;
 
 use anyhow::{Context, bail};
-use choreo_data::prep::Preprocessing;
-use choreo_data::retime::{RetimeParams, beat_sync};
-use choreo_data::{Corpus, Split, Window};
-use choreo_eval::EvalError;
-use choreo_eval::report::{ClassifierInfo, Embedder, Sample, Stage, WithChunks, evaluate};
-use choreo_model::classifier::{ClassifierConfig, LabeledPoses, StyleClassifier};
-use choreo_model::{Checkpoint, GenerateRequest, Sampler};
-use choreo_motion::{Fps, Motion, Skeleton, pose};
-use indicatif::{ProgressBar, ProgressStyle};
+use choreo::evaluate::{EvalOptions, EvalProgress, evaluate};
+use choreo_data::Split;
+
+use crate::args::{BoneArgs, PrecisionArg, bar};
 
 /// Evaluate a trained model on the held-out split of a corpus.
 ///
@@ -75,10 +68,10 @@ pub struct Args {
     shuffle_music: bool,
     /// Number format of the sampler (see `choreo generate --help`), to check that a reduced
     /// precision dances as well as f32.
-    #[arg(long, value_enum, default_value_t = crate::cmd_generate::PrecisionArg::F32)]
-    precision: crate::cmd_generate::PrecisionArg,
+    #[arg(long, value_enum, default_value_t = PrecisionArg::F32)]
+    precision: PrecisionArg,
     #[command(flatten)]
-    bones: crate::cmd_generate::BoneArgs,
+    bones: BoneArgs,
     /// Also measure whether the model listens: its teacher-forced loss on the split's windows
     /// with their own music and with another window's music (about 30 s more). A gain near 0
     /// means the music does not change what the model predicts.
@@ -89,362 +82,50 @@ pub struct Args {
     output: PathBuf,
 }
 
-fn bar(len: u64, what: &str) -> ProgressBar {
-    let b = ProgressBar::new(len);
-    b.set_style(
-        ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len} ({eta})")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    b.set_message(what.to_string());
-    b
-}
-
-fn window_motion(w: &Window) -> anyhow::Result<Motion> {
-    Ok(Motion::new(
-        Fps::new(choreo_data::corpus::FPS)?,
-        Skeleton::h36m(),
-        w.positions.clone(),
-    )?)
-}
-
-fn beat_times(w: &Window) -> Vec<f64> {
-    w.beats
-        .iter()
-        .enumerate()
-        .filter(|(_, b)| **b)
-        .map(|(f, _)| f as f64 / choreo_data::corpus::FPS)
-        .collect()
-}
-
-fn flat_poses(m: &Motion) -> Result<Vec<f32>, choreo_motion::MotionError> {
-    let (_, rel) = pose::to_root_relative(m)?;
-    Ok(rel.iter().flatten().copied().collect())
-}
-
-/// The style classifier as the eval crate's [`Embedder`].
-struct ClassifierEmbedder {
-    clf: StyleClassifier,
-}
-
-impl Embedder for ClassifierEmbedder {
-    fn chunk_frames(&self) -> usize {
-        self.clf.window()
-    }
-
-    fn embed(&self, motions: &[&Motion]) -> Result<Vec<Vec<f64>>, EvalError> {
-        motions
-            .iter()
-            .enumerate()
-            .map(|(i, m)| {
-                let invalid = |message: String| EvalError::Invalid {
-                    what: format!("style features of dance {i}"),
-                    message,
-                };
-                let poses = flat_poses(m).map_err(|e| invalid(e.to_string()))?;
-                let e = self.clf.embed(&poses).map_err(|e| invalid(e.to_string()))?;
-                Ok(e.into_iter().map(f64::from).collect())
-            })
-            .collect()
-    }
-
-    /// One classifier pass per dance: its windows are the I-seq-D chunks and their mean is the
-    /// dance's feature (the quantity `embed` computes, averaged in f64).
-    fn embed_with_chunks(&self, motions: &[&Motion]) -> Result<WithChunks, EvalError> {
-        let mut whole = Vec::with_capacity(motions.len());
-        let mut chunks = Vec::with_capacity(motions.len());
-        for (i, m) in motions.iter().enumerate() {
-            let invalid = |message: String| EvalError::Invalid {
-                what: format!("style features of dance {i}"),
-                message,
-            };
-            let poses = flat_poses(m).map_err(|e| invalid(e.to_string()))?;
-            let w = self
-                .clf
-                .embed_windows(&poses)
-                .map_err(|e| invalid(e.to_string()))?;
-            let d = self.clf.embed_dim();
-            let mut mean = vec![0f64; d];
-            for row in &w {
-                for (o, v) in mean.iter_mut().zip(row) {
-                    *o += f64::from(*v) / w.len() as f64;
-                }
-            }
-            whole.push(mean);
-            chunks.push(
-                w.into_iter()
-                    .map(|r| r.into_iter().map(f64::from).collect())
-                    .collect(),
-            );
-        }
-        Ok((whole, chunks))
-    }
-
-    fn accuracy(&self) -> Option<ClassifierInfo> {
-        self.clf.meta.accuracy.as_ref().map(|a| ClassifierInfo {
-            classes: self.clf.classes().to_vec(),
-            top1: a.top1,
-            top2: a.top2,
-            validation_windows: a.windows,
-        })
-    }
-}
-
-fn labeled(corpus: &Corpus, split: Split, classes: &[String]) -> anyhow::Result<Vec<LabeledPoses>> {
-    corpus
-        .windows(split)
-        .filter_map(|w| classes.iter().position(|c| *c == w.style).map(|l| (w, l)))
-        .map(|(w, label)| {
-            Ok(LabeledPoses {
-                poses: flat_poses(&window_motion(w)?)?,
-                label,
-            })
-        })
-        .collect()
-}
-
-/// Loads the classifier from `dir` or trains one on the corpus (None when it has < 2 styles).
-fn classifier(
-    args: &Args,
-    corpus: &Corpus,
-) -> anyhow::Result<(Option<ClassifierEmbedder>, Vec<String>)> {
-    let mut notes = Vec::new();
-    if let Some(dir) = &args.classifier
-        && dir.join("classifier.json").exists()
-    {
-        let clf = StyleClassifier::load(dir)
-            .with_context(|| format!("loading the style classifier from {}", dir.display()))?;
-        notes.push(format!("style classifier loaded from {}", dir.display()));
-        return Ok((Some(ClassifierEmbedder { clf }), notes));
-    }
-    let classes: Vec<String> = corpus
-        .windows(Split::Train)
-        .map(|w| w.style.clone())
-        .collect::<BTreeSet<_>>()
-        .into_iter()
-        .collect();
-    if classes.len() < 2 {
-        notes.push(format!(
-            "the corpus has {} style label(s) in its training split; the style classifier needs 2 \
-             or more, so FID, A-seq-D, I-seq-D and S-music-D are n/a",
-            classes.len()
-        ));
-        return Ok((None, notes));
-    }
-    let train = labeled(corpus, Split::Train, &classes)?;
-    let val = labeled(corpus, Split::Test, &classes)?;
-    let cfg = ClassifierConfig {
-        steps: args.classifier_steps,
-        seed: args.seed,
-        ..ClassifierConfig::default()
-    };
-    let pb = bar(cfg.steps as u64, "classifier");
-    let t0 = Instant::now();
-    let clf = StyleClassifier::train(&cfg, classes, &train, &val, &mut |p| {
-        pb.set_position(p.step as u64)
-    })
-    .context("training the style classifier")?;
-    pb.finish_and_clear();
-    notes.push(format!(
-        "style classifier trained on {} training windows in {:.1} s (classes = corpus style labels)",
-        train.len(),
-        t0.elapsed().as_secs_f64()
-    ));
-    if let Some(dir) = &args.classifier {
-        clf.save(dir)
-            .with_context(|| format!("saving the style classifier to {}", dir.display()))?;
-    }
-    Ok((Some(ClassifierEmbedder { clf }), notes))
-}
-
-fn generate_all(
-    args: &Args,
-    windows: &[&Window],
-    model_dir: &Path,
-) -> anyhow::Result<(Vec<Sample>, Vec<Sample>)> {
-    let ck = Checkpoint::load(model_dir)
-        .with_context(|| format!("loading the model checkpoint {}", model_dir.display()))?;
-    let prep = Preprocessing::from_json(&ck.preprocessing)
-        .context("the checkpoint's preprocessing is not a choreo corpus preprocessing")?;
-    let sampler =
-        Sampler::with_precision(&ck, args.precision.into()).context("building the sampler")?;
-    let bones = args.bones.constraint(&prep, 0.0)?;
-    let dancers = args.dancers.max(1);
-    // Pieces of music beyond the window count reuse windows: more dancers for the same key.
-    let pieces = args.n.div_ceil(dancers);
-    let pb = bar(args.n as u64, "generating");
-    let mut ground_truth = Vec::new();
-    let mut generated = Vec::new();
-    for k in 0..pieces {
-        let index = k % windows.len();
-        let w = windows[index];
-        let key = format!("{}#{index}", w.song);
-        let enc = prep
-            .encode(w)
-            .with_context(|| format!("encoding window of {}", w.song))?;
-        let heard_window = if args.shuffle_music {
-            windows[(index + windows.len() / 2) % windows.len()]
-        } else {
-            w
-        };
-        // The music the model hears; its own window's unless this is the shuffled control.
-        let heard = if args.shuffle_music {
-            prep.encode(heard_window)
-                .with_context(|| format!("encoding window of {}", heard_window.song))?
-        } else {
-            enc.clone()
-        };
-        let heard_beats = beat_times(heard_window);
-        let frames = w.num_frames().min(heard.beats.len());
-        let req = GenerateRequest {
-            // Seeded with the window's first real frame, as the public code does.
-            seed_tokens: enc
-                .tokens
-                .get(..choreo_motion::pose::POSE_DIMS)
-                .with_context(|| format!("window of {} has no frames", w.song))?
-                .to_vec(),
-            mfcc: heard.mfcc,
-            beats: heard.beats,
-            frames,
-            dancers: dancers.min(args.n - generated.len()),
-            temperature: args.temperature,
-            top_k: None,
-            top_p: None,
-            seed: args.seed.wrapping_add(k as u64),
-            bones: bones.clone(),
-        };
-        let dances = sampler
-            .generate(&req, &mut |_| {})
-            .with_context(|| format!("generating for {}", w.song))?;
-        let root = w.positions.first().copied().unwrap_or([0.0; 3]);
-        let beats = beat_times(w);
-        for tokens in dances {
-            let mut motion = prep.decode(&tokens, root[0], root[2])?;
-            if args.smooth > 0.0 {
-                motion = choreo_motion::filter::hp_filter_motion(&motion, args.smooth);
-            }
-            if args.beat_sync {
-                motion = beat_sync(&motion, &heard_beats, &RetimeParams::default())?.0;
-            }
-            generated.push(Sample {
-                key: key.clone(),
-                motion,
-                music_beats: beats.clone(),
-            });
-            pb.inc(1);
-        }
-    }
-    // The ground truth is the whole split, whatever --n, so its row does not depend on --n.
-    for (index, w) in windows.iter().enumerate() {
-        ground_truth.push(Sample {
-            key: format!("{}#{index}", w.song),
-            motion: window_motion(w)?,
-            music_beats: beat_times(w),
-        });
-    }
-    pb.finish_and_clear();
-    Ok((ground_truth, generated))
-}
-
-/// [`choreo_model::train::music_gain`] of the model on `windows`.
-fn music_gain(
-    model_dir: &Path,
-    windows: &[&Window],
-) -> anyhow::Result<Option<choreo_eval::report::MusicGain>> {
-    let ck = Checkpoint::load(model_dir)
-        .with_context(|| format!("loading the model checkpoint {}", model_dir.display()))?;
-    let prep = Preprocessing::from_json(&ck.preprocessing)
-        .context("the checkpoint's preprocessing is not a choreo corpus preprocessing")?;
-    let seqs = crate::cmd_train::sequences(&prep, windows.iter().copied())?;
-    let gain = choreo_model::train::music_gain(&ck, &seqs, ck.config.window, 16)
-        .context("measuring the music gain")?;
-    Ok(gain.map(|(own, other)| choreo_eval::report::MusicGain {
-        with_own_music: f64::from(own),
-        with_other_music: f64::from(other),
-    }))
-}
-
 pub fn run(args: Args) -> anyhow::Result<()> {
     let split = match args.split.as_str() {
         "val" | "test" => Split::Test,
         "train" => Split::Train,
         other => bail!("unknown split `{other}`: use `val` (held-out songs) or `train`"),
     };
-    if args.n < 2 {
-        bail!("--n must be at least 2 (diversity needs pairs)");
-    }
-    let corpus = Corpus::load(&args.data)
-        .with_context(|| format!("loading the corpus {}", args.data.display()))?;
-    let windows: Vec<&Window> = corpus.windows(split).collect();
-    if windows.len() < 2 {
-        bail!(
-            "the corpus {} has {} window(s) in the {} split; evaluation needs at least 2",
-            args.data.display(),
-            windows.len(),
-            args.split
-        );
-    }
-    let t_gen = Instant::now();
-    let (ground_truth, generated) = generate_all(&args, &windows, &args.model)?;
-    let gen_s = t_gen.elapsed().as_secs_f64();
-    let (embedder, mut notes) = classifier(&args, &corpus)?;
-
-    let t_eval = Instant::now();
-    let pb = bar((ground_truth.len() + generated.len()) as u64, "scoring");
-    let report = evaluate(
-        &ground_truth,
-        &generated,
-        embedder.as_ref().map(|e| e as &dyn Embedder),
-        &mut |stage, done, _| match stage {
-            Stage::Motions => pb.set_position(done as u64),
-            Stage::Classifier => pb.set_message("style features"),
-        },
-    )
-    .context("computing the metrics")?;
-    pb.finish_and_clear();
-    let eval_s = t_eval.elapsed().as_secs_f64();
-    let mut report = report;
-    notes.insert(
-        0,
-        format!(
-            "model {}, corpus {} ({} split, {} windows), {} dance(s) per piece, seed {}, temperature {}",
-            args.model.display(),
-            args.data.display(),
-            args.split,
-            windows.len(),
-            args.dancers,
-            args.seed,
-            args.temperature
-        ) + &if args.smooth > 0.0 {
-            format!(", HP-smoothed (lambda {})", args.smooth)
-        } else {
-            String::new()
-        } + if args.beat_sync {
-            ", retimed to the beat"
-        } else {
-            ""
-        } + &format!(", {:?} sampler", args.precision)
-            + &match args.bones.bone_tolerance {
-                Some(t) if t > 0.0 => {
-                    format!(", bone constraint {t} ({} redraws)", args.bones.bone_redraws)
-                }
-                _ => String::new(),
+    let opts = EvalOptions {
+        split,
+        n: args.n,
+        dancers: args.dancers,
+        seed: args.seed,
+        temperature: args.temperature,
+        classifier: args.classifier.clone(),
+        classifier_steps: args.classifier_steps,
+        smooth: args.smooth,
+        beat_sync: args.beat_sync,
+        shuffle_music: args.shuffle_music,
+        precision: args.precision.into(),
+        bones: args.bones.options(0.0),
+        music_gain: args.music_gain,
+        ..EvalOptions::new(args.model.clone(), args.data.clone())
+    };
+    let template = "{msg:>12} [{bar:40}] {pos}/{len} ({eta})";
+    let pb = bar(0, template, Some("=> "));
+    let mut stage = "";
+    let report = evaluate(&opts, &mut |p| {
+        let (name, done, total) = match p {
+            EvalProgress::Generating(d, t) => ("generating", d, t),
+            EvalProgress::Classifier(d, t) => ("classifier", d, t),
+            EvalProgress::Scoring(d, t) => ("scoring", d, t),
+            EvalProgress::StyleFeatures => {
+                pb.set_message("style features");
+                return;
             }
-            + if args.shuffle_music {
-                "; control: each dance hears the music of another window"
-            } else {
-                ""
-            },
-    );
-    notes.push(format!(
-        "generation {gen_s:.1} s; metrics {eval_s:.1} s for {} + {} dances",
-        generated.len(),
-        ground_truth.len()
-    ));
-    if args.music_gain {
-        report.music_gain = music_gain(&args.model, &windows)?;
-    }
-    report.notes = notes;
+        };
+        if name != stage {
+            stage = name;
+            pb.reset();
+            pb.set_message(name);
+        }
+        pb.set_length(total as u64);
+        pb.set_position(done as u64);
+    })?;
+    pb.finish_and_clear();
     let json = report
         .write(&args.output)
         .with_context(|| format!("writing {}", args.output.display()))?;
@@ -457,8 +138,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 mod tests {
     use super::*;
     use choreo_data::build::{BuildConfig, build, default_sources};
+    use choreo_data::prep::Preprocessing;
     use choreo_model::TsmtConfig;
-    use choreo_model::train::{TrainConfig, train};
+    use choreo_train::train::{TrainConfig, train};
 
     /// The whole path on real data: a small corpus from the fetched mocap and music, a tiny TSMT
     /// trained for two steps, then `choreo eval` writing both report files.
@@ -480,7 +162,7 @@ mod tests {
         let corpus_dir = tmp.path().join("corpus");
         corpus.save(&corpus_dir).unwrap();
         let prep = Preprocessing::fit(&corpus).unwrap();
-        let seqs = |split| crate::cmd_train::sequences(&prep, corpus.windows(split)).unwrap();
+        let seqs = |split| choreo::sequences(&prep, corpus.windows(split)).unwrap();
         let run_dir = tmp.path().join("run");
         let tc = TrainConfig {
             epochs: 1,
@@ -515,8 +197,8 @@ mod tests {
             smooth: 0.0,
             beat_sync: false,
             shuffle_music: false,
-            precision: crate::cmd_generate::PrecisionArg::F32,
-            bones: crate::cmd_generate::BoneArgs {
+            precision: PrecisionArg::F32,
+            bones: BoneArgs {
                 bone_tolerance: None,
                 bone_redraws: 8,
             },

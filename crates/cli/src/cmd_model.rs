@@ -1,8 +1,10 @@
 //! `choreo bench model`: speed and memory of TSMT training and sampling on this machine.
 
-use anyhow::Context;
+use anyhow::{Context, bail};
 use choreo_model::TsmtConfig;
 use choreo_model::bench::{BenchOptions, run};
+
+use crate::args::PrecisionArg;
 
 /// Measure TSMT training and sampling speed (paper configuration by default).
 ///
@@ -35,29 +37,27 @@ pub struct BenchArgs {
     #[arg(long)]
     skip_train: bool,
     /// Number format of the sampler's weights and KV cache (see `choreo generate --help`).
-    #[arg(long, value_enum, default_value_t = crate::cmd_generate::PrecisionArg::F32)]
-    precision: crate::cmd_generate::PrecisionArg,
+    #[arg(long, value_enum, default_value_t = PrecisionArg::F32)]
+    precision: PrecisionArg,
 }
 
 pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
-    let config = match args.config.as_str() {
-        "paper" => TsmtConfig::paper(),
-        "official" => TsmtConfig::official(),
-        "tiny" => TsmtConfig::tiny(),
-        path => {
+    let config: TsmtConfig = match TsmtConfig::preset(&args.config) {
+        Some(config) => config,
+        None => {
+            let path = &args.config;
             let text = std::fs::read_to_string(path).with_context(|| format!("reading {path}"))?;
             serde_json::from_str(&text)
                 .with_context(|| format!("parsing {path} as a TSMT config"))?
         }
     };
+    if !args.skip_train && !cfg!(feature = "train") {
+        bail!("this choreo was built without training; pass --skip-train");
+    }
     let opts = BenchOptions {
-        config,
-        train_batch: args.batch,
-        train_frames: args.train_frames,
-        train_steps: args.train_steps,
+        config: config.clone(),
         frames: args.frames,
         dancers: args.dancers,
-        skip_train: args.skip_train,
         precision: args.precision.into(),
     };
     println!(
@@ -72,6 +72,16 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
         }
     );
     let report = run(&opts, &mut |line| println!("  {line}"))?;
+    #[cfg(feature = "train")]
+    if !args.skip_train {
+        let train = choreo_train::bench::TrainBenchOptions {
+            config,
+            train_batch: args.batch,
+            train_frames: args.train_frames,
+            train_steps: args.train_steps,
+        };
+        choreo_train::bench::run(&train, &mut |line| println!("  {line}"))?;
+    }
     println!("  parameters: {}", report.params);
     Ok(())
 }

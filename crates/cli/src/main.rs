@@ -5,12 +5,15 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod args;
 mod cmd_audio;
 mod cmd_data;
+#[cfg(feature = "train")]
 mod cmd_eval;
 mod cmd_generate;
 mod cmd_model;
 mod cmd_motion;
+#[cfg(feature = "train")]
 mod cmd_train;
 
 // Training allocates and frees tensors of up to hundreds of MB every step; glibc hands such
@@ -53,7 +56,9 @@ enum Command {
     /// Build the paired music-dance training corpus.
     #[command(subcommand)]
     Data(cmd_data::Command),
+    #[cfg(feature = "train")]
     Train(cmd_train::Args),
+    #[cfg(feature = "train")]
     Eval(cmd_eval::Args),
     /// Print speed figures (audio front end, model training and sampling).
     #[command(subcommand)]
@@ -85,7 +90,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Motion(cmd) => cmd_motion::run(cmd),
         Command::Audio(cmd) => cmd_audio::run(cmd),
         Command::Data(cmd) => cmd_data::run(cmd),
+        #[cfg(feature = "train")]
         Command::Train(args) => cmd_train::run(args),
+        #[cfg(feature = "train")]
         Command::Eval(args) => cmd_eval::run(args),
         Command::Bench(BenchCommand::Audio(args)) => cmd_audio::bench(args),
         Command::Bench(BenchCommand::Model(args)) => cmd_model::bench(args),

@@ -13,13 +13,28 @@ use std::process::Command;
 
 /// The pinned outputs: (file name, extra arguments, SHA-256 of each file written).
 const PINS: &[(&str, &[&str], &[&str])] = &[
-    ("dance.bvh", &[], &["077a1ab218fddca5942aff928babf8b8a5276c7c5bd3343fff7809a196f10fac"]),
-    ("dance.npz", &[], &["886755eed50a1944db3c54c0d2ebea8277612a9ab3d577dcd38dacf8fa002eee"]),
-    ("dance.json", &[], &["eb9456c28b0bef26b48917f04fb6e5fde35751665ad39e105e785d54bb52fbcd"]),
+    (
+        "dance.bvh",
+        &[],
+        &["077a1ab218fddca5942aff928babf8b8a5276c7c5bd3343fff7809a196f10fac"],
+    ),
+    (
+        "dance.npz",
+        &[],
+        &["886755eed50a1944db3c54c0d2ebea8277612a9ab3d577dcd38dacf8fa002eee"],
+    ),
+    (
+        "dance.json",
+        &[],
+        &["eb9456c28b0bef26b48917f04fb6e5fde35751665ad39e105e785d54bb52fbcd"],
+    ),
     (
         "crowd.bvh",
         &["--dancers", "2", "--seconds", "10"],
-        &["c0f005a0583667b510e6e0eddc67f89d4b5cbaeb10d28b2a0c2873c26ddfa1f4", "c76993e8f163cee515adbd3c1d453453d9475cff8034fc8f95c8074badda23e3"],
+        &[
+            "c0f005a0583667b510e6e0eddc67f89d4b5cbaeb10d28b2a0c2873c26ddfa1f4",
+            "c76993e8f163cee515adbd3c1d453453d9475cff8034fc8f95c8074badda23e3",
+        ],
     ),
 ];
 
@@ -56,11 +71,7 @@ fn generate(out: &str, extra: &[&str]) -> Vec<String> {
         .env_remove("CHOREO_MODEL")
         .output()
         .expect("choreo runs");
-    assert!(
-        o.status.success(),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let mut written: Vec<PathBuf> = std::fs::read_dir(dir.path())
         .unwrap()
         .map(|e| e.unwrap().path())

@@ -9,6 +9,7 @@
 
 use crate::DataError;
 use crate::choreograph::{Choreography, Placement};
+use choreo_motion::{Fps, Motion, Skeleton};
 use npyz::WriterBuilder;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -51,6 +52,25 @@ pub struct Window {
 impl Window {
     pub fn num_frames(&self) -> usize {
         self.beats.len()
+    }
+
+    /// The window's dance as a 24 fps H36M [`Motion`].
+    pub fn motion(&self) -> Result<Motion, DataError> {
+        Ok(Motion::new(
+            Fps::new(FPS)?,
+            Skeleton::h36m(),
+            self.positions.clone(),
+        )?)
+    }
+
+    /// Times (s) of the music beats of the window, from its first frame.
+    pub fn beat_times(&self) -> Vec<f64> {
+        self.beats
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| **b)
+            .map(|(f, _)| f as f64 / FPS)
+            .collect()
     }
 }
 
@@ -279,7 +299,7 @@ impl Corpus {
         let mut npz = npyz::npz::NpzWriter::new(std::io::BufWriter::new(file));
         {
             let mut a = npz
-                .array::<f32>("positions", Default::default())?
+                .array::<f32>("positions", crate::npz_entry())?
                 .default_dtype()
                 .shape(&[n, w, JOINTS as u64, 3])
                 .begin_nd()?;
@@ -290,7 +310,7 @@ impl Corpus {
         }
         {
             let mut a = npz
-                .array::<f32>("mfcc", Default::default())?
+                .array::<f32>("mfcc", crate::npz_entry())?
                 .default_dtype()
                 .shape(&[n, w, 26])
                 .begin_nd()?;
@@ -301,7 +321,7 @@ impl Corpus {
         }
         {
             let mut a = npz
-                .array::<u8>("beats", Default::default())?
+                .array::<u8>("beats", crate::npz_entry())?
                 .default_dtype()
                 .shape(&[n, w])
                 .begin_nd()?;

@@ -54,3 +54,9 @@ pub mod warp;
 
 pub use corpus::{Corpus, Manifest, Split, Window};
 pub use error::DataError;
+
+/// Options of an `.npz` entry: a fixed entry time (the zip epoch, 1980-01-01) instead of the
+/// clock's, so the same input gives the same bytes.
+pub(crate) fn npz_entry() -> zip::write::FileOptions {
+    zip::write::FileOptions::default().last_modified_time(zip::DateTime::default())
+}

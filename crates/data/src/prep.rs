@@ -68,14 +68,6 @@ pub struct Encoded {
     pub beats: Vec<bool>,
 }
 
-fn window_motion(w: &Window) -> Result<Motion, DataError> {
-    Ok(Motion::new(
-        Fps::new(FPS)?,
-        Skeleton::h36m(),
-        w.positions.clone(),
-    )?)
-}
-
 impl Preprocessing {
     /// Fits the quantizer, MFCC statistics, floor clearance and seed poses on the training
     /// windows of `corpus`.
@@ -88,7 +80,7 @@ impl Preprocessing {
         let mut seeds = Vec::new();
         let mut last_song = String::new();
         for w in corpus.windows(Split::Train) {
-            let (root, rel) = to_root_relative(&window_motion(w)?)?;
+            let (root, rel) = to_root_relative(&w.motion()?)?;
             for (r, p) in root.iter().zip(&rel) {
                 poses.extend_from_slice(p);
                 let low = p.chunks_exact(3).map(|c| c[1]).fold(0f32, f32::min);
@@ -178,7 +170,7 @@ impl Preprocessing {
 
     /// A window as model arrays.
     pub fn encode(&self, w: &Window) -> Result<Encoded, DataError> {
-        let (_, rel) = to_root_relative(&window_motion(w)?)?;
+        let (_, rel) = to_root_relative(&w.motion()?)?;
         Ok(Encoded {
             tokens: self.encode_poses(&rel),
             mfcc: self.normalise_mfcc(&w.mfcc),
@@ -326,7 +318,7 @@ mod tests {
         assert_eq!(motion.num_frames(), 480);
         // Decoded poses match the originals to within a bin; the lowest joint sits at the
         // floor clearance.
-        let (_, rel) = to_root_relative(&window_motion(w).unwrap()).unwrap();
+        let (_, rel) = to_root_relative(&w.motion().unwrap()).unwrap();
         let (root2, rel2) = to_root_relative(&motion).unwrap();
         for (a, b) in rel.iter().zip(&rel2) {
             for d in 0..48 {

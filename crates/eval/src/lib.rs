@@ -18,7 +18,7 @@
 //! (any frame rate; lengths that references state in frames are scaled) and music beat times in
 //! seconds. Style-classifier features (FID, A-seq-D, I-seq-D, S-music-D) come in through the
 //! [`report::Embedder`] trait, which the CLI implements with the classifier of
-//! `choreo_model::classifier`, so this crate stays free of the ML framework.
+//! `choreo_train::classifier`, so this crate stays free of the ML framework.
 //!
 //! Checking: every formula is compared with an independent numpy/scipy/mir_eval version of the
 //! published reference code (`tools/oracles/eval_{fid,bas,features}.py`, run by the unit tests

@@ -1,5 +1,6 @@
-//! Benchmarks behind `choreo bench model`: training step time, sampling speed for one dancer and
-//! for a batch, and peak resident memory of each phase. They print figures; no test times them.
+//! Sampling benchmarks behind `choreo bench model`: speed for one dancer and for a batch, and
+//! the peak resident memory of each phase (the training step is timed by `choreo_train::bench`).
+//! They print figures; no test times them.
 //!
 //! Peak memory is Linux's `VmHWM` from `/proc/self/status`, reset before each phase by writing
 //! `5` to `/proc/self/clear_refs` (where that is not permitted the figure is the process peak).
@@ -9,28 +10,17 @@ use std::time::Instant;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::adam::{Adam, AdamHyper};
-use crate::train::training_device;
-use crate::tsmt::{Batch, DropoutRng, Tsmt};
 use crate::{Checkpoint, GenerateRequest, ModelError, Precision, Sampler, TsmtConfig};
 
 /// What to measure.
 #[derive(Clone, Debug)]
 pub struct BenchOptions {
-    /// Model configuration (the targets are for [`TsmtConfig::paper`]).
+    /// Model configuration (default: [`TsmtConfig::paper`], the size the paper trains).
     pub config: TsmtConfig,
-    /// Windows per training batch (32).
-    pub train_batch: usize,
-    /// Frames per training window (240).
-    pub train_frames: usize,
-    /// Timed training steps (after one warm-up step).
-    pub train_steps: usize,
     /// Frames generated per dancer (960: the first 480 fill the window, the rest slide it).
     pub frames: usize,
     /// Dancers of the batched sampling run (64).
     pub dancers: usize,
-    /// Skip the training measurement.
-    pub skip_train: bool,
     /// Number format of the sampler's weights and KV cache.
     pub precision: Precision,
 }
@@ -39,12 +29,8 @@ impl Default for BenchOptions {
     fn default() -> Self {
         BenchOptions {
             config: TsmtConfig::paper(),
-            train_batch: 32,
-            train_frames: 240,
-            train_steps: 3,
             frames: 960,
             dancers: 64,
-            skip_train: false,
             precision: Precision::F32,
         }
     }
@@ -55,10 +41,6 @@ impl Default for BenchOptions {
 pub struct BenchReport {
     /// Scalar parameters of the model.
     pub params: usize,
-    /// Mean seconds per training step (forward + backward + Adam), if measured.
-    pub train_step_s: Option<f64>,
-    /// Peak RSS of the training phase, MiB.
-    pub train_peak_mib: Option<f64>,
     /// Milliseconds per generated frame for one dancer, over all generated frames.
     pub one_ms_per_frame: f64,
     /// The same while the context fills (frames up to the window).
@@ -82,14 +64,16 @@ pub fn cpu_seconds() -> Option<f64> {
     Some(ticks / 100.0)
 }
 
-fn cpu_since(start: Option<f64>) -> f64 {
+/// CPU seconds since `start` (a [`cpu_seconds`] reading); NaN where the platform has none.
+pub fn cpu_since(start: Option<f64>) -> f64 {
     match (start, cpu_seconds()) {
         (Some(a), Some(b)) => b - a,
         _ => f64::NAN,
     }
 }
 
-fn reset_peak() {
+/// Starts a new peak-memory phase (Linux; elsewhere the peak stays the process peak).
+pub fn reset_peak() {
     let _ = std::fs::write("/proc/self/clear_refs", "5");
 }
 
@@ -121,7 +105,7 @@ fn random_request(cfg: &TsmtConfig, frames: usize, dancers: usize) -> GenerateRe
     }
 }
 
-/// Runs the benchmark; `log` receives a line per phase as it finishes.
+/// Runs the sampling benchmark; `log` receives a line per phase as it finishes.
 pub fn run(opts: &BenchOptions, log: &mut dyn FnMut(&str)) -> Result<BenchReport, ModelError> {
     let cfg = &opts.config;
     cfg.validate()?;
@@ -172,63 +156,8 @@ pub fn run(opts: &BenchOptions, log: &mut dyn FnMut(&str)) -> Result<BenchReport
         batch_frames_per_s / 24.0
     ));
 
-    // Training step.
-    let (train_step_s, train_peak_mib) = if opts.skip_train {
-        (None, None)
-    } else {
-        reset_peak();
-        let device = training_device();
-        let mut net = Tsmt::new(cfg, 0, &device)?;
-        let mut adam = Adam::new(
-            AdamHyper {
-                beta1: 0.9,
-                beta2: 0.999,
-                eps: 1e-8,
-                weight_decay: 1e-5,
-                grad_clip: Some(0.25),
-            },
-            &net.params,
-        );
-        let mut rng = ChaCha8Rng::seed_from_u64(4);
-        let (b, t) = (
-            opts.train_batch.max(1),
-            opts.train_frames.clamp(2, cfg.window),
-        );
-        let batch = Batch::random(cfg, b, t, 1.0, 0.1, &mut rng);
-        let mut times = Vec::new();
-        let mut cpu = 0.0;
-        for step in 0..=opts.train_steps.max(1) {
-            let c0 = cpu_seconds();
-            let t0 = Instant::now();
-            let mut drop = DropoutRng::new(step as u64, cfg.dropout);
-            let loss = net.loss_inner(&batch, Some(&mut drop))?;
-            let grads = loss.backward();
-            let p = std::mem::take(&mut net.params);
-            let (p, _) = adam.update(p, &grads, 1e-4)?;
-            net.params = p;
-            // Reading a value forces the lazy backend to finish the step.
-            let _ = net.params[0]
-                .clone()
-                .slice([0..1, 0..1])
-                .into_scalar::<f32>();
-            if step > 0 {
-                times.push(t0.elapsed().as_secs_f64());
-                cpu += cpu_since(c0);
-            }
-        }
-        let mean = times.iter().sum::<f64>() / times.len() as f64;
-        let peak = peak_rss_mib().unwrap_or(f64::NAN);
-        log(&format!(
-            "training: {mean:.3} s/step for batch {b} x {t} frames ({:.0} frames/s); CPU {:.3} s/step; peak {peak:.0} MiB",
-            (b * (t - 1)) as f64 / mean,
-            cpu / times.len() as f64
-        ));
-        (Some(mean), Some(peak))
-    };
     Ok(BenchReport {
         params,
-        train_step_s,
-        train_peak_mib,
         one_ms_per_frame,
         one_ms_per_frame_filling,
         one_peak_mib,

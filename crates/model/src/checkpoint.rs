@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::layout::Layout;
 use crate::store::{TensorFile, to_safetensors, write_atomic};
-use crate::train::TrainConfig;
+use crate::train_config::TrainConfig;
 use crate::{ModelError, TsmtConfig};
 
 /// Training progress stored next to the weights.
@@ -36,7 +36,7 @@ pub struct TrainState {
 }
 
 /// Adam first moments, second moments (layout order) and step count.
-pub(crate) type OptimizerState = (Vec<Vec<f32>>, Vec<Vec<f32>>, u64);
+pub type OptimizerState = (Vec<Vec<f32>>, Vec<Vec<f32>>, u64);
 
 /// A saved model: configuration, preprocessing blob, weights, and optional training state.
 #[derive(Clone, Debug)]
@@ -46,11 +46,11 @@ pub struct Checkpoint {
     /// Opaque preprocessing (quantizer, feature normalisation) supplied by the caller of training.
     pub preprocessing: serde_json::Value,
     /// Weights in layout order.
-    pub(crate) weights: Vec<Vec<f32>>,
+    pub weights: Vec<Vec<f32>>,
     /// Training state (present in checkpoints written by the training loop).
     pub train_state: Option<TrainState>,
     /// Adam first and second moments in layout order, with the Adam step count.
-    pub(crate) optimizer: Option<OptimizerState>,
+    pub optimizer: Option<OptimizerState>,
 }
 
 const CONFIG: &str = "config.json";

@@ -160,6 +160,16 @@ impl TsmtConfig {
         }
     }
 
+    /// A preset by name: `paper`, `official` or `tiny` (None for any other name).
+    pub fn preset(name: &str) -> Option<TsmtConfig> {
+        match name {
+            "paper" => Some(TsmtConfig::paper()),
+            "official" => Some(TsmtConfig::official()),
+            "tiny" => Some(TsmtConfig::tiny()),
+            _ => None,
+        }
+    }
+
     /// A small model for tests: same data layout (48 x 300 tokens), narrow streams, no dropout,
     /// 64-frame window.
     pub fn tiny() -> Self {

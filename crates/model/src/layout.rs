@@ -14,7 +14,7 @@ use crate::config::{HeadKind, TsmtConfig};
 
 /// How a parameter is initialised (PyTorch's defaults for the corresponding layers).
 #[derive(Clone, Copy, Debug)]
-pub(crate) enum Init {
+pub enum Init {
     /// U(-b, b) with b = 1/sqrt(fan_in): `nn.Linear` / `nn.Conv1d` weights and biases.
     Uniform(f32),
     /// N(0, 1): `nn.Embedding`.
@@ -27,7 +27,7 @@ pub(crate) enum Init {
 
 /// Name, shape and initialisation of one parameter.
 #[derive(Clone, Debug)]
-pub(crate) struct Spec {
+pub struct Spec {
     pub name: String,
     pub shape: [usize; 2],
     pub init: Init,
@@ -35,7 +35,7 @@ pub(crate) struct Spec {
 
 /// A linear map `y = x W (+ b)`.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct Lin {
+pub struct Lin {
     pub w: usize,
     pub b: Option<usize>,
     pub d_in: usize,
@@ -44,14 +44,14 @@ pub(crate) struct Lin {
 
 /// LayerNorm gain and bias.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct Ln {
+pub struct Ln {
     pub g: usize,
     pub b: usize,
 }
 
 /// One post-LN transformer block: `x = LN(x + Attn(x)); x = LN(x + FF(x))`.
 #[derive(Clone, Debug)]
-pub(crate) struct Block {
+pub struct Block {
     /// Fused query/key/value projection `[d_model, 3 * n_heads * d_head]` (q, then k, then v).
     pub qkv: Lin,
     pub out: Lin,
@@ -65,14 +65,14 @@ pub(crate) struct Block {
 
 /// A stack of blocks.
 #[derive(Clone, Debug)]
-pub(crate) struct Stream {
+pub struct Stream {
     pub blocks: Vec<Block>,
     pub d_model: usize,
 }
 
 /// Per-frame audio embedding: MFCC `Linear(26, 30) + tanh` and/or the beat embedding `[3, 30]`.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct AudioIn {
+pub struct AudioIn {
     pub mfcc: Option<Lin>,
     pub beat: Option<usize>,
     pub dim: usize,
@@ -80,7 +80,7 @@ pub(crate) struct AudioIn {
 
 /// Output head.
 #[derive(Clone, Copy, Debug)]
-pub(crate) enum Head {
+pub enum Head {
     /// `W^X z^X + b (+ W^A z^A)`, each to `pose_dims * n_bins`.
     Paper { wx: Lin, wa: Option<Lin> },
     /// `concat(z^X, z^A) -> fuse -> [pose_dims, rank] -> out (shared) -> n_bins`.
@@ -89,7 +89,7 @@ pub(crate) enum Head {
 
 /// All parameters of one configuration.
 #[derive(Clone, Debug)]
-pub(crate) struct Layout {
+pub struct Layout {
     pub specs: Vec<Spec>,
     /// Shared token embedding `[n_bins, embed_dim]`.
     pub tok_emb: usize,
@@ -257,7 +257,7 @@ impl Layout {
 }
 
 /// Box-Muller draw of one N(0, 1) value.
-pub(crate) fn standard_normal(rng: &mut impl Rng) -> f32 {
+pub fn standard_normal(rng: &mut impl Rng) -> f32 {
     let u1: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
     let u2: f64 = rng.random();
     ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
@@ -265,7 +265,7 @@ pub(crate) fn standard_normal(rng: &mut impl Rng) -> f32 {
 
 /// Sinusoidal position table `[len, d]` (Vaswani et al. 2017): `PE[p, 2i] = sin(p / 10000^(2i/d))`,
 /// `PE[p, 2i+1] = cos(p / 10000^(2i/d))`.
-pub(crate) fn sinusoid_table(len: usize, d: usize) -> Vec<f32> {
+pub fn sinusoid_table(len: usize, d: usize) -> Vec<f32> {
     let mut out = vec![0.0f32; len * d];
     for p in 0..len {
         for i in 0..d / 2 {

@@ -1,59 +1,65 @@
-//! TSMT, the Two-Stream Motion Transformer of "Learning to Generate Diverse Dance Motions with
-//! Transformer" (paper section 3): model, training loop, checkpoints and a real-time sampler.
+//! TSMT inference: the Two-Stream Motion Transformer of "Learning to Generate Diverse Dance
+//! Motions with Transformer" (paper section 3) as configuration, checkpoints and a real-time
+//! sampler, in plain Rust without an ML framework.
 //!
 //! The crate works on plain arrays: each frame is `pose_dims` (48) tokens in `0..n_bins` (300)
 //! plus a 26-d normalised MFCC vector and a beat flag; it knows nothing of motion or audio files.
-//! burn (the `flex` CPU backend by default, `cuda`/`wgpu` behind features) trains the model; a
-//! fused plain-Rust engine with a KV cache samples from it.
+//! Training (the burn model, the training loop, the style classifier) is the `choreo-train`
+//! crate, which builds on this one; nothing here depends on burn.
 //!
 //! Modules, one concept each:
 //! - [`config`]: [`TsmtConfig`] and its presets (`paper`, `official`, `tiny`) and ablation variants;
-//! - `layout`: the named parameters of a configuration, shared by training and inference;
-//! - [`tsmt`]: the burn model (forward, loss) used for training and as the reference forward;
-//! - [`train`]: the resumable training loop (`adam`: its optimiser);
-//! - [`checkpoint`]: atomic checkpoint folders (safetensors + JSON);
+//! - [`layout`]: the named parameters of a configuration, shared by training and inference;
+//! - [`checkpoint`]: atomic checkpoint folders (safetensors + JSON); [`store`]: their tensor files;
+//! - [`train_config`]: the training hyper-parameters a checkpoint records;
 //! - `engine` + `kernels` + `int8`: the fused KV-cached decode step (f32, f16 or int8);
 //!   `token_sampler`: per-coordinate draws;
 //! - [`sample`]: [`Sampler`], N dancers per song with a sliding window (`bones`: the optional
 //!   bone-length constraint);
-//! - [`bench`](mod@bench): the figures behind `choreo bench model`.
+//! - [`bench`](mod@bench): the sampling figures behind `choreo bench model`.
 //!
-//! ```no_run
-//! use choreo_model::{Sequence, TsmtConfig, train::{train, TrainConfig}};
+//! ```
+//! use choreo_model::{Checkpoint, GenerateRequest, Sampler, TsmtConfig, layout::Layout};
 //! # fn main() -> Result<(), choreo_model::ModelError> {
-//! let seq = Sequence { tokens: vec![150; 100 * 48], mfcc: vec![0.0; 100 * 26], beats: vec![false; 100] };
-//! let cfg = TrainConfig { epochs: 1, window: 64, ..TrainConfig::default() };
-//! let summary = train(&TsmtConfig::tiny(), &cfg, &[seq.clone()], &[seq], "run".as_ref(),
-//!     serde_json::json!({}), false, &mut |_| {})?;
-//! println!("final validation loss {:?}", summary.final_val_loss);
+//! let cfg = TsmtConfig::tiny();
+//! let ck = Checkpoint::new(cfg.clone(), serde_json::json!({}), Layout::new(&cfg).init(0))?;
+//! let request = GenerateRequest {
+//!     seed_tokens: vec![150; cfg.pose_dims],
+//!     mfcc: vec![0.0; 48 * cfg.mfcc_dims],
+//!     beats: vec![false; 48],
+//!     frames: 48,
+//!     dancers: 2,
+//!     temperature: 1.0,
+//!     top_k: None,
+//!     top_p: None,
+//!     seed: 7,
+//!     bones: None,
+//! };
+//! let dances = Sampler::new(&ck)?.generate(&request, &mut |_| {})?;
+//! assert_eq!(dances[1].len(), 48 * cfg.pose_dims);
 //! # Ok(()) }
 //! ```
 
-mod adam;
 pub mod bench;
 mod bones;
 pub mod checkpoint;
-pub mod classifier;
 pub mod config;
 mod engine;
 mod error;
-#[cfg(test)]
-mod gradcheck;
 mod int8;
 mod kernels;
-pub(crate) mod layout;
+pub mod layout;
 pub mod sample;
-mod store;
+pub mod store;
 mod token_sampler;
-pub mod train;
-pub mod tsmt;
+pub mod train_config;
 
 pub use bones::BoneConstraint;
 pub use checkpoint::Checkpoint;
 pub use config::{AudioFeatures, HeadKind, StreamConfig, Streams, TsmtConfig};
 pub use error::ModelError;
 pub use sample::{GenerateRequest, Precision, Sampler};
-pub use tsmt::{Batch, Tsmt};
+pub use train_config::TrainConfig;
 
 /// One training or conditioning sequence on the model's 24 fps frame grid.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -69,7 +75,7 @@ pub struct Sequence {
 /// The music the model hears at frames `start .. start + frames`: MFCC rows and beat flags taken
 /// `cfg.audio_lookahead` frames later, with zero MFCC (the feature mean) and no beat past the end
 /// of the song. Training batches and the sampler both read music through this, so the two agree.
-pub(crate) fn heard_audio(
+pub fn heard_audio(
     cfg: &TsmtConfig,
     mfcc: &[f32],
     beats: &[bool],
@@ -87,6 +93,13 @@ pub(crate) fn heard_audio(
     heard_beats.extend_from_slice(&beats[from..to]);
     heard_beats.resize(frames, false);
     (heard_mfcc, heard_beats)
+}
+
+/// The shuffled-music control's pairing: item `index` of `len` hears the music of the item half
+/// the list away. Half the list away, not a neighbour, because neighbouring corpus windows
+/// usually come from the same song. Used by `choreo eval --shuffle-music` and by the music gain.
+pub fn shuffled_partner(index: usize, len: usize) -> usize {
+    (index + len / 2) % len.max(1)
 }
 
 impl Sequence {

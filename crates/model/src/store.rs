@@ -8,12 +8,12 @@ use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 use crate::ModelError;
 
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder, fsync, rename.
-pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
     choreo_atomic::write(path, bytes).map_err(|e| ModelError::io(path, e))
 }
 
 /// Serialises `(name, shape, values)` triples as f32 safetensors with string metadata.
-pub(crate) fn to_safetensors(
+pub fn to_safetensors(
     tensors: &[(String, [usize; 2], &[f32])],
     metadata: HashMap<String, String>,
     path: &Path,
@@ -38,7 +38,7 @@ pub(crate) fn to_safetensors(
 }
 
 /// A parsed safetensors file.
-pub(crate) struct TensorFile {
+pub struct TensorFile {
     bytes: Vec<u8>,
     path: std::path::PathBuf,
 }

@@ -19,9 +19,9 @@ use burn::tensor::{Device, Int, Tensor, TensorData};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::config::TsmtConfig;
-use crate::layout::{Block, Head, Layout, Lin, Ln, Stream, sinusoid_table};
-use crate::{ModelError, Sequence, heard_audio};
+use choreo_model::config::TsmtConfig;
+use choreo_model::layout::{Block, Head, Layout, Lin, Ln, Stream, sinusoid_table};
+use choreo_model::{ModelError, Sequence, heard_audio};
 
 /// A batch of equally long windows, frame-major, ready for [`Tsmt::loss`].
 #[derive(Clone, Debug)]
@@ -207,11 +207,6 @@ impl Tsmt {
     /// Number of scalar parameters.
     pub fn num_params(&self) -> usize {
         self.layout.num_params()
-    }
-
-    /// Parameter names in layout order.
-    pub fn param_names(&self) -> Vec<String> {
-        self.layout.specs.iter().map(|s| s.name.clone()).collect()
     }
 
     /// Copies the weights to plain vectors (layout order).

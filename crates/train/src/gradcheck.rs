@@ -4,8 +4,8 @@ use burn::tensor::Device;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::config::{HeadKind, StreamConfig, Streams, TsmtConfig};
 use crate::tsmt::{Batch, Tsmt};
+use choreo_model::config::{HeadKind, StreamConfig, Streams, TsmtConfig};
 
 fn micro() -> TsmtConfig {
     TsmtConfig {

@@ -6,7 +6,7 @@
 
 use burn::tensor::{Gradients, Tensor};
 
-use crate::ModelError;
+use choreo_model::ModelError;
 
 /// Adam hyper-parameters (PyTorch defaults except where the paper says otherwise).
 #[derive(Clone, Copy, Debug)]

@@ -3,10 +3,10 @@
 //! the loss at least 5x and greedy sampling from each clip's first frame must reproduce the clip
 //! within the quantisation error + 1 cm (MPJPE).
 
-use choreo_model::train::{TrainConfig, train};
 use choreo_model::{Checkpoint, GenerateRequest, Sampler, Sequence, StreamConfig, TsmtConfig};
 use choreo_motion::quantize::Quantizer;
 use choreo_motion::{Fps, pose};
+use choreo_train::train::{TrainConfig, train};
 
 const FRAMES: usize = 36;
 

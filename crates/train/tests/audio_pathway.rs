@@ -2,8 +2,8 @@
 //! model learns to read it. Here one coordinate jumps on every beat, and the beats fall at random,
 //! so the pose history cannot predict them.
 
-use choreo_model::train::{TrainConfig, music_gain, train};
 use choreo_model::{AudioFeatures, Checkpoint, Sampler, Sequence, TsmtConfig};
+use choreo_train::train::{TrainConfig, music_gain, train};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

@@ -16,7 +16,7 @@
 //! windows.
 //!
 //! ```no_run
-//! use choreo_model::classifier::{ClassifierConfig, LabeledPoses, StyleClassifier};
+//! use choreo_train::classifier::{ClassifierConfig, LabeledPoses, StyleClassifier};
 //! # fn main() -> Result<(), choreo_model::ModelError> {
 //! let train = vec![LabeledPoses { poses: vec![0.0; 240 * 48], label: 0 },
 //!                  LabeledPoses { poses: vec![1.0; 240 * 48], label: 1 }];
@@ -37,10 +37,10 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::ModelError;
 use crate::adam::{Adam, AdamHyper};
-use crate::layout::sinusoid_table;
-use crate::store::{TensorFile, to_safetensors, write_atomic};
+use choreo_model::ModelError;
+use choreo_model::layout::sinusoid_table;
+use choreo_model::store::{TensorFile, to_safetensors, write_atomic};
 
 /// Hyper-parameters of the classifier and its training, with their defaults.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -10,8 +10,8 @@ use std::time::Instant;
 
 use choreo_eval::EvalError;
 use choreo_eval::report::{Embedder, Sample, WithChunks, evaluate};
-use choreo_model::classifier::{ClassifierConfig, LabeledPoses, StyleClassifier};
 use choreo_motion::{Fps, Motion, io, pose, resample, retarget};
+use choreo_train::classifier::{ClassifierConfig, LabeledPoses, StyleClassifier};
 
 struct Clf(StyleClassifier);
 

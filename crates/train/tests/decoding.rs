@@ -2,9 +2,8 @@
 
 use burn::tensor::Device;
 use choreo_model::sample::window_start;
-use choreo_model::{
-    AudioFeatures, Batch, Checkpoint, HeadKind, Sampler, Sequence, Streams, Tsmt, TsmtConfig,
-};
+use choreo_model::{AudioFeatures, Checkpoint, HeadKind, Sampler, Sequence, Streams, TsmtConfig};
+use choreo_train::{Batch, Tsmt};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use choreo_model::train::{TrainConfig, TrainSummary, train};
 use choreo_model::{Checkpoint, Sequence, TsmtConfig};
+use choreo_train::train::{TrainConfig, TrainSummary, train};
 
 const CHILD_ENV: &str = "CHOREO_MODEL_RESUME_CHILD_DIR";
 

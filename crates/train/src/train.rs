@@ -15,118 +15,12 @@ use std::time::Instant;
 use burn::tensor::Device;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
 
 use crate::adam::{Adam, AdamHyper};
-use crate::checkpoint::{Checkpoint, TrainState};
 use crate::tsmt::{Batch, DropoutRng, Tsmt};
-use crate::{ModelError, Sequence, TsmtConfig};
-
-/// Training hyper-parameters; every field has a default, so a TOML file may name only some.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct TrainConfig {
-    /// Passes over the training windows.
-    pub epochs: usize,
-    /// Windows per optimizer step (32).
-    pub batch_size: usize,
-    /// Initial Adam learning rate (1e-4).
-    pub lr: f32,
-    /// Learning-rate factor applied every `decay_every_epochs` epochs (0.3).
-    pub lr_decay: f32,
-    /// Epochs between learning-rate decays (the paper: 200).
-    pub decay_every_epochs: usize,
-    /// L2 weight decay added to the gradient (1e-5).
-    pub weight_decay: f32,
-    /// Maximum global L2 norm of the gradient (0.25); 0 disables clipping.
-    pub grad_clip: f32,
-    /// Frames per training window (480 = 20 s at 24 fps); at most the model's window.
-    pub window: usize,
-    /// Frames between window starts (`None`: window / 2, i.e. 50% overlap).
-    pub hop: Option<usize>,
-    /// Write a checkpoint every this many optimizer steps (also at each epoch end).
-    pub checkpoint_every_steps: u64,
-    /// Seed of all randomness.
-    pub seed: u64,
-    /// Adam epsilon (PyTorch's 1e-8; burn's own default would be 1e-5).
-    pub adam_eps: f32,
-    /// Stop (with a checkpoint) after this many steps in total; `None`: run all epochs.
-    pub max_steps: Option<u64>,
-    /// Start from the weights of this model or checkpoint folder instead of a fresh
-    /// initialisation (fine-tuning); see [`carry_over_weights`] for what carries over.
-    pub init_from: Option<PathBuf>,
-    /// Tempo augmentation: each training window is replayed at a playback rate that drifts
-    /// smoothly within `[1 / (1 + j), 1 + j]` (motion and music together, so they stay paired).
-    /// A song's tempo is constant, so without it the pose history alone predicts the next
-    /// motion beat; with a drifting tempo only the music can. 0 disables it.
-    pub tempo_jitter: f32,
-}
-
-impl Default for TrainConfig {
-    fn default() -> Self {
-        TrainConfig {
-            epochs: 400,
-            batch_size: 32,
-            lr: 1e-4,
-            lr_decay: 0.3,
-            decay_every_epochs: 200,
-            weight_decay: 1e-5,
-            grad_clip: 0.25,
-            window: 480,
-            hop: None,
-            checkpoint_every_steps: 500,
-            seed: 0,
-            adam_eps: 1e-8,
-            max_steps: None,
-            init_from: None,
-            tempo_jitter: 0.0,
-        }
-    }
-}
-
-impl TrainConfig {
-    fn validate(&self, model: &TsmtConfig) -> Result<(), ModelError> {
-        let bad = |m: String| Err(ModelError::Config(m));
-        if self.batch_size == 0 {
-            return bad("batch_size must be positive".into());
-        }
-        if self.window < 2 || self.window > model.window {
-            return bad(format!(
-                "training window {} must be in 2..={} (the model window)",
-                self.window, model.window
-            ));
-        }
-        if self.hop == Some(0) {
-            return bad("hop must be positive".into());
-        }
-        let positive = |v: f32| v > 0.0 && v.is_finite();
-        if !positive(self.lr) || !positive(self.lr_decay) {
-            return bad("lr and lr_decay must be positive".into());
-        }
-        if self.decay_every_epochs == 0 || self.checkpoint_every_steps == 0 {
-            return bad("decay_every_epochs and checkpoint_every_steps must be positive".into());
-        }
-        if !(self.weight_decay >= 0.0 && self.grad_clip >= 0.0 && self.adam_eps > 0.0) {
-            return bad("weight_decay and grad_clip must be >= 0, adam_eps > 0".into());
-        }
-        Ok(())
-    }
-
-    /// Learning rate during `epoch` (step decay).
-    pub fn lr_at(&self, epoch: usize) -> f32 {
-        self.lr * self.lr_decay.powi((epoch / self.decay_every_epochs) as i32)
-    }
-
-    /// The part of the configuration that must not change when resuming.
-    fn resume_key(&self) -> TrainConfig {
-        TrainConfig {
-            epochs: 0,
-            max_steps: None,
-            checkpoint_every_steps: 1,
-            ..self.clone()
-        }
-    }
-}
+use choreo_model::checkpoint::{Checkpoint, TrainState};
+pub use choreo_model::train_config::TrainConfig;
+use choreo_model::{ModelError, Sequence, TsmtConfig, shuffled_partner};
 
 /// Reported after every optimizer step (and with `val_loss` after each epoch).
 #[derive(Clone, Debug)]
@@ -239,8 +133,8 @@ pub fn carry_over_weights(
     model: &TsmtConfig,
     weights: &mut [Vec<f32>],
 ) -> (usize, usize) {
-    let old_layout = crate::layout::Layout::new(&old.config);
-    let new_layout = crate::layout::Layout::new(model);
+    let old_layout = choreo_model::layout::Layout::new(&old.config);
+    let new_layout = choreo_model::layout::Layout::new(model);
     let (mut whole, mut part) = (0, 0);
     for (spec, w) in new_layout.specs.iter().zip(weights.iter_mut()) {
         let Some((o, ow)) = old_layout
@@ -346,7 +240,7 @@ pub fn validation_loss(
 }
 
 /// How much a model listens: its teacher-forced loss (nats per coordinate) on `seqs` with their
-/// own music and with the music of the sequence half the list away, as `(own, other)`. Near-equal
+/// own music and with the music of its [`shuffled_partner`], as `(own, other)`. Near-equal
 /// losses mean the music does not change the model's next-frame predictions. Windows of at most
 /// `window` frames, `batch_size` at a time; `None` for fewer than two sequences.
 pub fn music_gain(
@@ -363,7 +257,7 @@ pub fn music_gain(
     let m = ck.config.mfcc_dims;
     let other: Vec<Sequence> = (0..n)
         .map(|i| {
-            let (own, heard) = (&seqs[i], &seqs[(i + n / 2) % n]);
+            let (own, heard) = (&seqs[i], &seqs[shuffled_partner(i, n)]);
             let t = own.frames().min(heard.frames());
             Sequence {
                 tokens: own.tokens[..t * p].to_vec(),
@@ -445,7 +339,7 @@ pub fn train(
         let net = Tsmt::from_weights(model, &ck.weights, &device)?;
         let mut adam = Adam::new(hyper, &net.params);
         let inner = device.clone().inner();
-        let to_t = |w: &Vec<f32>, s: &crate::layout::Spec| {
+        let to_t = |w: &Vec<f32>, s: &choreo_model::layout::Spec| {
             burn::tensor::Tensor::<2>::from_data(
                 burn::tensor::TensorData::new(w.clone(), s.shape),
                 &inner,
@@ -635,25 +529,25 @@ mod tests {
     #[test]
     fn fine_tuning_carries_the_pose_rows_of_the_fusion_layer() {
         let with_audio = TsmtConfig {
-            head: crate::HeadKind::Official { rank: 4 },
+            head: choreo_model::HeadKind::Official { rank: 4 },
             ..TsmtConfig::tiny()
         };
         let old = Checkpoint::new(
             with_audio.clone(),
             serde_json::json!({}),
-            crate::layout::Layout::new(&with_audio).init(1),
+            choreo_model::layout::Layout::new(&with_audio).init(1),
         )
         .unwrap();
         let silent = TsmtConfig {
-            audio_features: crate::AudioFeatures::None,
+            audio_features: choreo_model::AudioFeatures::None,
             ..with_audio.clone()
         };
-        let layout = crate::layout::Layout::new(&silent);
+        let layout = choreo_model::layout::Layout::new(&silent);
         let mut w = layout.init(2);
         let (whole, part) = carry_over_weights(&old, &silent, &mut w);
         // Everything but the fusion layer's weight exists with the same shape in both.
         assert_eq!((whole, part), (layout.specs.len() - 1, 1));
-        let old_layout = crate::layout::Layout::new(&with_audio);
+        let old_layout = choreo_model::layout::Layout::new(&with_audio);
         for (spec, w) in layout.specs.iter().zip(&w) {
             let i = old_layout
                 .specs

@@ -1,0 +1,329 @@
+//! [`Dancer`]: a loaded model that turns a song's features into dances.
+//!
+//! Pipeline of [`Dancer::dance`]: the song's MFCC + delta and beats on the model's frame grid
+//! -> the model's preprocessing (MFCC standardisation, a real seed pose) ->
+//! [`choreo_model::Sampler`] (KV-cached autoregressive sampling, all dancers in one batch,
+//! joints redrawn where a bone stretches past the tolerance) -> tokens decoded to poses, root
+//! height from floor contact, dancers spaced on a grid -> Hodrick-Prescott smoothing ->
+//! retiming onto the beats (`choreo_data::retime`).
+
+use std::path::{Path, PathBuf};
+
+use choreo_audio::{FeatureConfig, FileAnalysis, NormalizeConfig, SongFeatures};
+use choreo_data::prep::Preprocessing;
+use choreo_data::retime::{RetimeParams, beat_sync};
+use choreo_model::{BoneConstraint, Checkpoint, GenerateRequest, Precision, Sampler};
+use choreo_motion::Motion;
+
+use crate::{ChoreoError, ModelSource};
+
+/// Most dancers one call samples together (memory grows with the batch).
+pub const MAX_DANCERS: usize = 1024;
+
+/// How to dance; [`Default`] gives `choreo generate`'s defaults.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DanceOptions {
+    /// Dancers sampled together, each with its own random stream (1).
+    pub dancers: usize,
+    /// Seed of all randomness: the same song, model and seed give the same dances (0).
+    pub seed: u64,
+    /// Sampling temperature: 1.0 samples the model's distribution (the paper's setting); the
+    /// default 0.7 suits the shipped model, which is still undertrained (calmer, less jitter).
+    pub temperature: f32,
+    /// Keep only the k most likely bins per coordinate (None: all).
+    pub top_k: Option<usize>,
+    /// Dance only the first this many seconds of the song (None: all of it).
+    pub seconds: Option<f64>,
+    /// Lambda of the Hodrick-Prescott trend each dance is smoothed with; 0 keeps the raw
+    /// samples (1.0: removes the centimetre frame-to-frame shake of per-coordinate sampling,
+    /// half gain at 4 Hz, keeps the moves).
+    pub smooth: f64,
+    /// Pull each dancer's motion beats onto the nearest music beats by a time warp (true).
+    pub beat_sync: bool,
+    /// The bone-length constraint of the sampler.
+    pub bones: BoneOptions,
+    /// Distance between neighbouring dancers on the floor grid, metres (1.5).
+    pub spacing_m: f32,
+}
+
+impl Default for DanceOptions {
+    fn default() -> Self {
+        DanceOptions {
+            dancers: 1,
+            seed: 0,
+            temperature: 0.7,
+            top_k: None,
+            seconds: None,
+            smooth: 1.0,
+            beat_sync: true,
+            bones: BoneOptions::default(),
+            spacing_m: 1.5,
+        }
+    }
+}
+
+/// The sampler's bone-length constraint: a sampled joint whose bone to its parent is longer or
+/// shorter than the model's reference length (the median over its real seed poses) by more
+/// than `tolerance` is redrawn, up to `redraws` times, from the same distributions.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BoneOptions {
+    /// Allowed relative deviation; 0 turns the constraint off. The default 0.05 halves the
+    /// bone-length drift of the default model's samples (0.129 -> 0.056) and raises Coherence
+    /// 0.60 -> 0.68 (models/default/README.md).
+    pub tolerance: f32,
+    /// Redraws of a joint before the draw closest to the reference length is kept (8).
+    pub redraws: usize,
+}
+
+impl Default for BoneOptions {
+    fn default() -> Self {
+        BoneOptions {
+            tolerance: 0.05,
+            redraws: 8,
+        }
+    }
+}
+
+impl BoneOptions {
+    /// No constraint: the model's own samples.
+    pub const OFF: BoneOptions = BoneOptions {
+        tolerance: 0.0,
+        redraws: 8,
+    };
+
+    /// The constraint for a model's preprocessing (None when off).
+    pub fn constraint(&self, prep: &Preprocessing) -> Result<Option<BoneConstraint>, ChoreoError> {
+        if self.tolerance == 0.0 {
+            return Ok(None);
+        }
+        if !(self.tolerance > 0.0 && self.tolerance.is_finite()) {
+            return Err(ChoreoError::option(
+                "bone tolerance",
+                format!(
+                    "{} must be a positive fraction (or 0 for none)",
+                    self.tolerance
+                ),
+            ));
+        }
+        let r = prep.bone_reference()?;
+        Ok(Some(BoneConstraint {
+            bin_values: r.bin_values,
+            bones: r.bones,
+            lengths: r.lengths,
+            tolerance: self.tolerance,
+            max_redraws: self.redraws,
+        }))
+    }
+}
+
+impl DanceOptions {
+    /// Checks every option against its range.
+    pub fn validate(&self) -> Result<(), ChoreoError> {
+        if self.dancers == 0 || self.dancers > MAX_DANCERS {
+            return Err(ChoreoError::option(
+                "dancers",
+                format!("must be between 1 and {MAX_DANCERS} (got {})", self.dancers),
+            ));
+        }
+        if !(self.temperature.is_finite() && self.temperature >= 0.0) {
+            return Err(ChoreoError::option(
+                "temperature",
+                format!("must be a non-negative number (got {})", self.temperature),
+            ));
+        }
+        if !(self.smooth.is_finite() && self.smooth >= 0.0) {
+            return Err(ChoreoError::option(
+                "smooth",
+                format!("must be a non-negative number (got {})", self.smooth),
+            ));
+        }
+        if let Some(s) = self.seconds
+            && !(s.is_finite() && s > 0.0)
+        {
+            return Err(ChoreoError::option(
+                "seconds",
+                format!("must be positive (got {s})"),
+            ));
+        }
+        if !(self.spacing_m.is_finite() && self.spacing_m >= 0.0) {
+            return Err(ChoreoError::option(
+                "spacing",
+                format!("must be a non-negative distance (got {})", self.spacing_m),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The dances of one song.
+#[derive(Clone, Debug)]
+pub struct Dances {
+    /// One motion per dancer, at the model's frame rate, on the 17-joint H36M skeleton.
+    pub motions: Vec<Motion>,
+    /// Frames of each dance.
+    pub frames: usize,
+    /// Motion beats found in the raw dances, all dancers together (with beat sync).
+    pub motion_beats: usize,
+    /// Of those, the ones retimed onto a music beat.
+    pub anchored: usize,
+}
+
+impl Dances {
+    /// Writes dance `d` to `paths[d]` (format from the extension; each write is atomic, so an
+    /// existing file is never half-written).
+    pub fn write(&self, paths: &[PathBuf]) -> Result<(), ChoreoError> {
+        if paths.len() != self.motions.len() {
+            return Err(ChoreoError::option(
+                "output paths",
+                format!("{} paths for {} dances", paths.len(), self.motions.len()),
+            ));
+        }
+        for (motion, path) in self.motions.iter().zip(paths) {
+            choreo_motion::io::write(path, motion).map_err(|source| ChoreoError::Write {
+                path: path.clone(),
+                source,
+            })?;
+        }
+        Ok(())
+    }
+}
+
+/// A trained TSMT ready to dance: checkpoint, preprocessing and sampler, loaded once.
+pub struct Dancer {
+    checkpoint: Checkpoint,
+    prep: Preprocessing,
+    sampler: Sampler,
+    dir: PathBuf,
+}
+
+impl Dancer {
+    /// Loads a model and builds its sampler in the given number format.
+    pub fn load(source: &ModelSource, precision: Precision) -> Result<Dancer, ChoreoError> {
+        let dir = source.resolve()?;
+        let checkpoint = Checkpoint::load(&dir).map_err(|source| ChoreoError::LoadModel {
+            path: dir.clone(),
+            source,
+        })?;
+        let prep = Preprocessing::from_json(&checkpoint.preprocessing).map_err(|source| {
+            ChoreoError::Preprocessing {
+                path: dir.clone(),
+                source,
+            }
+        })?;
+        let sampler = Sampler::with_precision(&checkpoint, precision)?;
+        Ok(Dancer {
+            checkpoint,
+            prep,
+            sampler,
+            dir,
+        })
+    }
+
+    /// Frames per second of the model and of every dance it makes.
+    pub fn fps(&self) -> f64 {
+        self.prep.fps
+    }
+
+    /// The folder the model was loaded from.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// The checkpoint (configuration and weights).
+    pub fn checkpoint(&self) -> &Checkpoint {
+        &self.checkpoint
+    }
+
+    /// The model's preprocessing (quantizer, MFCC normalisation, seed poses).
+    pub fn preprocessing(&self) -> &Preprocessing {
+        &self.prep
+    }
+
+    /// The sampler.
+    pub fn sampler(&self) -> &Sampler {
+        &self.sampler
+    }
+
+    /// Decodes and analyses a song on the model's frame grid (44.1 kHz, -23 LUFS, MFCC + delta
+    /// and beats); `progress(fraction)` follows the decoding.
+    pub fn analyze(
+        &self,
+        song: &Path,
+        progress: &mut dyn FnMut(f64),
+    ) -> Result<FileAnalysis, ChoreoError> {
+        choreo_audio::analyze_file_with(
+            song,
+            &FeatureConfig::new(self.fps()),
+            &NormalizeConfig::default(),
+            progress,
+        )
+        .map_err(|source| ChoreoError::Song {
+            path: song.to_path_buf(),
+            source,
+        })
+    }
+
+    /// Dances to a song's features; `progress(frames_done, frames)` follows the sampling.
+    pub fn dance(
+        &self,
+        song: &SongFeatures,
+        opts: &DanceOptions,
+        progress: &mut (dyn FnMut(usize, usize) + Send),
+    ) -> Result<Dances, ChoreoError> {
+        opts.validate()?;
+        let fps = self.fps();
+        let mut frames = song.num_frames;
+        if let Some(s) = opts.seconds {
+            frames = frames.min((s * fps).round() as usize);
+        }
+        if frames < 2 {
+            return Err(ChoreoError::TooShort { frames, fps });
+        }
+        let mfcc26: Vec<[f32; 26]> = (0..frames).map(|k| song.mfcc26(k)).collect();
+        let mut beats = song.beat_flags();
+        beats.resize(frames, false);
+        let request = GenerateRequest {
+            seed_tokens: self.prep.seed_tokens(opts.seed as usize),
+            mfcc: self.prep.normalise_mfcc(&mfcc26),
+            beats,
+            frames,
+            dancers: opts.dancers,
+            temperature: opts.temperature,
+            top_k: opts.top_k,
+            top_p: None,
+            seed: opts.seed,
+            bones: opts.bones.constraint(&self.prep)?,
+        };
+        let tokens = self
+            .sampler
+            .generate(&request, &mut |done| progress(done, frames))?;
+        let cols = (opts.dancers as f64).sqrt().ceil() as usize;
+        let mut dances = Dances {
+            motions: Vec::with_capacity(tokens.len()),
+            frames,
+            motion_beats: 0,
+            anchored: 0,
+        };
+        for (d, tok) in tokens.iter().enumerate() {
+            let (row, col) = (d / cols, d % cols);
+            let x = (col as f32 - (cols - 1) as f32 / 2.0) * opts.spacing_m;
+            let z = -(row as f32) * opts.spacing_m;
+            let mut motion = self.prep.decode(tok, x, z)?;
+            if opts.smooth > 0.0 {
+                motion = choreo_motion::filter::hp_filter_motion(&motion, opts.smooth);
+            }
+            if opts.beat_sync {
+                let (synced, info) = beat_sync(&motion, &song.beat_times, &RetimeParams::default())
+                    .map_err(|source| ChoreoError::Retime {
+                        dancer: d + 1,
+                        source,
+                    })?;
+                motion = synced;
+                dances.anchored += info.anchored;
+                dances.motion_beats += info.motion_beats;
+            }
+            dances.motions.push(motion);
+        }
+        Ok(dances)
+    }
+}

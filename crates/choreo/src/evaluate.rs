@@ -1,0 +1,301 @@
+//! [`evaluate`]: a model dances to every held-out window of a corpus and is scored against the
+//! ground truth with every metric of the paper and of the AIST++ protocol (`choreo_eval`).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use choreo_data::prep::Preprocessing;
+use choreo_data::retime::{RetimeParams, beat_sync};
+use choreo_data::{Corpus, Split, Window};
+use choreo_eval::report::{Embedder, MusicGain, Report, Sample, Stage};
+use choreo_model::{GenerateRequest, Precision, shuffled_partner};
+use choreo_train::classifier::ClassifierConfig;
+
+use crate::style::{StyleSource, style_embedder};
+use crate::{BoneOptions, ChoreoError, Dancer, ModelSource, sequences};
+
+/// What to evaluate and how.
+#[derive(Clone, Debug)]
+pub struct EvalOptions {
+    /// Model folder (from `choreo train`).
+    pub model: PathBuf,
+    /// Corpus folder (from `choreo data build`).
+    pub corpus: PathBuf,
+    /// Split to evaluate on (the held-out songs: [`Split::Test`]).
+    pub split: Split,
+    /// Number of generated dances (1000).
+    pub n: usize,
+    /// Dances per piece of music (2; S-music-D needs at least 2).
+    pub dancers: usize,
+    /// Seed of generation and of the classifier's training.
+    pub seed: u64,
+    /// Sampling temperature (1.0 as in the paper's code).
+    pub temperature: f32,
+    /// Style-classifier folder: loaded if it holds one, else the trained classifier is saved there.
+    pub classifier: Option<PathBuf>,
+    /// Training steps of a freshly trained classifier (600).
+    pub classifier_steps: usize,
+    /// Hodrick-Prescott lambda applied to each dance before scoring (0: raw samples).
+    pub smooth: f64,
+    /// Retime each dance onto the beats of the music it heard, after smoothing.
+    pub beat_sync: bool,
+    /// Control: each dance hears the music of another window (its [`shuffled_partner`]) but
+    /// is scored against its own window's music.
+    pub shuffle_music: bool,
+    /// Number format of the sampler.
+    pub precision: Precision,
+    /// Bone-length constraint (off by default: score the model's own samples).
+    pub bones: BoneOptions,
+    /// Also measure the music gain (teacher-forced loss with own vs other music).
+    pub music_gain: bool,
+}
+
+impl EvalOptions {
+    /// `choreo eval`'s defaults for a model and a corpus.
+    pub fn new(model: PathBuf, corpus: PathBuf) -> Self {
+        EvalOptions {
+            model,
+            corpus,
+            split: Split::Test,
+            n: 1000,
+            dancers: 2,
+            seed: 0,
+            temperature: 1.0,
+            classifier: None,
+            classifier_steps: 600,
+            smooth: 0.0,
+            beat_sync: false,
+            shuffle_music: false,
+            precision: Precision::F32,
+            bones: BoneOptions::OFF,
+            music_gain: false,
+        }
+    }
+}
+
+/// Progress of [`evaluate`], as (done, total) where there are counts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EvalProgress {
+    /// Dances generated.
+    Generating(usize, usize),
+    /// Classifier training steps.
+    Classifier(usize, usize),
+    /// Dances scored.
+    Scoring(usize, usize),
+    /// Style features being computed.
+    StyleFeatures,
+}
+
+/// Generates, scores and describes: the report with its notes (provenance, timings).
+pub fn evaluate(
+    opts: &EvalOptions,
+    progress: &mut dyn FnMut(EvalProgress),
+) -> Result<Report, ChoreoError> {
+    if opts.n < 2 {
+        return Err(ChoreoError::option(
+            "n",
+            "must be at least 2 (diversity needs pairs)",
+        ));
+    }
+    let corpus = Corpus::load(&opts.corpus).map_err(|source| ChoreoError::Corpus {
+        path: opts.corpus.clone(),
+        source,
+    })?;
+    let windows: Vec<&Window> = corpus.windows(opts.split).collect();
+    if windows.len() < 2 {
+        return Err(ChoreoError::TooFewWindows {
+            path: opts.corpus.clone(),
+            split: split_name(opts.split),
+            windows: windows.len(),
+        });
+    }
+    let dancer = Dancer::load(&ModelSource::Dir(opts.model.clone()), opts.precision)?;
+    let t_gen = Instant::now();
+    let (ground_truth, generated) = generate_all(opts, &dancer, &windows, progress)?;
+    let gen_s = t_gen.elapsed().as_secs_f64();
+
+    let cfg = ClassifierConfig {
+        steps: opts.classifier_steps,
+        seed: opts.seed,
+        ..ClassifierConfig::default()
+    };
+    let t_clf = Instant::now();
+    let (embedder, source) = style_embedder(&corpus, opts.classifier.as_deref(), &cfg, &mut |p| {
+        progress(EvalProgress::Classifier(p.step, cfg.steps))
+    })?;
+    let mut notes = vec![provenance(opts, windows.len())];
+    notes.push(match source {
+        StyleSource::Loaded => format!(
+            "style classifier loaded from {}",
+            opts.classifier.as_deref().unwrap_or(std::path::Path::new("")).display()
+        ),
+        StyleSource::Trained { windows } => format!(
+            "style classifier trained on {windows} training windows in {:.1} s (classes = corpus style labels)",
+            t_clf.elapsed().as_secs_f64()
+        ),
+        StyleSource::TooFewStyles { styles } => format!(
+            "the corpus has {styles} style label(s) in its training split; the style classifier needs 2 \
+             or more, so FID, A-seq-D, I-seq-D and S-music-D are n/a"
+        ),
+    });
+
+    let t_eval = Instant::now();
+    let total = ground_truth.len() + generated.len();
+    let mut report = choreo_eval::report::evaluate(
+        &ground_truth,
+        &generated,
+        embedder.as_ref().map(|e| e as &dyn Embedder),
+        &mut |stage, done, _| match stage {
+            Stage::Motions => progress(EvalProgress::Scoring(done, total)),
+            Stage::Classifier => progress(EvalProgress::StyleFeatures),
+        },
+    )?;
+    let eval_s = t_eval.elapsed().as_secs_f64();
+    notes.push(format!(
+        "generation {gen_s:.1} s; metrics {eval_s:.1} s for {} + {} dances",
+        generated.len(),
+        ground_truth.len()
+    ));
+    if opts.music_gain {
+        report.music_gain = music_gain(&dancer, &windows)?;
+    }
+    report.notes = notes;
+    Ok(report)
+}
+
+/// The split as `choreo eval --split` names it.
+fn split_name(split: Split) -> &'static str {
+    match split {
+        Split::Train => "train",
+        Split::Test => "val",
+    }
+}
+
+/// The first note: what was evaluated, on what, and how.
+fn provenance(opts: &EvalOptions, windows: usize) -> String {
+    let split = split_name(opts.split);
+    let mut note = format!(
+        "model {}, corpus {} ({split} split, {windows} windows), {} dance(s) per piece, seed {}, temperature {}",
+        opts.model.display(),
+        opts.corpus.display(),
+        opts.dancers,
+        opts.seed,
+        opts.temperature
+    );
+    if opts.smooth > 0.0 {
+        note += &format!(", HP-smoothed (lambda {})", opts.smooth);
+    }
+    if opts.beat_sync {
+        note += ", retimed to the beat";
+    }
+    note += &format!(", {:?} sampler", opts.precision);
+    if opts.bones.tolerance > 0.0 {
+        note += &format!(
+            ", bone constraint {} ({} redraws)",
+            opts.bones.tolerance, opts.bones.redraws
+        );
+    }
+    if opts.shuffle_music {
+        note += "; control: each dance hears the music of another window";
+    }
+    note
+}
+
+/// Every window's ground truth, and `opts.n` dances: for each window in turn (cycled), the
+/// model dances `opts.dancers` times to its music (or its partner's), seeded with its first
+/// real frame, as the public code does.
+fn generate_all(
+    opts: &EvalOptions,
+    dancer: &Dancer,
+    windows: &[&Window],
+    progress: &mut dyn FnMut(EvalProgress),
+) -> Result<(Vec<Sample>, Vec<Sample>), ChoreoError> {
+    let prep: &Preprocessing = dancer.preprocessing();
+    let bones = opts.bones.constraint(prep)?;
+    let dancers = opts.dancers.max(1);
+    // Pieces of music beyond the window count reuse windows: more dancers for the same key.
+    let pieces = opts.n.div_ceil(dancers);
+    let mut generated = Vec::new();
+    for k in 0..pieces {
+        let index = k % windows.len();
+        let w = windows[index];
+        let key = format!("{}#{index}", w.song);
+        let enc = prep.encode(w)?;
+        let heard_window = if opts.shuffle_music {
+            windows[shuffled_partner(index, windows.len())]
+        } else {
+            w
+        };
+        let heard = if opts.shuffle_music {
+            prep.encode(heard_window)?
+        } else {
+            enc.clone()
+        };
+        let heard_beats = heard_window.beat_times();
+        let frames = w.num_frames().min(heard.beats.len());
+        let seed_tokens = enc
+            .tokens
+            .get(..choreo_motion::pose::POSE_DIMS)
+            .ok_or_else(|| {
+                ChoreoError::Data(choreo_data::DataError::Song {
+                    song: w.song.clone(),
+                    problem: "a window has no frames".into(),
+                })
+            })?
+            .to_vec();
+        let req = GenerateRequest {
+            seed_tokens,
+            mfcc: heard.mfcc,
+            beats: heard.beats,
+            frames,
+            dancers: dancers.min(opts.n - generated.len()),
+            temperature: opts.temperature,
+            top_k: None,
+            top_p: None,
+            seed: opts.seed.wrapping_add(k as u64),
+            bones: bones.clone(),
+        };
+        let dances = dancer.sampler().generate(&req, &mut |_| {})?;
+        let root = w.positions.first().copied().unwrap_or([0.0; 3]);
+        let beats = w.beat_times();
+        for tokens in dances {
+            let mut motion = prep.decode(&tokens, root[0], root[2])?;
+            if opts.smooth > 0.0 {
+                motion = choreo_motion::filter::hp_filter_motion(&motion, opts.smooth);
+            }
+            if opts.beat_sync {
+                motion = beat_sync(&motion, &heard_beats, &RetimeParams::default())?.0;
+            }
+            generated.push(Sample {
+                key: key.clone(),
+                motion,
+                music_beats: beats.clone(),
+            });
+            progress(EvalProgress::Generating(generated.len(), opts.n));
+        }
+    }
+    // The ground truth is the whole split, whatever `n`, so its row does not depend on `n`.
+    let ground_truth = windows
+        .iter()
+        .enumerate()
+        .map(|(index, w)| {
+            Ok(Sample {
+                key: format!("{}#{index}", w.song),
+                motion: w.motion()?,
+                music_beats: w.beat_times(),
+            })
+        })
+        .collect::<Result<_, ChoreoError>>()?;
+    Ok((ground_truth, generated))
+}
+
+/// [`choreo_train::train::music_gain`] of the model on `windows`.
+fn music_gain(dancer: &Dancer, windows: &[&Window]) -> Result<Option<MusicGain>, ChoreoError> {
+    let seqs = sequences(dancer.preprocessing(), windows.iter().copied())?;
+    let ck = dancer.checkpoint();
+    let gain = choreo_train::train::music_gain(ck, &seqs, ck.config.window, 16)?;
+    Ok(gain.map(|(own, other)| MusicGain {
+        with_own_music: f64::from(own),
+        with_other_music: f64::from(other),
+    }))
+}

@@ -1,0 +1,105 @@
+//! Where the dances of one song go: one file per dancer, in a format chosen by name.
+
+use std::path::{Path, PathBuf};
+
+use crate::ChoreoError;
+
+/// The motion formats a dance is written in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// Biovision hierarchy: Blender, MotionBuilder, Unity and Unreal import it.
+    Bvh,
+    /// NumPy archive of joint positions.
+    Npz,
+    /// JSON joint positions.
+    Json,
+}
+
+impl Format {
+    /// The file extension (without the dot).
+    pub fn ext(self) -> &'static str {
+        match self {
+            Format::Bvh => "bvh",
+            Format::Npz => "npz",
+            Format::Json => "json",
+        }
+    }
+
+    fn from_ext(ext: &str) -> Option<Format> {
+        [Format::Bvh, Format::Npz, Format::Json]
+            .into_iter()
+            .find(|f| f.ext() == ext)
+    }
+}
+
+/// `out` for one dancer, else `out`'s stem with `_01`, `_02`, ... before the extension. The
+/// format comes from `format`, else from `out`'s extension, else BVH; the two must agree, and
+/// `out`'s folder must exist.
+pub fn dancer_paths(
+    out: &Path,
+    format: Option<Format>,
+    dancers: usize,
+) -> Result<Vec<PathBuf>, ChoreoError> {
+    let fail = |message: String| ChoreoError::Output {
+        path: out.to_path_buf(),
+        message,
+    };
+    let ext = out
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase());
+    let format = match (format, ext.as_deref()) {
+        (Some(f), None) => f,
+        (Some(f), Some(e)) if e == f.ext() => f,
+        (Some(f), Some(e)) => {
+            return Err(fail(format!(
+                "has extension .{e} but the format asked for is {}",
+                f.ext()
+            )));
+        }
+        (None, None) => Format::Bvh,
+        (None, Some(e)) => Format::from_ext(e).ok_or_else(|| {
+            fail(format!(
+                "cannot write .{e} files: use .bvh, .npz or .json (or name a format)"
+            ))
+        })?,
+    };
+    let ext = format.ext();
+    let stem = out
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .filter(|s| !s.is_empty())
+        .ok_or_else(|| fail("the output path has no file name".into()))?;
+    let dir = out.parent().unwrap_or(Path::new(""));
+    if !dir.as_os_str().is_empty() && !dir.is_dir() {
+        return Err(fail(format!(
+            "the output folder {} does not exist",
+            dir.display()
+        )));
+    }
+    Ok(if dancers == 1 {
+        vec![dir.join(format!("{stem}.{ext}"))]
+    } else {
+        (1..=dancers)
+            .map(|d| dir.join(format!("{stem}_{d:02}.{ext}")))
+            .collect()
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn output_names_follow_format_and_dancers() {
+        let one = dancer_paths(Path::new("dance.bvh"), None, 1).unwrap();
+        assert_eq!(one, vec![PathBuf::from("dance.bvh")]);
+        let many = dancer_paths(Path::new("dance"), Some(Format::Npz), 3).unwrap();
+        assert_eq!(many[2], PathBuf::from("dance_03.npz"));
+        let upper = dancer_paths(Path::new("dance.JSON"), None, 1).unwrap();
+        assert_eq!(upper, vec![PathBuf::from("dance.json")]);
+        assert!(dancer_paths(Path::new("dance.bvh"), Some(Format::Json), 1).is_err());
+        let mp4 = dancer_paths(Path::new("dance.mp4"), None, 1).unwrap_err();
+        assert!(mp4.to_string().contains(".mp4"), "{mp4}");
+        assert!(dancer_paths(Path::new("/no/such/folder/dance.bvh"), None, 1).is_err());
+    }
+}
