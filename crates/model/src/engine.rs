@@ -20,9 +20,8 @@
 use rayon::prelude::*;
 
 use crate::config::TsmtConfig;
-use crate::kernels::{
-    Lane, Mat, Packed, fast_exp, layer_norm_rows, madd, matmul, multiversion, to_f16,
-};
+use crate::cpu::{madd, multiversion};
+use crate::kernels::{Lane, Mat, Packed, fast_exp, layer_norm_rows, matmul, to_f16};
 use crate::layout::{Head, Layout, Stream, sinusoid_table};
 
 /// Positions a stream encodes in one pass when several are known in advance (re-encoding after
@@ -628,7 +627,7 @@ fn attend_row_f16(
 ) {
     #[cfg(target_arch = "x86_64")]
     {
-        if crate::kernels::has_avx512() && shape.dk.is_multiple_of(16) {
+        if crate::cpu::has_avx512() && shape.dk.is_multiple_of(16) {
             // SAFETY: the CPU has AVX-512F; the kernel checks every length it reads.
             unsafe { attend_row_avx512(q, kc, vc, None, shape, out, scores) };
             return;
@@ -650,7 +649,7 @@ fn attend_row_i8(
 ) {
     #[cfg(target_arch = "x86_64")]
     {
-        if crate::kernels::has_avx512() && shape.dk.is_multiple_of(16) {
+        if crate::cpu::has_avx512() && shape.dk.is_multiple_of(16) {
             // SAFETY: the CPU has AVX-512F; the kernel checks every length it reads.
             unsafe { attend_row_avx512(q, kc, vc, Some(scales), shape, out, scores) };
             return;

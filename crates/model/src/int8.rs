@@ -17,8 +17,12 @@ use std::cell::RefCell;
 
 use rayon::prelude::*;
 
-use crate::kernels::{PANEL, madd};
+use crate::cpu::madd;
 
+/// Columns per panel: 64 columns of i32 sums are four AVX-512 registers (one `vpdpbusd` load
+/// covers 16 columns), and four AMX result tiles of 16 columns (two per half panel). Equal to the f32 panels'
+/// width in [`crate::kernels`] by the same register arithmetic, but the layouts are separate.
+const PANEL: usize = 64;
 /// Smallest inner dimension the engine quantizes (see `Engine::new`): with fewer terms the
 /// rounding errors of a sum do not average out.
 pub(crate) const MIN_INNER: usize = 64;
@@ -141,7 +145,7 @@ pub(crate) fn matmul_int8(x: &[f32], m: usize, q: &QuantMat, out: &mut [f32]) {
     });
 }
 
-crate::kernels::multiversion! {
+crate::cpu::multiversion! {
     /// Quantizes one row to `u8` (value / scale + 128, in 1..=255, ties rounded up) and
     /// returns the scale.
     fn quantize_row(x: &[f32], dst: &mut [u8]) -> f32 {
@@ -191,7 +195,7 @@ fn rows_matmul(xq: &[u8], scales: &[f32], m: usize, q: &QuantMat, out: &mut [f32
 /// `acc[c] = sum_i x[i] * panel[i][c]` over one panel (`x`: `kp` offset bytes).
 fn panel_dot(x: &[u8], panel: &[i8], acc: &mut [i32; PANEL]) {
     #[cfg(target_arch = "x86_64")]
-    if vnni_available() {
+    if crate::cpu::has_avx512_vnni() {
         // SAFETY: the CPU has AVX-512F + VNNI; the kernel checks the lengths it reads.
         unsafe { panel_dot_vnni(x, panel, acc) };
         return;
@@ -211,16 +215,12 @@ fn panel_dot_portable(x: &[u8], panel: &[i8], acc: &mut [i32; PANEL]) {
     }
 }
 
-/// Whether this CPU has AVX-512 VNNI byte dot products (checked once).
-#[cfg(target_arch = "x86_64")]
-fn vnni_available() -> bool {
-    use std::sync::OnceLock;
-    static HAS: OnceLock<bool> = OnceLock::new();
-    *HAS.get_or_init(|| crate::kernels::has_avx512() && is_x86_feature_detected!("avx512vnni"))
-}
-
 /// [`panel_dot`] with `vpdpbusd`: each instruction adds 4 rows x 16 columns; two groups of
 /// rows at a time into separate accumulators, so the dependency chains overlap.
+///
+/// # Safety
+/// The CPU must support AVX-512F and AVX-512 VNNI ([`crate::cpu::has_avx512_vnni`]). The
+/// lengths are checked here (`x.len() / 4` groups, an even number, all inside `panel`).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vnni")]
 unsafe fn panel_dot_vnni(x: &[u8], panel: &[i8], acc: &mut [i32; PANEL]) {
@@ -249,11 +249,6 @@ unsafe fn panel_dot_vnni(x: &[u8], panel: &[i8], acc: &mut [i32; PANEL]) {
             _mm512_storeu_si512(acc.as_mut_ptr().add(16 * j).cast(), sum);
         }
     }
-}
-
-#[cfg(not(target_arch = "x86_64"))]
-fn vnni_available() -> bool {
-    false
 }
 
 /// Batched products on Intel AMX tiles (`tdpbusd`: a 16 x 64 byte tile times a 64 x 16 byte
@@ -336,6 +331,11 @@ mod amx {
 
     /// One block of 32 activation rows (`rows` of them real) against every panel of `q`,
     /// added to `out` (`rows` output rows).
+    ///
+    /// # Safety
+    /// [`available`] must have returned true on this thread's process (AMX present and the
+    /// tile state granted), and `xq` must hold 32 rows of `q.kp` bytes: the tile loads read
+    /// them through raw pointers. `scales` and `out` are indexed with bounds checks.
     unsafe fn block(xq: &[u8], scales: &[f32], q: &QuantMat, out: &mut [f32], rows: usize) {
         let (kp, n) = (q.kp, q.n);
         let cfg = config();

@@ -4,65 +4,11 @@
 
 use rayon::prelude::*;
 
-/// Whether this CPU runs AVX2 + FMA code (checked once).
 #[cfg(target_arch = "x86_64")]
-pub(crate) fn has_avx2_fma() -> bool {
-    use std::sync::OnceLock;
-    static HAS: OnceLock<bool> = OnceLock::new();
-    *HAS.get_or_init(|| is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"))
-}
-
-/// Whether this CPU runs AVX-512 (foundation) code (checked once).
-#[cfg(target_arch = "x86_64")]
-pub(crate) fn has_avx512() -> bool {
-    use std::sync::OnceLock;
-    static HAS: OnceLock<bool> = OnceLock::new();
-    *HAS.get_or_init(|| has_avx2_fma() && is_x86_feature_detected!("avx512f"))
-}
-
-/// Defines `fn name(args) -> ret` whose body is compiled three times: for AVX-512, for AVX2 +
-/// FMA (the best one the CPU has is chosen at run time) and for the baseline target. The body
-/// sees a const `FMA: bool` and uses [`madd`] so the fast copies fuse multiply-adds. Everything
-/// the body calls must be `#[inline(always)]` to be compiled for the same features.
-macro_rules! multiversion {
-    ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
-        $(#[$m])*
-        $vis fn $name($($arg: $ty),*) $(-> $ret)? {
-            #[inline(always)]
-            #[allow(clippy::too_many_arguments)]
-            fn inner<const FMA: bool>($($arg: $ty),*) $(-> $ret)? $body
-            #[cfg(target_arch = "x86_64")]
-            {
-                #[target_feature(enable = "avx2,fma")]
-                #[allow(clippy::too_many_arguments)]
-                unsafe fn fast($($arg: $ty),*) $(-> $ret)? {
-                    inner::<true>($($arg),*)
-                }
-                #[target_feature(enable = "avx512f,avx2,fma")]
-                #[allow(clippy::too_many_arguments)]
-                unsafe fn fast512($($arg: $ty),*) $(-> $ret)? {
-                    inner::<true>($($arg),*)
-                }
-                if $crate::kernels::has_avx512() {
-                    // SAFETY: the CPU supports the features `fast512` is compiled for.
-                    return unsafe { fast512($($arg),*) };
-                }
-                if $crate::kernels::has_avx2_fma() {
-                    // SAFETY: the CPU supports the features `fast` is compiled for.
-                    return unsafe { fast($($arg),*) };
-                }
-            }
-            inner::<false>($($arg),*)
-        }
-    };
-}
-pub(crate) use multiversion;
-
-/// `a * b + c`, fused into one instruction in the AVX2 + FMA copy of a kernel.
-#[inline(always)]
-pub(crate) fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
-    if FMA { a.mul_add(b, c) } else { a * b + c }
-}
+use crate::cpu::has_avx512;
+use crate::cpu::madd;
+// Re-exported so the kernels' users (the token sampler) keep one import for the numeric tools.
+pub(crate) use crate::cpu::multiversion;
 
 /// Columns per panel of a packed weight matrix: 64 f32 accumulators fit in registers (4 AVX-512
 /// or 8 AVX2 registers), so a one-row product reads each weight once and touches `y` once.
@@ -336,7 +282,11 @@ multiversion! {
 }
 
 /// `y += x @ panel` for a full half-precision panel: four 16-lane accumulators, weights
-/// widened by `vcvtph2ps`. Needs `y.len() == PANEL` and `panel.len() >= x.len() * PANEL`.
+/// widened by `vcvtph2ps`.
+///
+/// # Safety
+/// The CPU must support AVX-512F ([`has_avx512`]); `y.len() == PANEL` and
+/// `panel.len() >= x.len() * PANEL`, since every load and store is unchecked.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn panel_f16_avx512(x: &[f32], panel: &[u16], y: &mut [f32]) {
@@ -347,6 +297,7 @@ unsafe fn panel_f16_avx512(x: &[f32], panel: &[u16], y: &mut [f32]) {
         // SAFETY: row i spans panel[i * PANEL .. (i + 1) * PANEL], within the checked length.
         let row = unsafe { panel.as_ptr().add(i * PANEL) };
         for (j, a) in acc.iter_mut().enumerate() {
+            // SAFETY: the 16 values from j * 16 lie inside row i (PANEL = 4 x 16 values).
             let h = unsafe { _mm256_loadu_si256(row.add(j * 16).cast()) };
             *a = _mm512_fmadd_ps(xv, _mm512_cvtph_ps(h), *a);
         }

@@ -35,6 +35,7 @@ mod bones;
 pub mod checkpoint;
 pub mod classifier;
 pub mod config;
+mod cpu;
 mod engine;
 mod error;
 #[cfg(test)]
