@@ -347,6 +347,18 @@ pub(crate) fn fast_exp(x: f32) -> f32 {
     p * f32::from_bits(bits)
 }
 
+/// Replaces scores by `exp(score - max)` and returns `1 / sum` of them: softmax = each times it.
+#[inline(always)]
+pub(crate) fn exp_shifted(sc: &mut [f32]) -> f32 {
+    let max = sc.iter().fold(f32::NEG_INFINITY, |m, &s| m.max(s));
+    let mut sum = 0.0;
+    for s in sc.iter_mut() {
+        *s = fast_exp(*s - max);
+        sum += *s;
+    }
+    1.0 / sum
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -7,8 +7,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
+use crate::engine::Engine;
 pub use crate::engine::Precision;
-use crate::engine::{Decoder, Engine};
+use crate::engine::decoder::Decoder;
 use crate::token_sampler::{SamplingParams, TokenSampler};
 use crate::{BoneConstraint, Checkpoint, ModelError, Sequence, TsmtConfig, heard_audio};
 
@@ -231,7 +232,8 @@ impl Sampler {
 /// `window` frames: 0 until the window is full, then it advances `window - window / 2` frames at
 /// a time (the last `window / 2` frames are kept and re-encoded at their new positions).
 pub fn window_start(t: usize, window: usize) -> usize {
-    crate::engine::window_start(t, window, crate::engine::keep_frames(window))
+    use crate::engine::window as policy;
+    policy::window_start(t, window, policy::keep_frames(window))
 }
 
 #[cfg(test)]

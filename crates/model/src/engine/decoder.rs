@@ -1,0 +1,367 @@
+//! The [`Decoder`]: frame-by-frame logits for `n` dancers sharing one song, read top to
+//! bottom as the model's forward pass: embed the known frames ([`Decoder::pose_input`]), run the
+//! pose stream over them, keep the audio stream ahead ([`Decoder::audio_ahead`]), and apply the
+//! output head ([`Decoder::head`]).
+//!
+//! It owns every buffer of a generation (stream caches, head scratch), so a step allocates
+//! nothing, and it is the one place that applies the sliding-window policy of [`super::window`]
+//! to the streams: after a slide both streams restart from the new window start and re-encode
+//! the kept frames at their new positions.
+//!
+//! The audio stream does not depend on sampled tokens, so it runs ahead: one pass encodes the
+//! next [`CHUNK`] frames of the current window and the paper head's audio term `W^A z^A` of all
+//! of them is one GEMM, instead of a vector-matrix product (3.7 MB of weights) per frame.
+
+use rayon::prelude::*;
+
+use crate::layout::Head;
+
+use super::Engine;
+use super::stream::StreamState;
+use super::window::{CHUNK, keep_frames, pass_len, window_start};
+
+/// Incremental decoder for `n` dancers sharing one song.
+pub(crate) struct Decoder<'e> {
+    e: &'e Engine,
+    n: usize,
+    frames: usize,
+    pose: StreamState,
+    audio: Option<StreamState>,
+    /// Audio embeddings of the whole song `[frames, A]`.
+    aemb: Vec<f32>,
+    start: usize,
+    keep: usize,
+    /// Logits `[n, pose_dims * n_bins]` of the last [`Decoder::step`].
+    pub logits: Vec<f32>,
+    /// First frame whose audio output is held in `za` (and `head_a`), and how many are.
+    za0: usize,
+    za_len: usize,
+    /// Audio stream outputs z^A `[CHUNK, audio d_model]` of frames `za0 ..`.
+    za: Vec<f32>,
+    /// Paper head's audio term `W^A z^A` `[CHUNK, pose_dims * n_bins]` of the same frames.
+    head_a: Vec<f32>,
+    head_in: Vec<f32>,
+    head_r: Vec<f32>,
+}
+
+impl<'e> Decoder<'e> {
+    /// A decoder for `n` dancers over a song of `frames` frames (`mfcc`: `frames * 26`,
+    /// `beats`: `frames`; lengths checked by the caller).
+    pub fn new(e: &'e Engine, n: usize, mfcc: &[f32], beats: &[bool], frames: usize) -> Self {
+        let c = &e.cfg;
+        let l = &e.layout;
+        let pose = StreamState::new(&l.pose, l.pose_in.d_in, n, c.window, e.precision);
+        let audio = l
+            .audio
+            .as_ref()
+            .zip(l.audio_conv.as_ref())
+            .map(|(s, conv)| StreamState::new(s, conv.d_in, 1, c.window, e.precision));
+        let out = c.pose_dims * c.n_bins;
+        let (head_in, head_r) = match l.head {
+            Head::Paper { .. } => (Vec::new(), Vec::new()),
+            Head::Official { fuse, rank, .. } => {
+                (vec![0.0; n * fuse.d_in], vec![0.0; n * c.pose_dims * rank])
+            }
+        };
+        Decoder {
+            e,
+            n,
+            frames,
+            pose,
+            audio,
+            aemb: e.audio_embeddings(mfcc, beats, frames),
+            start: 0,
+            keep: keep_frames(c.window),
+            logits: vec![0.0; n * out],
+            za0: 0,
+            za_len: 0,
+            za: vec![0.0; CHUNK * l.audio.as_ref().map_or(0, |a| a.d_model)],
+            head_a: match l.head {
+                Head::Paper { wa: Some(_), .. } => vec![0.0; CHUNK * out],
+                _ => Vec::new(),
+            },
+            head_in,
+            head_r,
+        }
+    }
+
+    /// Logits of frame `t >= 1` for every dancer, given `history` holding the tokens of frames
+    /// `0 .. t` frame-major as `[frame][dancer][pose_dims]`.
+    pub fn step(&mut self, t: usize, history: &[u16]) -> &[f32] {
+        let c = &self.e.cfg;
+        debug_assert!(t >= 1 && t < self.frames && history.len() >= t * self.n * c.pose_dims);
+        let s = window_start(t, c.window, self.keep);
+        if s != self.start {
+            self.start = s;
+            self.pose.len = 0;
+            self.za_len = 0;
+            if let Some(a) = &mut self.audio {
+                a.len = 0;
+            }
+        }
+        // Pose stream must hold frames s .. t-1, the audio stream frames s .. t. Known frames go
+        // in passes of up to CHUNK positions; the newest one alone, so its output (the head's
+        // input) is row b of `x` for every dancer.
+        while self.pose.len < t - s {
+            let f = s + self.pose.len;
+            let m = pass_len(t - f);
+            self.pose_input(f, m, history);
+            self.e
+                .stream_step(&self.e.layout.pose, &self.e.pos_pose, &mut self.pose, m);
+        }
+        if self.audio.is_some() && !(self.za0..self.za0 + self.za_len).contains(&t) {
+            self.audio_ahead(t, s);
+        }
+        self.head(t);
+        &self.logits
+    }
+
+    /// Brings the audio stream (window starting at `s`) up to frame `t`, then encodes frames
+    /// `t ..` up to [`CHUNK`] at once, without leaving the window or the song, keeping their
+    /// outputs in `za` and the paper head's audio term of each in `head_a`.
+    fn audio_ahead(&mut self, t: usize, s: usize) {
+        let e = self.e;
+        let (Some(st), Some(stream)) = (&mut self.audio, &e.layout.audio) else {
+            return;
+        };
+        let da = stream.d_model;
+        // Frames of the window before t whose outputs are not needed (after a slide).
+        while s + st.len < t {
+            let f = s + st.len;
+            let m = (t - f).min(CHUNK);
+            audio_input(e, &self.aemb, f, m, s, st);
+            e.stream_step(stream, &e.pos_audio, st, m);
+        }
+        let end = (s + e.cfg.window).min(self.frames);
+        let m = (end - t).clamp(1, CHUNK);
+        audio_input(e, &self.aemb, t, m, s, st);
+        e.stream_step(stream, &e.pos_audio, st, m);
+        self.za[..m * da].copy_from_slice(&st.x[..m * da]);
+        (self.za0, self.za_len) = (t, m);
+        if let Head::Paper { wa: Some(wa), .. } = e.layout.head {
+            e.linear(&self.za, m, wa, &mut self.head_a);
+        }
+    }
+
+    /// Embeds frames `f0 .. f0 + m` of every dancer into the pose stream's input (row
+    /// `b * m + j` for frame `f0 + j` of dancer b) and projects them to D^M.
+    fn pose_input(&mut self, f0: usize, m: usize, history: &[u16]) {
+        let e = self.e;
+        let (c, l) = (&e.cfg, &e.layout);
+        let (p, de, n) = (c.pose_dims, c.embed_dim, self.n);
+        let d_in = l.pose_in.d_in;
+        let emb = e.w(l.tok_emb);
+        let a = l.audio_in.dim;
+        let single = l.audio.is_none() && a > 0;
+        let (frames, aemb) = (self.frames, &self.aemb);
+        let embed = |(r, row): (usize, &mut [f32])| {
+            let (b, f) = (r / m, f0 + r % m);
+            let toks = &history[(f * n + b) * p..(f * n + b + 1) * p];
+            for (ci, &tok) in toks.iter().enumerate() {
+                let tok = (tok as usize).min(c.n_bins - 1);
+                row[ci * de..(ci + 1) * de].copy_from_slice(&emb[tok * de..(tok + 1) * de]);
+            }
+            if single {
+                // Single-stream: the audio of the frame being predicted (f + 1) joins the input.
+                let g = (f + 1).min(frames - 1);
+                row[p * de..p * de + a].copy_from_slice(&aemb[g * a..(g + 1) * a]);
+            }
+        };
+        let rows = &mut self.pose.inp[..n * m * d_in];
+        if n * m >= 256 {
+            rows.par_chunks_mut(d_in).enumerate().for_each(embed);
+        } else {
+            rows.chunks_mut(d_in).enumerate().for_each(embed);
+        }
+        e.linear(&self.pose.inp, n * m, l.pose_in, &mut self.pose.x);
+    }
+
+    /// Logits of frame `t` from the pose stream's newest output and the audio of frame t.
+    fn head(&mut self, t: usize) {
+        let e = self.e;
+        let (c, l) = (&e.cfg, &e.layout);
+        let n = self.n;
+        let dm = c.pose.d_model;
+        let out = c.pose_dims * c.n_bins;
+        // The audio stream's output z^A_t and the head's audio term, computed ahead.
+        // Row of frame t among them (0 without an audio stream).
+        let j = t.saturating_sub(self.za0);
+        let za = l
+            .audio
+            .as_ref()
+            .map(|a| &self.za[j * a.d_model..(j + 1) * a.d_model]);
+        match l.head {
+            Head::Paper { wx, wa } => {
+                e.linear(&self.pose.x, n, wx, &mut self.logits);
+                if wa.is_some() && za.is_some() {
+                    // The audio term is shared by all dancers and was computed ahead.
+                    let ha = &self.head_a[j * out..(j + 1) * out];
+                    for row in self.logits.chunks_exact_mut(out) {
+                        row.iter_mut().zip(ha).for_each(|(o, a)| *o += a);
+                    }
+                }
+            }
+            Head::Official { fuse, out: o, .. } => {
+                let d_in = fuse.d_in;
+                for b in 0..n {
+                    let row = &mut self.head_in[b * d_in..(b + 1) * d_in];
+                    row[..dm].copy_from_slice(&self.pose.x[b * dm..(b + 1) * dm]);
+                    if let Some(za) = za {
+                        row[dm..].copy_from_slice(za);
+                    }
+                }
+                // Low rank: each dancer's `pose_dims x rank` row block, then one shared map
+                // from rank to bins for every coordinate.
+                e.linear(&self.head_in, n, fuse, &mut self.head_r);
+                e.linear(&self.head_r, n * c.pose_dims, o, &mut self.logits);
+            }
+        }
+    }
+}
+
+/// Causal-conv inputs of audio frames `f0 .. f0 + m` in a window starting at `s` (row j for
+/// frame `f = f0 + j`): the embeddings of frames `f - (k - 1) .. f`, zero before the window
+/// start (as the burn forward pads each window).
+fn audio_input(e: &Engine, aemb: &[f32], f0: usize, m: usize, s: usize, st: &mut StreamState) {
+    let a = e.layout.audio_in.dim;
+    let k = e.cfg.audio_conv_kernel;
+    for r in 0..m {
+        let f = f0 + r;
+        for j in 0..k {
+            let o = (r * k + j) * a;
+            let dst = &mut st.inp[o..o + a];
+            match (f + j).checked_sub(k - 1) {
+                Some(g) if g >= s => dst.copy_from_slice(&aemb[g * a..(g + 1) * a]),
+                _ => dst.fill(0.0),
+            }
+        }
+    }
+    if let Some(conv) = &e.layout.audio_conv {
+        e.linear(&st.inp, m, *conv, &mut st.x);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::TsmtConfig;
+    use crate::engine::Precision;
+    use crate::layout::Layout;
+
+    #[test]
+    fn dancers_decoded_together_match_each_decoded_alone() {
+        // In int8 a batch goes through other kernels (AMX tiles) than one row (VNNI), which
+        // must give the same sums.
+        for precision in [Precision::F32, Precision::Int8] {
+            decode_together_and_alone(precision);
+        }
+    }
+
+    fn decode_together_and_alone(precision: Precision) {
+        // Window 16 slides every 8 frames, so the kept frames are re-encoded in multi-position
+        // passes whose rows interleave the dancers.
+        let cfg = TsmtConfig {
+            window: 16,
+            ..TsmtConfig::tiny()
+        };
+        let e = Engine::new(&cfg, Layout::new(&cfg).init(2), precision);
+        let (n, frames, p) = (3, 40, cfg.pose_dims);
+        let mfcc: Vec<f32> = (0..frames * cfg.mfcc_dims)
+            .map(|i| (i as f32 * 0.37).sin())
+            .collect();
+        let beats: Vec<bool> = (0..frames).map(|f| f % 5 == 0).collect();
+        let tok = |f: usize, b: usize, c: usize| ((f * 31 + b * 97 + c * 13) % cfg.n_bins) as u16;
+        let together: Vec<u16> = (0..frames * n * p)
+            .map(|i| tok(i / (n * p), i / p % n, i % p))
+            .collect();
+        let mut dec = Decoder::new(&e, n, &mfcc, &beats, frames);
+        let mut alone: Vec<Decoder> = (0..n)
+            .map(|_| Decoder::new(&e, 1, &mfcc, &beats, frames))
+            .collect();
+        let row = p * cfg.n_bins;
+        for t in 1..frames {
+            let all = dec.step(t, &together).to_vec();
+            for (b, d) in alone.iter_mut().enumerate() {
+                let hist: Vec<u16> = (0..frames * p).map(|i| tok(i / p, b, i % p)).collect();
+                let one = d.step(t, &hist);
+                let worst = one
+                    .iter()
+                    .zip(&all[b * row..(b + 1) * row])
+                    .map(|(a, c)| (a - c).abs())
+                    .fold(0.0f32, f32::max);
+                assert!(worst <= 1e-4, "{precision:?} frame {t} dancer {b}: {worst}");
+            }
+        }
+    }
+
+    /// Decodes 40 frames of a tiny model in f32 and in `precision`; returns the largest
+    /// logit difference, the largest |logit| and the share (%) of equal argmaxes.
+    fn compare_with_f32(precision: Precision) -> (f32, f32, f64) {
+        let cfg = TsmtConfig {
+            window: 16,
+            ..TsmtConfig::tiny()
+        };
+        let weights = Layout::new(&cfg).init(4);
+        let full = Engine::new(&cfg, weights.clone(), Precision::F32);
+        let other = Engine::new(&cfg, weights, precision);
+        let (frames, p) = (40, cfg.pose_dims);
+        let mfcc: Vec<f32> = (0..frames * cfg.mfcc_dims)
+            .map(|i| (i as f32 * 0.21).cos())
+            .collect();
+        let beats: Vec<bool> = (0..frames).map(|f| f % 6 == 0).collect();
+        let hist: Vec<u16> = (0..frames * p)
+            .map(|i| ((i * 17 + 5) % cfg.n_bins) as u16)
+            .collect();
+        let mut a = Decoder::new(&full, 1, &mfcc, &beats, frames);
+        let mut b = Decoder::new(&other, 1, &mfcc, &beats, frames);
+        let (mut worst, mut scale, mut same_argmax, mut rows) = (0.0f32, 0.0f32, 0, 0);
+        for t in 1..frames {
+            let la = a.step(t, &hist).to_vec();
+            let lb = b.step(t, &hist);
+            for (ra, rb) in la.chunks_exact(cfg.n_bins).zip(lb.chunks_exact(cfg.n_bins)) {
+                for (x, y) in ra.iter().zip(rb) {
+                    worst = worst.max((x - y).abs());
+                    scale = scale.max(x.abs());
+                }
+                let arg = |r: &[f32]| (0..r.len()).max_by(|&i, &j| r[i].total_cmp(&r[j]));
+                same_argmax += usize::from(arg(ra) == arg(rb));
+                rows += 1;
+            }
+        }
+        (worst, scale, same_argmax as f64 * 100.0 / rows as f64)
+    }
+
+    #[test]
+    fn half_precision_logits_stay_close_to_f32() {
+        let (worst, scale, same) = compare_with_f32(Precision::F16);
+        eprintln!(
+            "f16 against f32: max |diff| {worst} (logits up to {scale}), {same:.1} % same argmax"
+        );
+        // Half precision rounds each weight and cached key/value by at most 2^-11 relative.
+        assert!(
+            worst > 0.0,
+            "the half-precision engine read no half-precision data"
+        );
+        assert!(
+            worst <= 5e-3 * scale.max(1.0),
+            "max |f16 - f32| {worst} (logits up to {scale})"
+        );
+        assert!(same >= 98.0, "{same:.1} % of argmaxes agree");
+    }
+
+    #[test]
+    fn int8_logits_stay_close_to_f32() {
+        let (worst, scale, same) = compare_with_f32(Precision::Int8);
+        eprintln!(
+            "int8 against f32: max |diff| {worst} (logits up to {scale}), {same:.1} % same argmax"
+        );
+        // Each weight and activation rounds by up to 1/254 of its column's or row's largest
+        // magnitude; the errors of a sum of many terms mostly cancel.
+        assert!(worst > 0.0, "the int8 engine read no int8 data");
+        assert!(
+            worst <= 3e-2 * scale.max(1.0),
+            "max |int8 - f32| {worst} (logits up to {scale})"
+        );
+        assert!(same >= 95.0, "{same:.1} % of argmaxes agree");
+    }
+}

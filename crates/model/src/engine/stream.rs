@@ -1,0 +1,165 @@
+//! One transformer stream (pose or audio) grown position by position: its per-layer KV caches,
+//! its scratch buffers, and the pass that runs every block over the positions being added.
+//!
+//! A pass adds up to [`CHUNK`] positions to `n` sequences at once (dancers decoded in
+//! lockstep), so each weight matrix is read once per pass: the products are GEMMs over
+//! `n * m` rows and only the attention works sequence by sequence. Buffers are sized once for
+//! the largest pass, so decoding allocates nothing per step.
+
+use rayon::prelude::*;
+
+use crate::kernels::layer_norm_rows;
+use crate::layout::Stream;
+
+use super::attention::attend;
+use super::kv_cache::{AttnShape, KEY_BLOCK, KvBuf, KvCache, PassShape};
+use super::window::CHUNK;
+use super::{Engine, Precision};
+
+/// One stream's cache and scratch buffers for `n` sequences decoded in lockstep, each buffer
+/// sized for [`CHUNK`] positions per sequence; row `b * m + j` holds position `len + j` of
+/// sequence b in a pass of m positions.
+pub(super) struct StreamState {
+    pub n: usize,
+    pub cap: usize,
+    /// Positions cached so far (from the window start).
+    pub len: usize,
+    layers: Vec<KvCache>,
+    /// Input features `[n * m, d_in]` of the positions being added.
+    pub inp: Vec<f32>,
+    /// Hidden state `[n * m, d_model]`; after a pass, the stream outputs z of the new positions.
+    pub x: Vec<f32>,
+    qkv: Vec<f32>,
+    att: Vec<f32>,
+    tmp: Vec<f32>,
+    ff: Vec<f32>,
+    scores: Vec<f32>,
+}
+
+impl StreamState {
+    pub(super) fn new(s: &Stream, d_in: usize, n: usize, cap: usize, precision: Precision) -> Self {
+        let cap = cap.div_ceil(KEY_BLOCK) * KEY_BLOCK;
+        let (h, dk) = s.blocks.first().map_or((1, 1), |b| (b.n_heads, b.d_head));
+        let di = s.blocks.first().map_or(1, |b| b.ff1.d_out);
+        StreamState {
+            n,
+            cap,
+            len: 0,
+            layers: s
+                .blocks
+                .iter()
+                .map(|_| KvCache {
+                    k: KvBuf::new(n * h * cap * dk, n * h * cap, precision),
+                    v: KvBuf::new(n * h * cap * dk, n * h * cap, precision),
+                })
+                .collect(),
+            inp: vec![0.0; n * CHUNK * d_in],
+            x: vec![0.0; n * CHUNK * s.d_model],
+            qkv: vec![0.0; n * CHUNK * 3 * h * dk],
+            att: vec![0.0; n * CHUNK * h * dk],
+            tmp: vec![0.0; n * CHUNK * s.d_model],
+            ff: vec![0.0; n * CHUNK * di],
+            scores: vec![0.0; n * CHUNK * h * cap],
+        }
+    }
+}
+
+impl Engine {
+    /// Adds `m <= CHUNK` positions to every sequence of `st` (inputs already in `st.x`, rows
+    /// `b * m + j`), leaving the stream outputs in `st.x`. Each new position attends causally to
+    /// the cache and to the earlier positions of the same pass.
+    pub(super) fn stream_step(&self, s: &Stream, pos: &[f32], st: &mut StreamState, m: usize) {
+        debug_assert!((1..=CHUNK).contains(&m) && st.len + m <= st.cap);
+        let (n, d, len, cap) = (st.n, s.d_model, st.len, st.cap);
+        let rows = n * m;
+        for (r, row) in st.x[..rows * d].chunks_exact_mut(d).enumerate() {
+            let p = len + r % m;
+            let prow = &pos[p * d..(p + 1) * d];
+            row.iter_mut().zip(prow).for_each(|(x, p)| *x += p);
+        }
+        let eps = self.cfg.ln_eps;
+        for (li, blk) in s.blocks.iter().enumerate() {
+            let (h, dk) = (blk.n_heads, blk.d_head);
+            let hd = h * dk;
+            self.linear(&st.x, rows, blk.qkv, &mut st.qkv);
+            let cache = &mut st.layers[li];
+            let pass = PassShape {
+                n,
+                h,
+                dk,
+                cap,
+                m,
+                len,
+            };
+            cache.k.store_pass(1, &st.qkv, pass);
+            cache.v.store_pass(2, &st.qkv, pass);
+            let scale = 1.0 / (dk as f32).sqrt();
+            let (qkv, cache) = (&st.qkv, &*cache);
+            let attend_row = |r: usize, out: &mut [f32], scores: &mut [f32]| {
+                let (b, j) = (r / m, r % m);
+                let q = &qkv[r * 3 * hd..r * 3 * hd + hd];
+                let l = len + j + 1;
+                let shape = AttnShape {
+                    h,
+                    dk,
+                    cap,
+                    l,
+                    scale,
+                };
+                attend(q, cache, b, shape, out, scores)
+            };
+            let (att, scores) = (&mut st.att[..rows * hd], &mut st.scores[..rows * h * cap]);
+            if rows > 1 && rows * h * (len + 1) * dk >= 1 << 16 {
+                att.par_chunks_mut(hd)
+                    .zip(scores.par_chunks_mut(h * cap))
+                    .enumerate()
+                    .for_each(|(r, (o, s))| attend_row(r, o, s));
+            } else {
+                att.chunks_mut(hd)
+                    .zip(scores.chunks_mut(h * cap))
+                    .enumerate()
+                    .for_each(|(r, (o, s))| attend_row(r, o, s));
+            }
+            self.linear(&st.att, rows, blk.out, &mut st.tmp);
+            add_and_norm(
+                &mut st.x[..rows * d],
+                &st.tmp,
+                d,
+                self.w(blk.ln1.g),
+                self.w(blk.ln1.b),
+                eps,
+            );
+            let di = blk.ff1.d_out;
+            self.linear(&st.x, rows, blk.ff1, &mut st.ff);
+            st.ff[..rows * di].iter_mut().for_each(|v| *v = v.max(0.0));
+            self.linear(&st.ff, rows, blk.ff2, &mut st.tmp);
+            add_and_norm(
+                &mut st.x[..rows * d],
+                &st.tmp,
+                d,
+                self.w(blk.ln2.g),
+                self.w(blk.ln2.b),
+                eps,
+            );
+        }
+        st.len += m;
+    }
+}
+
+/// The post-LN residual step of a block: `x = LayerNorm(x + delta)` row by row.
+fn add_and_norm(x: &mut [f32], delta: &[f32], d: usize, g: &[f32], b: &[f32], eps: f32) {
+    let rows = |(x, delta): (&mut [f32], &[f32])| {
+        x.iter_mut().zip(delta).for_each(|(x, t)| *x += t);
+        layer_norm_rows(x, d, g, b, eps);
+    };
+    // Big batches (many dancers, re-encoding) in one chunk of rows per thread.
+    let threads = rayon::current_num_threads();
+    if x.len() >= 1 << 14 && threads > 1 {
+        let chunk = (x.len() / d).div_ceil(threads) * d;
+        x.par_chunks_mut(chunk)
+            .zip(delta.par_chunks(chunk))
+            .for_each(rows);
+    } else {
+        rows((x, delta));
+    }
+}
