@@ -44,6 +44,7 @@ pub mod bench;
 mod bones;
 pub mod checkpoint;
 pub mod config;
+mod cpu;
 mod engine;
 mod error;
 mod int8;
