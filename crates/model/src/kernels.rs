@@ -7,8 +7,7 @@ use rayon::prelude::*;
 #[cfg(target_arch = "x86_64")]
 use crate::cpu::has_avx512;
 use crate::cpu::madd;
-// Re-exported so the kernels' users (the token sampler) keep one import for the numeric tools.
-pub(crate) use crate::cpu::multiversion;
+use crate::cpu::multiversion;
 
 /// Columns per panel of a packed weight matrix: 64 f32 accumulators fit in registers (4 AVX-512
 /// or 8 AVX2 registers), so a one-row product reads each weight once and touches `y` once.

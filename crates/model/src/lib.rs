@@ -12,8 +12,9 @@
 //! - [`layout`]: the named parameters of a configuration, shared by training and inference;
 //! - [`checkpoint`]: atomic checkpoint folders (safetensors + JSON); [`store`]: their tensor files;
 //! - [`train_config`]: the training hyper-parameters a checkpoint records;
-//! - `engine` + `kernels` + `int8`: the fused KV-cached decode step (f32, f16 or int8);
-//!   `token_sampler`: per-coordinate draws;
+//! - `engine` (window policy, KV cache, attention per ISA, stream pass, decoder) + `kernels` +
+//!   `int8`: the fused KV-cached decode step (f32, f16 or int8); `cpu`: which instruction sets
+//!   this CPU runs; `token_sampler`: per-coordinate draws;
 //! - [`sample`]: [`Sampler`], N dancers per song with a sliding window (`bones`: the optional
 //!   bone-length constraint);
 //! - [`bench`](mod@bench): the sampling figures behind `choreo bench model`.

@@ -7,7 +7,8 @@
 
 use rand::Rng;
 
-use crate::kernels::{fast_exp, multiversion};
+use crate::cpu::multiversion;
+use crate::kernels::fast_exp;
 
 /// Sampling settings shared by all coordinates.
 #[derive(Clone, Copy, Debug)]
