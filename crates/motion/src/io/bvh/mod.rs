@@ -22,10 +22,11 @@
 //! writer (a zero-offset joint that gives one bone its own rotation); they are folded into
 //! their parent when converting to a [`Motion`].
 
-mod kinematics;
+mod fk;
+mod fuzz;
 mod parse;
 
-pub use kinematics::fuzz_one;
+pub use fuzz::fuzz_one;
 pub use parse::parse;
 
 /// Name suffix of the alignment helper joints written by [`super::bvh_write`].

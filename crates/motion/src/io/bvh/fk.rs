@@ -1,8 +1,9 @@
-//! Forward kinematics of a parsed BVH, unit detection and conversion to a [`Motion`].
+//! Forward kinematics of a parsed BVH: global joint positions from channel values, the file's
+//! unit, and conversion to a [`Motion`] in metres.
 
 use glam::{DQuat, DVec3};
 
-use super::{Bvh, BvhJoint, Channel, HELPER_SUFFIX, parse};
+use super::{Bvh, BvhJoint, Channel, HELPER_SUFFIX};
 use crate::{Fps, Joint, Motion, MotionError, Skeleton};
 
 /// Local rotation of a joint from its channel values (degrees), composed in listed order.
@@ -141,38 +142,10 @@ impl Bvh {
     }
 }
 
-/// Fuzzing entry point (used by `fuzz/` and `tests/fuzz_bvh.rs`): parses arbitrary bytes,
-/// converts, writes the result with choreo's BVH writer and re-reads it. Any panic inside is a
-/// bug; `Err` means choreo wrote a BVH it cannot read back, also a bug. Input that is simply
-/// invalid returns `Ok`.
-#[doc(hidden)]
-pub fn fuzz_one(data: &[u8]) -> Result<(), String> {
-    let Ok(text) = std::str::from_utf8(data) else {
-        return Ok(());
-    };
-    let Ok(bvh) = parse(text) else {
-        return Ok(());
-    };
-    let Ok(motion) = bvh.to_motion() else {
-        return Ok(());
-    };
-    let Ok(out) = crate::io::bvh_write::to_string(&motion) else {
-        return Ok(());
-    };
-    match parse(&out) {
-        Ok(back) if back.num_frames() == motion.num_frames() => Ok(()),
-        Ok(back) => Err(format!(
-            "re-read {} frames of {}",
-            back.num_frames(),
-            motion.num_frames()
-        )),
-        Err(e) => Err(format!("choreo's own BVH does not re-read: {e}")),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::io::bvh::parse;
 
     #[test]
     fn channel_order_is_respected() {
