@@ -1,5 +1,7 @@
 //! Motion core of choreo: skeletons, joint-position motion, file formats, retargeting to the
-//! canonical 17-joint Human3.6M layout, filtering, resampling and the 300-bin pose quantizer.
+//! canonical 17-joint Human3.6M layout, filtering, resampling, the 300-bin pose quantizer, and the
+//! one-dimensional signals (joint speed, Gaussian smoothing, local minima) that motion beats are
+//! found in ([`signal`]).
 //!
 //! A [`Motion`] is joint positions in metres (y-up, right-handed) over frames at an [`Fps`], on
 //! a [`Skeleton`]. The paper's data preparation is one line per step:
@@ -38,6 +40,7 @@ pub mod pose;
 pub mod quantize;
 pub mod resample;
 pub mod retarget;
+pub mod signal;
 mod skeleton;
 
 pub use error::MotionError;
