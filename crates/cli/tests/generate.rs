@@ -135,8 +135,10 @@ fn dances_are_retimed_onto_the_beats_unless_asked_not_to() {
     // Share of motion beats within ±2 frames of a music beat (the paper's beat tolerance;
     // chance is about 5 in 12 at this song's 120 BPM).
     let on_beat = |m: &choreo_motion::Motion| {
-        let beats =
-            choreo_data::kinematic::motion_beats(m, &choreo_data::kinematic::BeatParams::default());
+        let beats = choreo_data::speed_minima::motion_beats(
+            m,
+            &choreo_data::speed_minima::BeatParams::default(),
+        );
         assert!(beats.len() >= 5, "{beats:?}");
         let near = beats
             .iter()

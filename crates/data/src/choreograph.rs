@@ -394,7 +394,7 @@ fn blend_in(
 mod tests {
     use super::*;
     use crate::graph::{ClipInput, LibraryParams};
-    use crate::kinematic::{BeatParams, motion_beats};
+    use crate::speed_minima::{BeatParams, motion_beats};
     use crate::testutil::swing;
     use choreo_motion::{Fps, Motion, Skeleton};
     use rand::SeedableRng;

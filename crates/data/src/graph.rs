@@ -9,7 +9,7 @@
 
 use crate::DataError;
 use crate::facing::{canonical, mirror_positions, pose_distance};
-use crate::kinematic::{BeatParams, gaussian_smooth, joint_speed, motion_beats};
+use crate::speed_minima::{BeatParams, motion_beats, smoothed_speed};
 use choreo_motion::{Motion, h36m};
 
 /// How clips are cut into moves.
@@ -161,7 +161,7 @@ fn clip_beats(motion: &Motion, params: &LibraryParams) -> Vec<f64> {
     let mut frames = motion_beats(motion, &params.beats);
     let n = motion.num_frames();
     if params.boundary_beats && n >= 2 {
-        let speed = gaussian_smooth(&joint_speed(motion), params.beats.smooth_seconds * fps);
+        let speed = smoothed_speed(motion, &params.beats);
         let mut sorted = speed.clone();
         sorted.sort_by(f64::total_cmp);
         let median = sorted[sorted.len() / 2];

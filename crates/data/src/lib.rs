@@ -2,10 +2,10 @@
 //! retiming (DESIGN.md §4), cut into 480-frame windows with a song-level train/test split.
 //!
 //! There is no large dance-motion dataset offline, so the corpus is made from what exists: real
-//! mocap clips (DeepMimic, CMU, boxing) are cut at their motion beats ([`kinematic`]) into moves
-//! ([`graph`]), and each song gets its own dance by walking the motion graph and time-warping
-//! every move so its motion beats land on the song's beats ([`warp`], [`choreograph`]), the
-//! rhythmic-motion synthesis of Kim et al. 2003. The corpus is therefore *retimed real mocap*,
+//! mocap clips (DeepMimic, CMU, boxing) are cut at their motion beats, the minima of their joint
+//! speed ([`speed_minima`]), into moves ([`graph`]), and each song gets its own dance by walking
+//! the motion graph and time-warping every move so its motion beats land on the song's beats
+//! ([`warp`], [`choreograph`]), the rhythmic-motion synthesis of Kim et al. 2003. The corpus is therefore *retimed real mocap*,
 //! not recorded dance.
 //!
 //! ```
@@ -43,10 +43,10 @@ pub mod corpus;
 mod error;
 pub mod facing;
 pub mod graph;
-pub mod kinematic;
 pub mod music;
 pub mod prep;
 pub mod retime;
+pub mod speed_minima;
 pub mod split;
 #[cfg(test)]
 mod testutil;

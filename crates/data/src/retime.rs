@@ -13,7 +13,7 @@
 use choreo_motion::Motion;
 
 use crate::DataError;
-use crate::kinematic::{BeatParams, motion_beats};
+use crate::speed_minima::{BeatParams, motion_beats};
 use crate::warp::{WarpLimits, sample_at, warp_factors};
 
 /// Settings of [`beat_sync`].

@@ -1,13 +1,29 @@
-//! Motion beats: the instants where a dancer's movement momentarily slows down.
+//! Speed-minimum beats: the frames where a dancer's movement momentarily slows down, at which
+//! the corpus builder cuts clips into moves.
 //!
 //! Follows the kinematic-beat definition used by the Beat Align Score of AIST++ / Bailando
 //! (local minima of the mean joint speed after Gaussian smoothing), which is also the
 //! "motion beat" of Kim et al. 2003 (*Rhythmic-motion synthesis based on motion-beat analysis*):
 //! moments of near-zero joint velocity, where the direction of movement changes. The corpus
-//! builder segments clips into moves at these frames, and the pairing tests detect them again
-//! after time-warping to check that they landed on music beats.
+//! builder segments clips into moves at these frames, the pairing tests detect them again
+//! after time-warping to check that they landed on music beats, and [`crate::retime`] moves a
+//! generated dance's beats onto the music's.
+//!
+//! Not the same beats as `choreo_eval::motion_beats`, which the beat precision/recall metric
+//! uses: those are zero crossings of the angular acceleration of 11 joints (Kim et al.'s
+//! direction changes, recovered from joint rotations), with no thinning. Here the signal is the
+//! positional mean joint speed, and a minimum must be prominent and at least
+//! [`BeatParams::min_interval_seconds`] from the next, because every beat becomes a cut.
 
 use choreo_motion::Motion;
+use choreo_motion::signal::{
+    self, GaussianKernel, MinimumRule, Precision, Reduce, gaussian_smooth, local_minima,
+};
+
+/// The smoothing of the speed curve: radius ⌈4σ⌉, the kernel every corpus so far was built
+/// with. SciPy's `int(4σ + 0.5)` is one sample shorter at some rates (25 fps: 8 against 9) and
+/// rounds differently in the last bits, so switching would move beats and change the corpus.
+const SMOOTHING: GaussianKernel = GaussianKernel::CeilRadius { truncate: 4.0 };
 
 /// Parameters of [`motion_beats`]; [`Default`] gives the values used for the corpus.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -35,72 +51,35 @@ impl Default for BeatParams {
 }
 
 /// Mean joint speed per frame in metres per second (length = frames; frame 0 copies frame 1,
-/// a single-frame motion has speed 0).
-pub fn joint_speed(motion: &Motion) -> Vec<f64> {
-    let frames = motion.num_frames();
+/// a single-frame motion has speed 0). Squares are summed in `f64` ([`Precision::F64`]).
+pub fn mean_speed(motion: &Motion) -> Vec<f64> {
+    if motion.num_frames() == 0 {
+        return Vec::new();
+    }
     let fps = motion.fps().get();
-    let joints = motion.num_joints() as f64;
-    let mut speed = vec![0.0; frames];
-    for (t, v) in speed.iter_mut().enumerate().skip(1) {
-        let (a, b) = (motion.frame(t - 1), motion.frame(t));
-        let sum: f64 = a
-            .iter()
-            .zip(b)
-            .map(|(p, q)| {
-                let d: f64 = (0..3).map(|k| f64::from(q[k] - p[k]).powi(2)).sum();
-                d.sqrt()
-            })
-            .sum();
-        *v = sum / joints * fps;
-    }
-    if frames > 1 {
-        speed[0] = speed[1];
-    }
-    speed
+    let steps = signal::joint_speed(motion, Reduce::Mean, Precision::F64);
+    let first = steps.first().map_or(0.0, |v| v * fps);
+    std::iter::once(first)
+        .chain(steps.iter().map(|v| v * fps))
+        .collect()
 }
 
-/// Gaussian smoothing with reflected borders (like `scipy.ndimage.gaussian_filter1d`, truncate 4).
-pub fn gaussian_smooth(series: &[f64], sigma: f64) -> Vec<f64> {
-    let n = series.len();
-    if n == 0 || sigma.is_nan() || sigma <= 0.0 {
-        return series.to_vec();
-    }
-    let radius = (4.0 * sigma).ceil() as isize;
-    let kernel: Vec<f64> = (-radius..=radius)
-        .map(|i| (-0.5 * (i as f64 / sigma).powi(2)).exp())
-        .collect();
-    let norm: f64 = kernel.iter().sum();
-    let reflect = |i: isize| -> usize {
-        // scipy's "reflect" mode: d c b a | a b c d | d c b a, repeated for long kernels.
-        let period = 2 * n as isize;
-        let mut m = i.rem_euclid(period);
-        if m >= n as isize {
-            m = period - 1 - m;
-        }
-        m as usize
-    };
-    (0..n as isize)
-        .map(|t| {
-            kernel
-                .iter()
-                .zip(-radius..=radius)
-                .map(|(w, k)| w * series[reflect(t + k)])
-                .sum::<f64>()
-                / norm
-        })
-        .collect()
+/// [`mean_speed`] smoothed by a Gaussian of [`BeatParams::smooth_seconds`] (reflected edges,
+/// radius ⌈4σ⌉), in metres per second: the curve whose minima are the beats.
+pub fn smoothed_speed(motion: &Motion, params: &BeatParams) -> Vec<f64> {
+    let sigma = params.smooth_seconds * motion.fps().get();
+    gaussian_smooth(&mean_speed(motion), sigma, SMOOTHING)
 }
 
 /// Frames of the motion beats of `motion`, ascending.
 ///
-/// Speed is [`joint_speed`] smoothed by [`BeatParams::smooth_seconds`]; a beat is a strict local
-/// minimum that is at least `min_prominence` x median speed below the highest speed within
-/// `min_interval_seconds` on both sides, thinned so no two beats are closer than
-/// `min_interval_seconds` (the slower minimum wins). The first and last frame are never beats.
+/// Speed is [`smoothed_speed`]; a beat is a local minimum (lower than the frame before, not
+/// higher than the frame after: [`MinimumRule::LeftStrict`]) that is at least
+/// `min_prominence` x median speed below the highest speed within `min_interval_seconds` on
+/// both sides, thinned so no two beats are closer than `min_interval_seconds` (the slower
+/// minimum wins). The first and last frame are never beats.
 pub fn motion_beats(motion: &Motion, params: &BeatParams) -> Vec<usize> {
-    let fps = motion.fps().get();
-    let speed = gaussian_smooth(&joint_speed(motion), params.smooth_seconds * fps);
-    beats_from_speed(&speed, fps, params)
+    beats_from_speed(&smoothed_speed(motion, params), motion.fps().get(), params)
 }
 
 /// The beat picking of [`motion_beats`] on a precomputed (smoothed) speed curve at `fps`.
@@ -113,20 +92,19 @@ pub fn beats_from_speed(speed: &[f64], fps: f64, params: &BeatParams) -> Vec<usi
     sorted.sort_by(f64::total_cmp);
     let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
     let reach = ((params.min_interval_seconds * fps).round() as usize).max(1);
-    let mut candidates: Vec<usize> = (1..n - 1)
+    // A plateau counts once, at its first frame.
+    let mut candidates: Vec<usize> = local_minima(speed, MinimumRule::LeftStrict)
+        .into_iter()
         .filter(|&t| {
-            // A plateau counts once, at its first frame.
-            speed[t] < speed[t - 1] && speed[t] <= speed[t + 1] && {
-                let left = speed[t.saturating_sub(reach)..t]
-                    .iter()
-                    .copied()
-                    .fold(f64::MIN, f64::max);
-                let right = speed[t + 1..(t + 1 + reach).min(n)]
-                    .iter()
-                    .copied()
-                    .fold(f64::MIN, f64::max);
-                left.min(right) - speed[t] >= params.min_prominence * median
-            }
+            let left = speed[t.saturating_sub(reach)..t]
+                .iter()
+                .copied()
+                .fold(f64::MIN, f64::max);
+            let right = speed[t + 1..(t + 1 + reach).min(n)]
+                .iter()
+                .copied()
+                .fold(f64::MIN, f64::max);
+            left.min(right) - speed[t] >= params.min_prominence * median
         })
         .collect();
     // Thin by speed: keep the slowest minima first, drop any that come too close to a kept one.
@@ -183,22 +161,10 @@ mod tests {
     }
 
     #[test]
-    fn smoothing_keeps_constants_and_mass() {
-        let flat = gaussian_smooth(&[2.0; 10], 3.0);
-        assert!(flat.iter().all(|v| (v - 2.0).abs() < 1e-12));
-        let mut impulse = vec![0.0; 41];
-        impulse[20] = 1.0;
-        let s = gaussian_smooth(&impulse, 2.0);
-        assert!((s.iter().sum::<f64>() - 1.0).abs() < 1e-9);
-        assert!(s[20] > s[19] && s[19] > s[17]);
-        assert!(gaussian_smooth(&[], 2.0).is_empty());
-    }
-
-    #[test]
     fn tiny_inputs_do_not_panic() {
         assert!(beats_from_speed(&[], 24.0, &BeatParams::default()).is_empty());
         assert!(beats_from_speed(&[1.0, 0.0], 24.0, &BeatParams::default()).is_empty());
         let one = swing(24.0, 1.0 / 24.0, 1.0);
-        assert_eq!(joint_speed(&one), vec![0.0]);
+        assert_eq!(mean_speed(&one), vec![0.0]);
     }
 }

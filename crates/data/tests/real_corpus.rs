@@ -2,8 +2,8 @@
 //! CMU clips, real nexuiz tracks, rendered openMSX MIDI and a tiled sonic-pi loop.
 
 use choreo_data::build::{BuildConfig, ClipSource, SongSource, Sources, build, load_clip};
-use choreo_data::kinematic::{BeatParams, motion_beats};
 use choreo_data::music::MusicSource;
+use choreo_data::speed_minima::{BeatParams, motion_beats};
 use choreo_data::{Corpus, Split, Window};
 use choreo_motion::{Fps, Motion, Skeleton};
 use std::collections::HashMap;

@@ -4,7 +4,7 @@
 //!
 //! `cargo run -p choreo-eval --example mocap_ranges`
 
-use choreo_eval::kinematics::{self, SPEED_JOINTS};
+use choreo_eval::joint_angles::{self, SPEED_JOINTS};
 use choreo_eval::limits::ROTATION_LIMITS;
 use choreo_eval::plausibility;
 use choreo_motion::{Fps, io, resample, retarget};
@@ -22,7 +22,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let m = retarget::to_h36m(&io::read(path)?)?;
         let m = resample::resample(&m, Fps::new(24.0)?);
         for t in 0..m.num_frames() {
-            let a = kinematics::joint_angles(&kinematics::frame_vectors(&m, t));
+            let a = joint_angles::joint_angles(&joint_angles::frame_vectors(&m, t));
             for (v, l) in rot.iter_mut().zip(ROTATION_LIMITS.iter()) {
                 let x = l.rotation.value(&a).to_degrees();
                 if x.is_finite() {
@@ -30,7 +30,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 }
             }
         }
-        for row in kinematics::motion_angular_speeds(&m)? {
+        for row in joint_angles::motion_angular_speeds(&m)? {
             for (v, x) in speed.iter_mut().zip(row) {
                 if x.is_finite() {
                     v.push(x);

@@ -19,16 +19,28 @@
 //! i.e. every *music* beat is scored against its nearest motion beat.
 //!
 //! Music beats are given in seconds and placed on the motion's frame grid by rounding
-//! (`round(t · fps)`); beats outside the motion are dropped. The oracle is
-//! `tools/oracles/eval_bas.py` (numpy + scipy, the reference formulas verbatim).
+//! (`round(t · fps)`); beats outside the motion are dropped. Speed, smoothing and minima come
+//! from [`choreo_motion::signal`] (SciPy's `gaussian_filter1d` and `argrelextrema` rules). The
+//! oracle is `tools/oracles/eval_bas.py` (numpy + scipy, the reference formulas verbatim).
 
 use choreo_motion::Motion;
+use choreo_motion::signal::{
+    GaussianKernel, MinimumRule, Precision, Reduce, gaussian_smooth, joint_speed, local_minima,
+    scale_frames,
+};
 
 use crate::EvalError;
-use crate::kinematics::check_h36m;
-use crate::signal::{argrelmin, gaussian_filter1d, scale_frames};
+use crate::joint_angles::check_h36m;
 
 const REF_FPS: f64 = 60.0;
+
+/// Bailando's `scipy.ndimage.gaussian_filter(speed, sigma)`: SciPy's default truncate 4.0
+/// (radius `int(4σ + 0.5)`) and `reflect` edges, so that the beats equal the oracle's.
+const BAILANDO_SMOOTHING: GaussianKernel = GaussianKernel::Scipy { truncate: 4.0 };
+
+/// Joint speeds sum their squares in `f32`, the precision the BAS values were first reported
+/// and checked against the oracle with; [`Precision::F64`] can break near-ties differently.
+const SPEED_PRECISION: Precision = Precision::F32;
 
 /// Music beat times (seconds) as frame indices of a `frames`-long motion at `fps`.
 pub fn music_beat_frames(beat_times: &[f64], fps: f64, frames: usize) -> Vec<usize> {
@@ -40,42 +52,28 @@ pub fn music_beat_frames(beat_times: &[f64], fps: f64, frames: usize) -> Vec<usi
         .collect()
 }
 
-fn joint_displacements(motion: &Motion, t: usize) -> impl Iterator<Item = f64> + '_ {
-    motion
-        .frame(t)
-        .iter()
-        .zip(motion.frame(t - 1))
-        .map(|(a, b)| {
-            let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
-            ((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) as f64).sqrt()
-        })
-}
-
 /// FACT/AIST++ motion beats: strict local minima (order 10 frames @ 60 fps) of the summed
 /// joint speed envelope, as frame indices.
 pub fn fact_motion_beats(motion: &Motion) -> Result<Vec<usize>, EvalError> {
     check_h36m(motion, "BAS (FACT)", 1)?;
-    let n = motion.num_frames();
-    let mut envelope = vec![0.0; n];
-    for (t, e) in envelope.iter_mut().enumerate().skip(1) {
-        *e = joint_displacements(motion, t).sum();
-    }
+    // envelope(0) = 0: the reference pads the velocity with a zero first frame.
+    let envelope: Vec<f64> = std::iter::once(0.0)
+        .chain(joint_speed(motion, Reduce::Sum, SPEED_PRECISION))
+        .collect();
     let order = scale_frames(10.0, REF_FPS, motion.fps().get())
         .round()
         .max(1.0) as usize;
-    Ok(argrelmin(&envelope, order))
+    Ok(local_minima(&envelope, MinimumRule::Strict { order }))
 }
 
 /// Bailando motion beats: strict local minima of the mean joint speed smoothed with a Gaussian
 /// of σ = 5 frames @ 60 fps.
 pub fn bailando_motion_beats(motion: &Motion) -> Result<Vec<usize>, EvalError> {
     check_h36m(motion, "BAS (Bailando)", 2)?;
-    let j = motion.num_joints() as f64;
-    let speed: Vec<f64> = (1..motion.num_frames())
-        .map(|t| joint_displacements(motion, t).sum::<f64>() / j)
-        .collect();
+    let speed = joint_speed(motion, Reduce::Mean, SPEED_PRECISION);
     let sigma = scale_frames(5.0, REF_FPS, motion.fps().get());
-    Ok(argrelmin(&gaussian_filter1d(&speed, sigma), 1))
+    let smooth = gaussian_smooth(&speed, sigma, BAILANDO_SMOOTHING);
+    Ok(local_minima(&smooth, MinimumRule::Strict { order: 1 }))
 }
 
 /// Mean over `from` of exp(−d²/(2σ²)), d = distance (frames) to the nearest beat of `to`.

@@ -7,7 +7,7 @@
 use choreo_motion::Motion;
 
 use crate::EvalError;
-use crate::kinematics::check_h36m;
+use crate::joint_angles::check_h36m;
 
 /// Bone-length drift of an H36M motion of at least 1 frame (see the module docs).
 pub fn bone_length_drift(motion: &Motion) -> Result<f64, EvalError> {

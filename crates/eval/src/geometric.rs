@@ -18,7 +18,7 @@ use choreo_motion::{Motion, h36m};
 use glam::DVec3;
 
 use crate::EvalError;
-use crate::kinematics::{check_h36m, frame_vectors};
+use crate::joint_angles::{check_h36m, frame_vectors};
 
 pub const GEOMETRIC_DIMS: usize = 32;
 

@@ -18,7 +18,7 @@
 use choreo_motion::Motion;
 
 use crate::EvalError;
-use crate::kinematics::check_h36m;
+use crate::joint_angles::check_h36m;
 
 /// Number of kinetic features (3 per joint).
 pub const KINETIC_DIMS: usize = 3 * 17;

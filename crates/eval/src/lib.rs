@@ -3,7 +3,7 @@
 //!
 //! | metric | module | source |
 //! |---|---|---|
-//! | Authenticity, Coherence | [`plausibility`] (angles: [`kinematics`], limits: [`limits`]) | paper §5.1.1, DeepMimic humanoid URDF |
+//! | Authenticity, Coherence | [`plausibility`] (angles: [`joint_angles`], limits: [`limits`]) | paper §5.1.1, DeepMimic humanoid URDF |
 //! | motion beats, beat P/R/F (±2 frames) | [`motion_beats`] | Kim et al. 2003, paper §5.1.2 |
 //! | Beat Align Score, FACT and Bailando variants | [`bas`] | Li et al. 2021, Li et al. 2022 |
 //! | FID (careful matrix square root) | [`fid`] | Heusel et al. 2017 |
@@ -51,7 +51,7 @@ pub mod diversity;
 mod error;
 pub mod fid;
 pub mod geometric;
-pub mod kinematics;
+pub mod joint_angles;
 pub mod kinetic;
 pub mod limits;
 pub mod motion_beats;
@@ -60,7 +60,6 @@ mod oracle_tests;
 pub mod pfc;
 pub mod plausibility;
 pub mod report;
-pub mod signal;
 #[cfg(test)]
 mod testutil;
 

@@ -29,7 +29,7 @@
 //! [`ANGULAR_SPEED_LIMITS`]). `cargo run -p choreo-eval --example mocap_ranges` prints the
 //! percentiles and maxima of every rotation and speed, and each clip's scores.
 
-use crate::kinematics::JointAngles;
+use crate::joint_angles::JointAngles;
 
 /// Which recovered rotation a [`RotationLimit`] bounds (`side` 0 = right, 1 = left).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -189,7 +189,7 @@ pub const ROTATION_LIMITS: [RotationLimit; 15] = [
     },
 ];
 
-/// The largest realistic angular speed of each joint of [`crate::kinematics::SPEED_JOINTS`], rad/s.
+/// The largest realistic angular speed of each joint of [`crate::joint_angles::SPEED_JOINTS`], rad/s.
 ///
 /// Rule: 1.5 × the 99.9th percentile over all frames of the real clips (left and right pooled
 /// by taking the larger side), rounded up to 0.5 rad/s. Measured p99.9 (rad/s): root 10.26,

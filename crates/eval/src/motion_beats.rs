@@ -5,7 +5,7 @@
 //! zero crossing of the joint angular acceleration. The procedure here:
 //!
 //! 1. joint angular speeds ω_j(t) (rad/s) of the 11 observable joints
-//!    ([`crate::kinematics::SPEED_JOINTS`]: root, chest, neck, hips, knees, shoulders, elbows);
+//!    ([`crate::joint_angles::SPEED_JOINTS`]: root, chest, neck, hips, knees, shoulders, elbows);
 //! 2. the body's angular speed s(t) = Σ_j ω_j(t), smoothed with a Gaussian of
 //!    σ = 1 frame at 24 fps (scaled with the frame rate) so that capture jitter does not
 //!    produce crossings;
@@ -19,25 +19,29 @@
 //! points on a line yields a maximum matching (same counts as `mir_eval.util.match_events`).
 
 use choreo_motion::Motion;
+use choreo_motion::signal::{GaussianKernel, gaussian_smooth, scale_frames};
 use serde::{Deserialize, Serialize};
 
 use crate::EvalError;
-use crate::kinematics;
-use crate::signal::{gaussian_filter1d, scale_frames};
+use crate::joint_angles;
+
+/// `scipy.ndimage.gaussian_filter1d` with its default truncate 4.0 and `reflect` edges, the
+/// smoother of the BAS too, so both metrics smooth alike and the oracle can reproduce it.
+const SMOOTHING: GaussianKernel = GaussianKernel::Scipy { truncate: 4.0 };
 
 /// Tolerance of the paper's beat matching, in frames.
 pub const BEAT_TOLERANCE_FRAMES: usize = 2;
 
 /// Frame indices of the motion beats of an H36M motion (≥ 2 frames; fewer than 4 give none).
 pub fn motion_beats(motion: &Motion) -> Result<Vec<usize>, EvalError> {
-    let speeds = kinematics::motion_angular_speeds(motion)?;
+    let speeds = joint_angles::motion_angular_speeds(motion)?;
     // NaN (undefined rotation) contributes nothing rather than poisoning the sum.
     let s: Vec<f64> = speeds
         .iter()
         .map(|row| row.iter().filter(|v| v.is_finite()).sum())
         .collect();
     let sigma = scale_frames(1.0, 24.0, motion.fps().get());
-    Ok(zero_crossing_beats(&gaussian_filter1d(&s, sigma)))
+    Ok(zero_crossing_beats(&gaussian_smooth(&s, sigma, SMOOTHING)))
 }
 
 /// Frames where the derivative of `speed` crosses zero from negative to positive.

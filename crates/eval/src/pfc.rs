@@ -18,7 +18,7 @@
 use choreo_motion::{Motion, h36m};
 
 use crate::EvalError;
-use crate::kinematics::{check_h36m, frame_vectors};
+use crate::joint_angles::{check_h36m, frame_vectors};
 
 /// PFC of one H36M motion (≥ 3 frames), before EDGE's ×10⁴ scaling.
 pub fn pfc_sequence(motion: &Motion) -> Result<f64, EvalError> {

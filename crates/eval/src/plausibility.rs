@@ -1,7 +1,7 @@
 //! Physical plausibility (paper §5.1.1): **Authenticity** and **Coherence**.
 //!
 //! * Authenticity = (frames in which no joint exceeds its rotation limit) / (frames), with the
-//!   joint rotations recovered from positions by [`crate::kinematics`] and the limits of
+//!   joint rotations recovered from positions by [`crate::joint_angles`] and the limits of
 //!   [`crate::limits::ROTATION_LIMITS`] (derived from the DeepMimic humanoid URDF).
 //! * Coherence = (frame transitions in which every joint's angular speed stays within
 //!   [`crate::limits::ANGULAR_SPEED_LIMITS`]) / (T − 1). A frozen pose scores 1; twitching
@@ -13,7 +13,7 @@
 use choreo_motion::Motion;
 
 use crate::EvalError;
-use crate::kinematics::{self, SPEED_JOINTS};
+use crate::joint_angles::{self, SPEED_JOINTS};
 use crate::limits::{ANGULAR_SPEED_LIMITS, ROTATION_LIMITS};
 
 /// Authenticity of one motion with per-limit violation counts (for diagnosing a model).
@@ -28,11 +28,11 @@ pub struct AuthenticityDetail {
 
 /// Authenticity (paper §5.1.1) with per-limit counts. Needs an H36M motion of ≥ 1 frame.
 pub fn authenticity_detail(motion: &Motion) -> Result<AuthenticityDetail, EvalError> {
-    kinematics::check_h36m(motion, "authenticity", 1)?;
+    joint_angles::check_h36m(motion, "authenticity", 1)?;
     let mut violations = vec![0usize; ROTATION_LIMITS.len()];
     let mut good = 0usize;
     for t in 0..motion.num_frames() {
-        let angles = kinematics::joint_angles(&kinematics::frame_vectors(motion, t));
+        let angles = joint_angles::joint_angles(&joint_angles::frame_vectors(motion, t));
         let mut ok = true;
         for (count, limit) in violations.iter_mut().zip(ROTATION_LIMITS.iter()) {
             if limit.violated(&angles) {
@@ -66,7 +66,7 @@ pub struct CoherenceDetail {
 
 /// Coherence (paper §5.1.1) with per-joint counts. Needs an H36M motion of ≥ 2 frames.
 pub fn coherence_detail(motion: &Motion) -> Result<CoherenceDetail, EvalError> {
-    let speeds = kinematics::motion_angular_speeds(motion)?;
+    let speeds = joint_angles::motion_angular_speeds(motion)?;
     let mut violations = vec![0usize; SPEED_JOINTS.len()];
     let mut good = 0usize;
     for row in &speeds {
