@@ -2,70 +2,16 @@
 //! ground-truth dances, every metric, including style-classifier features (a classifier trained
 //! briefly here; its accuracy is irrelevant to the timing). Generation is not included.
 //!
-//! `cargo run -p choreo-eval --example bench_eval` (dev profile; add `--release` for the
+//! `cargo run -p choreo --features train --example bench_eval` (dev profile; add `--release` for the
 //! shipped binary's speed). Dances are 480-frame windows of the real CMU and boxing clips in
 //! `.data` at varied offsets, retargeted to H36M.
 
 use std::time::Instant;
 
-use choreo_eval::EvalError;
-use choreo_eval::report::{Embedder, Sample, WithChunks, evaluate};
-use choreo_motion::{Fps, Motion, io, pose, resample, retarget};
+use choreo::style::{StyleEmbedder, labeled};
+use choreo_eval::report::{Sample, evaluate};
+use choreo_motion::{Fps, Motion, io, resample, retarget};
 use choreo_train::classifier::{ClassifierConfig, LabeledPoses, StyleClassifier};
-
-struct Clf(StyleClassifier);
-
-fn flat(m: &Motion) -> Result<Vec<f32>, EvalError> {
-    let (_, rel) = pose::to_root_relative(m).map_err(|e| EvalError::Invalid {
-        what: "bench".into(),
-        message: e.to_string(),
-    })?;
-    Ok(rel.iter().flatten().copied().collect())
-}
-
-impl Embedder for Clf {
-    fn chunk_frames(&self) -> usize {
-        self.0.window()
-    }
-    fn embed(&self, motions: &[&Motion]) -> Result<Vec<Vec<f64>>, EvalError> {
-        motions
-            .iter()
-            .map(|m| {
-                let e = self.0.embed(&flat(m)?).map_err(|e| EvalError::Invalid {
-                    what: "bench".into(),
-                    message: e.to_string(),
-                })?;
-                Ok(e.into_iter().map(f64::from).collect())
-            })
-            .collect()
-    }
-    // As `choreo eval` does: one classifier pass gives the chunks and their mean.
-    fn embed_with_chunks(&self, motions: &[&Motion]) -> Result<WithChunks, EvalError> {
-        let mut whole = Vec::new();
-        let mut chunks = Vec::new();
-        for m in motions {
-            let w = self
-                .0
-                .embed_windows(&flat(m)?)
-                .map_err(|e| EvalError::Invalid {
-                    what: "bench".into(),
-                    message: e.to_string(),
-                })?;
-            let rows: Vec<Vec<f64>> = w
-                .iter()
-                .map(|r| r.iter().map(|v| f64::from(*v)).collect())
-                .collect();
-            let n = rows.len() as f64;
-            whole.push(
-                (0..self.0.embed_dim())
-                    .map(|k| rows.iter().map(|r| r[k]).sum::<f64>() / n)
-                    .collect(),
-            );
-            chunks.push(rows);
-        }
-        Ok((whole, chunks))
-    }
-}
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let fps = Fps::new(24.0)?;
@@ -91,25 +37,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let generated: Vec<Sample> = (0..1000).map(|i| sample(i + 7)).collect();
 
     let train: Vec<LabeledPoses> = (0..30)
-        .map(|i| {
-            Ok(LabeledPoses {
-                poses: flat(&window(i))?,
-                label: i % clips.len(),
-            })
-        })
-        .collect::<Result<_, EvalError>>()?;
+        .map(|i| labeled(&window(i), i % clips.len()))
+        .collect::<Result<_, _>>()?;
     let cfg = ClassifierConfig {
         steps: 20,
         ..ClassifierConfig::default()
     };
     let names = (0..clips.len()).map(|c| format!("clip{c}")).collect();
-    let clf = Clf(StyleClassifier::train(
-        &cfg,
-        names,
-        &train,
-        &[],
-        &mut |_| {},
-    )?);
+    let clf = StyleEmbedder {
+        classifier: StyleClassifier::train(&cfg, names, &train, &[], &mut |_| {})?,
+    };
 
     let t0 = Instant::now();
     let report = evaluate(&ground_truth, &generated, None, &mut |_, _, _| {})?;
