@@ -1,4 +1,4 @@
-//! `choreo data build`: from the fetched sources (DESIGN.md §4) to a saved corpus.
+//! `choreo data build`: from the fetched sources (docs/ARCHITECTURE.md §4) to a saved corpus.
 //!
 //! 1. Every motion clip is read, retargeted to H36M and put on the floor; the clips form one
 //!    [`MoveLibrary`].

@@ -1,5 +1,5 @@
 //! Corpus building for choreo: real motion capture paired with real music by beat-synchronous
-//! retiming (DESIGN.md §4), cut into 480-frame windows with a song-level train/test split.
+//! retiming (docs/ARCHITECTURE.md §4), cut into 480-frame windows with a song-level train/test split.
 //!
 //! There is no large dance-motion dataset offline, so the corpus is made from what exists: real
 //! mocap clips (DeepMimic, CMU, boxing) are cut at their motion beats, the minima of their joint

@@ -1,6 +1,6 @@
 //! Music of the corpus: the paper's features (`choreo_audio`) for every song, cached on disk.
 //!
-//! Three kinds of source (DESIGN.md §4): audio files (nexuiz OGG tracks), MIDI songs rendered
+//! Three kinds of source (docs/ARCHITECTURE.md §4): audio files (nexuiz OGG tracks), MIDI songs rendered
 //! with a SoundFont (openMSX; their exact tempo-map beats are kept as a reference), and short
 //! loops tiled to a usable length (sonic-pi). Features are computed once per source and stored
 //! as `<cache>/<name>-<key>.npz`, where the key covers the file's size and modification time and

@@ -1,5 +1,5 @@
 //! From corpus windows to the model's arrays and back: the preprocessing that a checkpoint
-//! stores (DESIGN.md §3).
+//! stores (docs/ARCHITECTURE.md §3).
 //!
 //! - poses: root-relative H36M joints 1..17 (48 coordinates, `choreo_motion::pose`), quantized
 //!   to 300 uniform bins per coordinate over the training split's range widened by 5%

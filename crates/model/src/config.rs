@@ -2,7 +2,7 @@
 //!
 //! Symbols follow the paper (section 3 and table "Model details"): `embed_dim` is D^E,
 //! `d_model` is D^M, `d_head` is D_i, `n_bins = 300` uniform bins per coordinate. What the paper
-//! leaves out follows the authors' public code (DESIGN.md §3): post-LN blocks, MFCC through
+//! leaves out follows the authors' public code (docs/ARCHITECTURE.md §3): post-LN blocks, MFCC through
 //! `Linear(26, 30) + tanh`, a 3-entry beat embedding of width 30, and for [`TsmtConfig::official`]
 //! the shared low-rank head (concat -> linear -> 48 x 10 -> one `Linear(10, 300)`).
 

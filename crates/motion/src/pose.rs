@@ -1,4 +1,4 @@
-//! The model's pose representation (DESIGN.md §3): the root path plus the 16 non-root H36M joints
+//! The model's pose representation (docs/ARCHITECTURE.md §3): the root path plus the 16 non-root H36M joints
 //! relative to the root (16 x 3 = 48 coordinates, metres), and left/right mirroring.
 //!
 //! The authors' public code drops the root joint from the pose tokens and predicts the global

@@ -1,4 +1,4 @@
-//! Retargeting to the canonical 17-joint H36M layout (DESIGN.md §3).
+//! Retargeting to the canonical 17-joint H36M layout (docs/ARCHITECTURE.md §3).
 //!
 //! One table per source skeleton, all in [`TABLES`]: each H36M joint is a source joint or a
 //! point between two source joints. Source joints were chosen so that every H36M bone joins

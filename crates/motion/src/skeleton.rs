@@ -113,7 +113,7 @@ impl Skeleton {
     }
 }
 
-/// The canonical skeleton: the 17-joint Human3.6M layout used by VideoPose3D (DESIGN.md §3).
+/// The canonical skeleton: the 17-joint Human3.6M layout used by VideoPose3D (docs/ARCHITECTURE.md §3).
 pub mod h36m {
     pub const NUM_JOINTS: usize = 17;
     pub const HIP: usize = 0;

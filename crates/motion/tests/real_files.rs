@@ -1,4 +1,4 @@
-//! End-to-end tests on the real mocap of DESIGN.md §4 (fetched by `scripts/fetch-test-data`):
+//! End-to-end tests on the real mocap of docs/ARCHITECTURE.md §4 (fetched by `scripts/fetch-test-data`):
 //! CMU 01_01 / 01_03 and Boxing_Toes BVH, the 15 DeepMimic humanoid clips.
 
 use choreo_motion::io::{self, bvh};

@@ -14,7 +14,7 @@
 //! matching the root heights in the clips. Three fixed points are added as joints: both wrists
 //! (the URDF's fixed wrist joints) and the head (the centre of the neck link's sphere).
 //!
-//! The DeepMimic character faces +x with its right side at +z; choreo's convention (DESIGN.md §3)
+//! The DeepMimic character faces +x with its right side at +z; choreo's convention (docs/ARCHITECTURE.md §3)
 //! faces +z with the left side at +x, so the whole motion is turned by -90° about y.
 
 use glam::{DQuat, DVec3};
