@@ -12,6 +12,8 @@
 //! assert_eq!(std::fs::read(&out).unwrap(), b"{}");
 //! ```
 
+#![forbid(unsafe_code)]
+
 use std::fs::File;
 use std::io::{self, Write};
 use std::path::Path;

@@ -1,5 +1,6 @@
 //! Arguments and progress bars shared by several subcommands.
 
+use choreo::output::Format;
 use choreo::{BoneOptions, Precision};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -17,6 +18,24 @@ impl From<PrecisionArg> for Precision {
             PrecisionArg::F32 => Precision::F32,
             PrecisionArg::F16 => Precision::F16,
             PrecisionArg::Int8 => Precision::Int8,
+        }
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+/// `--format` values.
+pub enum FormatArg {
+    Bvh,
+    Npz,
+    Json,
+}
+
+impl From<FormatArg> for Format {
+    fn from(f: FormatArg) -> Self {
+        match f {
+            FormatArg::Bvh => Format::Bvh,
+            FormatArg::Npz => Format::Npz,
+            FormatArg::Json => Format::Json,
         }
     }
 }

@@ -7,7 +7,7 @@ use choreo::{DanceOptions, Dancer, ModelSource};
 use std::path::PathBuf;
 use std::time::Instant;
 
-use crate::args::{BoneArgs, PrecisionArg, bar, non_negative, positive};
+use crate::args::{BoneArgs, FormatArg, PrecisionArg, bar, non_negative, positive};
 
 /// Generate a dance for a song.
 ///
@@ -73,23 +73,6 @@ pub struct Args {
     precision: PrecisionArg,
     #[command(flatten)]
     bones: BoneArgs,
-}
-
-#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum FormatArg {
-    Bvh,
-    Npz,
-    Json,
-}
-
-impl From<FormatArg> for Format {
-    fn from(f: FormatArg) -> Self {
-        match f {
-            FormatArg::Bvh => Format::Bvh,
-            FormatArg::Npz => Format::Npz,
-            FormatArg::Json => Format::Json,
-        }
-    }
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {

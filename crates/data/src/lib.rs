@@ -37,6 +37,8 @@
 //! assert_eq!(dance.positions.len(), 240 * 17);
 //! ```
 
+#![forbid(unsafe_code)]
+
 pub mod build;
 pub mod choreograph;
 pub mod corpus;

@@ -45,6 +45,8 @@
 //! assert!(choreo_eval::motion_beats::motion_beats(&motion).unwrap().is_empty());
 //! ```
 
+#![forbid(unsafe_code)]
+
 pub mod bas;
 pub mod bones;
 pub mod diversity;

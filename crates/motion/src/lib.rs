@@ -32,6 +32,8 @@
 //! assert_eq!(motion.num_frames(), 1);
 //! ```
 
+#![forbid(unsafe_code)]
+
 mod error;
 pub mod filter;
 pub mod io;

@@ -8,6 +8,8 @@
 //! let bvh = choreo_testdata::path("bvh/01_01.bvh");
 //! ```
 
+#![forbid(unsafe_code)]
+
 use std::path::PathBuf;
 
 /// The data folder: `$CHOREO_DATA_DIR`, else `.data` at the workspace root.
