@@ -3,9 +3,6 @@
 
 mod common;
 
-use std::io::Write;
-use std::process::{Command, Stdio};
-
 use choreo_audio::beat_eval::f_measure;
 use choreo_audio::{analyze_file, features, midi, prepare};
 
@@ -108,22 +105,9 @@ fn f_measure_equals_mir_eval() {
             .collect::<Vec<_>>()
             .join(",")
     );
-    let script = common::workspace().join("tools/oracles/audio_mir_eval.py");
-    let mut child = Command::new("python3")
-        .arg(&script)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("python3");
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(json.as_bytes())
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert!(out.status.success());
-    let text = String::from_utf8(out.stdout).unwrap();
+    let text =
+        choreo_testdata::oracle::run_with_stdin::<&str>("audio_mir_eval.py", &[], json.as_bytes())
+            .unwrap_or_else(|e| panic!("{e}"));
     let theirs: Vec<f64> = text
         .trim_matches(|c| c == '[' || c == ']')
         .split(',')

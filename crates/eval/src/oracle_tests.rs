@@ -2,9 +2,6 @@
 //! mir_eval; installed by `scripts/test` from `tools/oracles/requirements.txt`). Inputs are
 //! synthetic dances and noise generated here, written to a temporary JSON file.
 
-use std::path::PathBuf;
-use std::process::Command;
-
 use choreo_motion::Motion;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -14,21 +11,11 @@ use crate::testutil::{dance, noise};
 use crate::{bas, fid, geometric, kinetic, motion_beats, pfc};
 
 fn oracle(script: &str, input: &Value) -> Value {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("input.json");
     std::fs::write(&path, input.to_string()).unwrap();
-    let out = Command::new("python3")
-        .arg(root.join("tools/oracles").join(script))
-        .arg(&path)
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run python3 for {script}: {e}"));
-    assert!(
-        out.status.success(),
-        "{script} failed (pip install -r tools/oracles/requirements.txt): {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
+    let out = choreo_testdata::oracle::run(script, &[&path]).unwrap_or_else(|e| panic!("{e}"));
+    serde_json::from_str(&out).unwrap()
 }
 
 fn positions(m: &Motion) -> Value {

@@ -1,9 +1,16 @@
 //! BVH forward kinematics versus an independent implementation (numpy + scipy rotations):
 //! `tools/oracles/bvh_fk.py`, run by this test, on the real CMU and Boxing files.
 
-use std::process::Command;
+use std::path::Path;
 
 use choreo_motion::io::bvh;
+
+/// `tools/oracles/bvh_fk.py FILE FRAME...`: the oracle's JSON answer.
+fn run_fk(file: &Path, frames: &[usize]) -> String {
+    let mut args = vec![file.as_os_str().to_owned()];
+    args.extend(frames.iter().map(|f| f.to_string().into()));
+    choreo_testdata::oracle::run("bvh_fk.py", &args).unwrap_or_else(|e| panic!("{e}"))
+}
 
 #[derive(serde::Deserialize)]
 struct Oracle {
@@ -13,23 +20,12 @@ struct Oracle {
 
 #[test]
 fn fk_matches_scipy_on_real_files() {
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tools/oracles/bvh_fk.py");
     for name in ["01_01.bvh", "Boxing_Toes.bvh"] {
         let path = choreo_testdata::path(&format!("bvh/{name}"));
         let parsed = bvh::parse(&std::fs::read_to_string(&path).unwrap()).unwrap();
         let frames = [0, 1, 777, parsed.num_frames() - 1];
-        let out = Command::new("python3")
-            .arg(script)
-            .arg(&path)
-            .args(frames.iter().map(|f| f.to_string()))
-            .output()
-            .expect("python3 must be installed (scripts/test installs the oracles)");
-        assert!(
-            out.status.success(),
-            "oracle failed (pip install -r tools/oracles/requirements.txt): {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let oracle: Oracle = serde_json::from_slice(&out.stdout).unwrap();
+        let out = run_fk(&path, &frames);
+        let oracle: Oracle = serde_json::from_str(&out).unwrap();
         let names: Vec<&str> = parsed.joints.iter().map(|j| j.name.as_str()).collect();
         assert_eq!(oracle.joints, names);
         let nc = parsed.num_channels();
@@ -51,7 +47,6 @@ fn fk_matches_scipy_on_real_files() {
 fn written_bvh_means_the_same_to_the_independent_reader() {
     // choreo's writer output, read by the scipy oracle, gives back the H36M positions: the
     // file follows standard BVH semantics, not just choreo's own reader.
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tools/oracles/bvh_fk.py");
     let cmu = choreo_motion::io::read(&choreo_testdata::path("bvh/01_01.bvh")).unwrap();
     let h = choreo_motion::retarget::to_h36m(&cmu)
         .unwrap()
@@ -60,18 +55,8 @@ fn written_bvh_means_the_same_to_the_independent_reader() {
     let path = dir.path().join("h36m.bvh");
     choreo_motion::io::write(&path, &h).unwrap();
     let frames = [0usize, 137, 399];
-    let out = Command::new("python3")
-        .arg(script)
-        .arg(&path)
-        .args(frames.iter().map(|f| f.to_string()))
-        .output()
-        .expect("python3 must be installed");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let oracle: Oracle = serde_json::from_slice(&out.stdout).unwrap();
+    let out = run_fk(&path, &frames);
+    let oracle: Oracle = serde_json::from_str(&out).unwrap();
     let mut worst = 0.0f64;
     for f in frames {
         let theirs = &oracle.frames[&f.to_string()];

@@ -4,11 +4,16 @@
 //! (or `$CHOREO_DATA_DIR`). Tests call [`path`]; when a file is missing they fail with a message
 //! that says how to get it, rather than silently skipping.
 //!
+//! [`oracle`] runs the Python reference implementations of `tools/oracles/` that tests and
+//! developer tools (`cargo xtask`) compare choreo against.
+//!
 //! ```no_run
 //! let bvh = choreo_testdata::path("bvh/01_01.bvh");
 //! ```
 
 use std::path::PathBuf;
+
+pub mod oracle;
 
 /// The data folder: `$CHOREO_DATA_DIR`, else `.data` at the workspace root.
 pub fn root() -> PathBuf {

@@ -2,15 +2,9 @@
 
 #![allow(dead_code)]
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
 use choreo_audio::Audio;
-
-/// Workspace root (for `tools/oracles`).
-pub fn workspace() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
 
 /// `audio` from `start_s` for `len_s` seconds (clamped to the signal).
 pub fn excerpt(audio: &Audio, start_s: f64, len_s: f64) -> Audio {
@@ -31,18 +25,9 @@ pub fn write_f32(path: &Path, samples: &[f32]) {
 
 /// Runs `tools/oracles/<script>` with `args`; panics with its stderr on failure.
 pub fn run_oracle(script: &str, args: &[String]) {
-    let script = workspace().join("tools/oracles").join(script);
-    let out = Command::new("python3")
-        .arg(&script)
-        .args(args)
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run python3 {}: {e}", script.display()));
-    assert!(
-        out.status.success(),
-        "oracle {} failed (pip install -r tools/oracles/requirements.txt):\n{}",
-        script.display(),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    if let Err(e) = choreo_testdata::oracle::run(script, args) {
+        panic!("{e}");
+    }
 }
 
 /// One array of an npz written by the oracle, with its shape.
