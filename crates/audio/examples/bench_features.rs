@@ -1,6 +1,6 @@
 //! Times choreo's features + beats on one song, stage by stage, without building the CLI (and
 //! burn): `cargo run --release -p choreo-audio --example bench_features -- SONG [REPEAT]`.
-//! `choreo bench audio --librosa` prints the librosa comparison; this example exists so the
+//! `cargo xtask bench-audio --librosa` prints the librosa comparison; this example exists so the
 //! audio crate's speed can be measured in a release build in about a minute.
 
 use std::path::PathBuf;
@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use choreo_audio::features::{FeatureConfig, FeatureExtractor};
 use choreo_audio::mel::MelFilterbank;
-use choreo_audio::stft::{FrameGrid, Precision, Spectrum, StreamingStft};
+use choreo_audio::stft::{FrameGrid, Spectrum, SpectrumPrecision, StreamingStft};
 
 fn best<T>(repeat: usize, mut f: impl FnMut() -> T) -> (f64, T) {
     let mut best = f64::INFINITY;
@@ -23,7 +23,7 @@ fn best<T>(repeat: usize, mut f: impl FnMut() -> T) -> (f64, T) {
 }
 
 /// One grid's STFT + mel power, the way the extractor runs it (frames in parallel).
-fn stft_mel(samples: &[f32], fps: f64, precision: Precision) -> usize {
+fn stft_mel(samples: &[f32], fps: f64, precision: SpectrumPrecision) -> usize {
     let grid = FrameGrid::new(44_100, fps).unwrap_or_else(|e| panic!("{e}"));
     let fb = MelFilterbank::slaney(44_100, 2048, 128, 0.0, 22_050.0);
     let mut stft =
@@ -61,9 +61,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         f.tempo_bpm,
         f.beat_times.len()
     );
-    let (t, n) = best(repeat, || stft_mel(&audio.samples, 24.0, Precision::F64));
+    let (t, n) = best(repeat, || {
+        stft_mel(&audio.samples, 24.0, SpectrumPrecision::F64)
+    });
     println!("  stage: 24 fps STFT+mel f64 ({n} frames, before the tail): {t:.3} s");
-    let (t, n) = best(repeat, || stft_mel(&audio.samples, 100.0, Precision::F32));
+    let (t, n) = best(repeat, || {
+        stft_mel(&audio.samples, 100.0, SpectrumPrecision::F32)
+    });
     println!("  stage: 100 fps STFT+mel f32 ({n} frames, before the tail): {t:.3} s");
     let (t, _) = best(repeat, || -> Result<_, choreo_audio::AudioError> {
         let mut fx = FeatureExtractor::new(cfg, audio.sample_rate)?;
@@ -94,7 +98,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // The beat grid's dB mel spectrogram, rebuilt for timing the onset stage alone.
         let grid = FrameGrid::new(44_100, 100.0)?;
         let fb = MelFilterbank::slaney(44_100, 2048, 128, 0.0, 22_050.0);
-        let mut stft = StreamingStft::with_precision(grid, 2048, Precision::F32)?;
+        let mut stft = StreamingStft::with_precision(grid, 2048, SpectrumPrecision::F32)?;
         let mut mel = Vec::new();
         let mut row = vec![0.0; 128];
         let mut sink = |_: usize, p: &[f64]| {

@@ -32,7 +32,7 @@ use crate::mel::{MelFilterbank, apply_top_db, db_f32, db_f32_fast};
 use crate::mfcc::{Dct, delta};
 use crate::onset::{Aggregate, onset_strength};
 use crate::resample::TARGET_RATE;
-use crate::stft::{FrameGrid, Precision, StreamingStft};
+use crate::stft::{FrameGrid, SpectrumPrecision, StreamingStft};
 
 /// MFCC coefficients per frame (the paper's 13).
 pub const N_MFCC: usize = 13;
@@ -53,8 +53,8 @@ pub struct FeatureConfig {
     /// Onset-envelope rate for beat tracking (frames/s). Default 100.
     pub beat_fps: f64,
     /// FFT arithmetic on the beat grid (default f32: 2.5x faster, onsets unaffected; see
-    /// [`Precision`]). The feature grid always uses f64.
-    pub beat_precision: Precision,
+    /// [`SpectrumPrecision`]). The feature grid always uses f64.
+    pub beat_precision: SpectrumPrecision,
     /// Tracker settings.
     pub beat: BeatConfig,
 }
@@ -69,7 +69,7 @@ impl FeatureConfig {
             top_db: 80.0,
             delta_width: 9,
             beat_fps: 100.0,
-            beat_precision: Precision::F32,
+            beat_precision: SpectrumPrecision::F32,
             beat: BeatConfig::default(),
         }
     }
@@ -134,11 +134,15 @@ pub struct FeatureDetail {
 struct GridState {
     stft: StreamingStft,
     mel_power: Vec<f32>,
-    precision: Precision,
+    precision: SpectrumPrecision,
 }
 
 impl GridState {
-    fn new(grid: FrameGrid, n_fft: usize, precision: Precision) -> Result<Self, AudioError> {
+    fn new(
+        grid: FrameGrid,
+        n_fft: usize,
+        precision: SpectrumPrecision,
+    ) -> Result<Self, AudioError> {
         Ok(Self {
             stft: StreamingStft::with_precision(grid, n_fft, precision)?,
             mel_power: Vec::new(),
@@ -170,7 +174,7 @@ impl GridState {
         let mut v = std::mem::take(&mut self.mel_power);
         // librosa's power_to_db runs in float32 on a float32 spectrogram; so do we, with libm's
         // logarithm on the exact grid and a vectorised one on the fast grid.
-        let fast = self.precision == Precision::F32;
+        let fast = self.precision == SpectrumPrecision::F32;
         v.par_chunks_mut(CHUNK).for_each(|c| {
             if g2 != 1.0 {
                 c.iter_mut().for_each(|x| *x *= g2);
@@ -223,7 +227,7 @@ impl FeatureExtractor {
         Ok(Self {
             tmp: vec![0.0; cfg.n_mels],
             tmp_beat: vec![0.0; cfg.n_mels],
-            feat: GridState::new(feat_grid, cfg.n_fft, Precision::F64)?,
+            feat: GridState::new(feat_grid, cfg.n_fft, SpectrumPrecision::F64)?,
             beat,
             fb,
             cfg,

@@ -85,7 +85,7 @@ pub fn hann_periodic(n: usize) -> Vec<f64> {
 /// onset detection (the beat grid uses it), too close to the 1e-3 dB parity bound for the MFCC
 /// features.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Precision {
+pub enum SpectrumPrecision {
     /// float64 FFT (librosa-exact).
     F64,
     /// float32 FFT (fast).
@@ -127,10 +127,12 @@ enum Plan {
 }
 
 impl Plan {
-    fn new(n_fft: usize, precision: Precision) -> Self {
+    fn new(n_fft: usize, precision: SpectrumPrecision) -> Self {
         match precision {
-            Precision::F64 => Plan::F64(RealFftPlanner::<f64>::new().plan_fft_forward(n_fft)),
-            Precision::F32 => Plan::F32(Arc::new(PowerFft32::new(n_fft))),
+            SpectrumPrecision::F64 => {
+                Plan::F64(RealFftPlanner::<f64>::new().plan_fft_forward(n_fft))
+            }
+            SpectrumPrecision::F32 => Plan::F32(Arc::new(PowerFft32::new(n_fft))),
         }
     }
 
@@ -294,14 +296,14 @@ pub struct StreamingStft {
 impl StreamingStft {
     /// A streaming STFT with an `n_fft`-point periodic Hann window on `grid` (float64 FFT).
     pub fn new(grid: FrameGrid, n_fft: usize) -> Result<Self, AudioError> {
-        Self::with_precision(grid, n_fft, Precision::F64)
+        Self::with_precision(grid, n_fft, SpectrumPrecision::F64)
     }
 
     /// [`Self::new`] with a choice of FFT arithmetic.
     pub fn with_precision(
         grid: FrameGrid,
         n_fft: usize,
-        precision: Precision,
+        precision: SpectrumPrecision,
     ) -> Result<Self, AudioError> {
         if n_fft < 2 || !n_fft.is_multiple_of(2) {
             return Err(AudioError::InvalidParameter(format!(
@@ -321,11 +323,6 @@ impl StreamingStft {
             pushed: 0,
             next_frame: 0,
         })
-    }
-
-    /// Frames emitted so far.
-    pub fn frames_done(&self) -> usize {
-        self.next_frame
     }
 
     /// Samples currently held (at most about `n_fft` plus the last pushed block).

@@ -2,8 +2,9 @@
 //! openmsx MIDI song) and synthetic signals. The test runs `tools/oracles/audio_features.py`
 //! on *our* prepared 44.1 kHz signal, so only the feature code is compared.
 //!
-//! Acceptance (issue #3): mel dB and MFCC max abs error <= 1e-3, onset envelope correlation
-//! >= 0.999, beats identical within +-1 frame for >= 95% of beats.
+//! Acceptance bounds (what "librosa-exact" means for this crate): mel dB and MFCC max abs error
+//! <= 1e-3, onset envelope correlation >= 0.999, beats identical within +-1 frame for >= 95% of
+//! beats.
 
 mod common;
 
