@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Beat accuracy oracle (mir_eval) for `choreo audio beat-eval` (test/report tool only).
+"""Beat accuracy oracle (mir_eval) for `cargo xtask beat-eval` (test/report tool only).
 
 For every input `X.f32` (raw float32 mono at 44.1 kHz) the folder must also hold `X.ref.txt`
 (ground-truth beat times, one per line) and `X.choreo.txt` (choreo's beats). Prints one JSON

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""librosa timing for `choreo bench audio` (benchmark reference only).
+"""librosa timing for `cargo xtask bench-audio --librosa` (benchmark reference only).
 
 Times the same work choreo does for one song, best of --repeat runs after a warm-up (numba
 compiles on first use and that is not counted):

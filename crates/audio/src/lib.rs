@@ -20,6 +20,7 @@
 
 pub mod beat;
 pub mod beat_eval;
+pub mod bench;
 pub mod decode;
 mod error;
 pub mod export;
@@ -30,6 +31,7 @@ pub mod mfcc;
 pub mod midi;
 pub mod onset;
 pub mod power_fft;
+mod report;
 pub mod resample;
 mod simd;
 pub mod sliding_dft;
@@ -44,6 +46,7 @@ pub use decode::{Audio, StreamInfo};
 pub use error::AudioError;
 pub use features::{FeatureConfig, SongFeatures};
 pub use loudness::{Loudness, NormalizeConfig};
+pub use report::{BeatTable, SongSummary};
 
 use decode::AudioStream;
 use features::FeatureExtractor;

@@ -46,6 +46,19 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), AudioError> {
     })
 }
 
+/// Peak level (linear) of the clicks of [`write_click_track`]: audible over a song normalised to
+/// -23 LUFS without drowning it.
+pub const CLICK_LEVEL: f32 = 0.3;
+
+/// Writes `song`, prepared like every analysed song ([`crate::prepare`]: mono, 44.1 kHz,
+/// -23 LUFS), with a click ([`add_clicks`] at [`CLICK_LEVEL`]) at every time in `beat_times_s`
+/// (seconds), as a WAV file at `out`: listening to it tells whether the beats follow the music.
+pub fn write_click_track(song: &Path, beat_times_s: &[f64], out: &Path) -> Result<(), AudioError> {
+    let mut audio = crate::prepare(song)?;
+    add_clicks(&mut audio, beat_times_s, CLICK_LEVEL);
+    write_wav(out, &audio)
+}
+
 /// Adds a short click (a 1 kHz tone burst of 30 ms with a 5 ms fade-out... a "tick") at every
 /// time in `times_s`, with peak `level` (linear).
 pub fn add_clicks(audio: &mut Audio, times_s: &[f64], level: f32) {

@@ -62,7 +62,6 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BenchCommand {
-    /// Audio features + beats versus librosa.
     Audio(cmd_audio::BenchArgs),
     Model(cmd_model::BenchArgs),
 }

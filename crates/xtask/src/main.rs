@@ -1,0 +1,58 @@
+//! `cargo xtask`: choreo's developer tools. They compare choreo with the Python reference
+//! implementations of `tools/oracles/` (librosa, mir_eval), so they run only in a source
+//! checkout with the oracles installed (`pip install -r tools/oracles/requirements.txt`); the
+//! shipped `choreo` binary never needs Python.
+//!
+//! ```text
+//! cargo xtask beat-eval .data/music/openmsx --soundfont .data/music/TimGM6mb.sf2 --librosa
+//! cargo xtask bench-audio song.ogg --librosa
+//! ```
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+
+mod beat_eval;
+mod bench_audio;
+
+#[derive(Parser)]
+#[command(name = "cargo xtask", about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    BeatEval(beat_eval::Args),
+    BenchAudio(bench_audio::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let res = match cli.command {
+        Command::BeatEval(args) => beat_eval::run(args),
+        Command::BenchAudio(args) => bench_audio::run(args),
+    };
+    match res {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Writes `samples` as raw little-endian f32 (the oracles' audio input format).
+fn write_f32(path: &Path, samples: &[f32]) -> anyhow::Result<()> {
+    let bytes: Vec<u8> = samples.iter().flat_map(|s| s.to_le_bytes()).collect();
+    std::fs::write(path, bytes).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Writes times (s) one per line (the oracles' beat-list format).
+fn write_times(path: &Path, times: &[f64]) -> anyhow::Result<()> {
+    let text: String = times.iter().map(|t| format!("{t:.6}\n")).collect();
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+}
