@@ -30,6 +30,7 @@
 //! assert_eq!(motion.num_frames(), 1);
 //! ```
 
+pub mod convert;
 mod error;
 pub mod filter;
 pub mod io;
@@ -39,6 +40,7 @@ pub mod quantize;
 pub mod resample;
 pub mod retarget;
 mod skeleton;
+pub mod summary;
 
 pub use error::MotionError;
 pub use motion::{Fps, Motion};
