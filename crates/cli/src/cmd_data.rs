@@ -1,8 +1,8 @@
 //! `choreo data build` and `choreo data info`: the paired music-dance corpus (`choreo_data`).
 
 use anyhow::Context;
-use choreo_data::build::{BuildConfig, BuildEvent, build, default_sources};
-use choreo_data::{Corpus, Split};
+use choreo_data::Corpus;
+use choreo_data::build::{BuildConfig, BuildEvent, build, default_data_dir, default_sources};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -53,28 +53,18 @@ pub fn run(cmd: Command) -> anyhow::Result<()> {
     match cmd {
         Command::Build(args) => build_cmd(args),
         Command::Info { dir } => {
-            let corpus = Corpus::load(&dir)?;
-            print_summary(&corpus);
+            print!("{}", Corpus::load(&dir)?.summary());
             Ok(())
         }
     }
 }
 
 fn build_cmd(args: BuildArgs) -> anyhow::Result<()> {
-    let data = args.data.unwrap_or_else(|| {
-        std::env::var_os("CHOREO_DATA_DIR")
-            .map(PathBuf::from)
-            .unwrap_or_else(|| PathBuf::from(".data"))
-    });
+    let data = args.data.unwrap_or_else(default_data_dir);
     let mut sources = default_sources(&data)
         .with_context(|| format!("looking for corpus sources in {}", data.display()))?;
     if let Some(n) = args.songs_per_source {
-        let mut seen = std::collections::HashMap::<String, usize>::new();
-        sources.songs.retain(|s| {
-            let count = seen.entry(s.group.clone()).or_insert(0);
-            *count += 1;
-            *count <= n
-        });
+        sources.limit_songs_per_group(n);
     }
     let cfg = BuildConfig {
         seed: args.seed,
@@ -114,38 +104,6 @@ fn build_cmd(args: BuildArgs) -> anyhow::Result<()> {
         args.out.display(),
         started.elapsed().as_secs_f64()
     );
-    print_summary(&corpus);
+    print!("{}", corpus.summary());
     Ok(())
-}
-
-fn print_summary(corpus: &Corpus) {
-    let m = &corpus.manifest;
-    let count = |s| corpus.windows(s).count();
-    println!(
-        "corpus: {:.1} min of music-dance pairs ({:.1} min train, {:.1} min test), {} songs, \
-         {} windows ({} train, {} test) of {} frames at {} fps",
-        m.minutes(None),
-        m.minutes(Some(Split::Train)),
-        m.minutes(Some(Split::Test)),
-        m.songs.len(),
-        m.windows.len(),
-        count(Split::Train),
-        count(Split::Test),
-        m.window,
-        m.fps
-    );
-    let source_s: f64 = m.clips.iter().map(|c| c.seconds).sum();
-    println!(
-        "motion: {} real clips, {:.0} s of source mocap; skipped songs: {}",
-        m.clips.len(),
-        source_s,
-        m.skipped.len()
-    );
-    let mut styles: Vec<&str> = m.songs.iter().map(|s| s.style.as_str()).collect();
-    styles.sort_unstable();
-    styles.dedup();
-    for style in styles {
-        let n = m.songs.iter().filter(|s| s.style == style).count();
-        println!("  style {style}: {n} songs");
-    }
 }

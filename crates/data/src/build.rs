@@ -53,6 +53,27 @@ pub struct Sources {
     pub songs: Vec<SongSource>,
 }
 
+impl Sources {
+    /// Keeps the first `n` songs of each group (source) and drops the rest: a small corpus for
+    /// quick builds and tests.
+    pub fn limit_songs_per_group(&mut self, n: usize) {
+        let mut seen = std::collections::HashMap::<String, usize>::new();
+        self.songs.retain(|s| {
+            let count = seen.entry(s.group.clone()).or_insert(0);
+            *count += 1;
+            *count <= n
+        });
+    }
+}
+
+/// The data folder [`default_sources`] reads when none is given: `$CHOREO_DATA_DIR`, else
+/// `.data` in the working directory (where `scripts/fetch-test-data` puts it).
+pub fn default_data_dir() -> PathBuf {
+    std::env::var_os("CHOREO_DATA_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(".data"))
+}
+
 /// Settings of [`build`]; [`Default`] gives the shipped corpus.
 #[derive(Debug, Clone)]
 pub struct BuildConfig {
@@ -473,6 +494,28 @@ fn stem(path: &Path) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn song_limit_applies_per_group_in_order() {
+        let song = |name: &str, group: &str| SongSource {
+            source: MusicSource::File(PathBuf::from(name)),
+            group: group.into(),
+        };
+        let mut sources = Sources {
+            clips: Vec::new(),
+            songs: vec![
+                song("a1", "a"),
+                song("b1", "b"),
+                song("a2", "a"),
+                song("a3", "a"),
+            ],
+        };
+        sources.limit_songs_per_group(2);
+        assert_eq!(
+            sources.songs,
+            [song("a1", "a"), song("b1", "b"), song("a2", "a")]
+        );
+    }
 
     #[test]
     fn styles_are_balanced_and_seeded() {

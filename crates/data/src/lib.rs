@@ -48,9 +48,11 @@ pub mod music;
 pub mod prep;
 pub mod retime;
 pub mod split;
+mod summary;
 #[cfg(test)]
 mod testutil;
 pub mod warp;
 
 pub use corpus::{Corpus, Manifest, Split, Window};
 pub use error::DataError;
+pub use summary::CorpusSummary;
