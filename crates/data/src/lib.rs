@@ -50,12 +50,14 @@ pub mod prep;
 pub mod retime;
 pub mod speed_minima;
 pub mod split;
+mod summary;
 #[cfg(test)]
 mod testutil;
 pub mod warp;
 
 pub use corpus::{Corpus, Manifest, Split, Window};
 pub use error::DataError;
+pub use summary::CorpusSummary;
 
 /// Options of an `.npz` entry: a fixed entry time (the zip epoch, 1980-01-01) instead of the
 /// clock's, so the same input gives the same bytes.

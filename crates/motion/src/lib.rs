@@ -34,6 +34,7 @@
 
 #![forbid(unsafe_code)]
 
+pub mod convert;
 mod error;
 pub mod filter;
 pub mod io;
@@ -44,6 +45,7 @@ pub mod resample;
 pub mod retarget;
 pub mod signal;
 mod skeleton;
+pub mod summary;
 
 pub use error::MotionError;
 pub use motion::{Fps, Motion};
