@@ -6,6 +6,7 @@
 //! ```text
 //! cargo xtask beat-eval .data/music/openmsx --soundfont .data/music/TimGM6mb.sf2 --librosa
 //! cargo xtask bench-audio song.ogg --librosa
+//! cargo xtask module-cycles
 //! ```
 
 use std::path::Path;
@@ -16,6 +17,7 @@ use clap::{Parser, Subcommand};
 
 mod beat_eval;
 mod bench_audio;
+mod module_graph;
 
 #[derive(Parser)]
 #[command(name = "cargo xtask", about, long_about = None)]
@@ -28,6 +30,8 @@ struct Cli {
 enum Command {
     BeatEval(beat_eval::Args),
     BenchAudio(bench_audio::Args),
+    /// Check that no crate has an import cycle between its top-level modules.
+    ModuleCycles,
 }
 
 fn main() -> ExitCode {
@@ -35,6 +39,9 @@ fn main() -> ExitCode {
     let res = match cli.command {
         Command::BeatEval(args) => beat_eval::run(args),
         Command::BenchAudio(args) => bench_audio::run(args),
+        Command::ModuleCycles => {
+            module_graph::run(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."))
+        }
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,
