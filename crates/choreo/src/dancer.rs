@@ -67,9 +67,9 @@ impl Default for DanceOptions {
 /// than `tolerance` is redrawn, up to `redraws` times, from the same distributions.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BoneOptions {
-    /// Allowed relative deviation; 0 turns the constraint off. The default 0.05 halves the
-    /// bone-length drift of the default model's samples (0.129 -> 0.056) and raises Coherence
-    /// 0.60 -> 0.68 (models/default/README.md).
+    /// Allowed relative deviation; 0 turns the constraint off. The default 0.05 is the one
+    /// the model card measures (bone drift and Coherence with and without it:
+    /// models/default/README.md).
     pub tolerance: f32,
     /// Redraws of a joint before the draw closest to the reference length is kept (8).
     pub redraws: usize,
