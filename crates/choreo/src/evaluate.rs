@@ -8,7 +8,8 @@ use choreo_data::prep::Preprocessing;
 use choreo_data::retime::{RetimeParams, beat_sync};
 use choreo_data::{Corpus, Split, Window};
 use choreo_eval::report::{Embedder, MusicGain, Report, Sample, Stage};
-use choreo_model::{GenerateRequest, Precision, shuffled_partner};
+use choreo_data::shuffled_partner;
+use choreo_model::{GenerateRequest, Precision};
 use choreo_train::classifier::ClassifierConfig;
 
 use crate::style::{StyleSource, style_embedder};
@@ -293,7 +294,9 @@ fn generate_all(
 fn music_gain(dancer: &Dancer, windows: &[&Window]) -> Result<Option<MusicGain>, ChoreoError> {
     let seqs = sequences(dancer.preprocessing(), windows.iter().copied())?;
     let ck = dancer.checkpoint();
-    let gain = choreo_train::train::music_gain(ck, &seqs, ck.config.window, 16)?;
+    let n = seqs.len();
+    let partners: Vec<_> = (0..n).map(|i| &seqs[shuffled_partner(i, n)]).collect();
+    let gain = choreo_train::train::music_gain(ck, &seqs, &partners, ck.config.window, 16)?;
     Ok(gain.map(|(own, other)| MusicGain {
         with_own_music: f64::from(own),
         with_other_music: f64::from(other),

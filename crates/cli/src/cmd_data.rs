@@ -1,7 +1,8 @@
-//! `choreo data build` and `choreo data info`: the paired music-dance corpus (`choreo_data`).
+//! `choreo data build`, `info` and `ceiling`: the paired music-dance corpus (`choreo_data`).
 
 use anyhow::Context;
 use choreo_data::Corpus;
+use choreo_data::ceiling::ceiling;
 use choreo_data::build::{BuildConfig, BuildEvent, build, default_data_dir, default_sources};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -14,7 +15,9 @@ pub enum Command {
     /// Every song (nexuiz OGG tracks, rendered openMSX MIDI songs, tiled sonic-pi loops) gets its
     /// own dance, made by cutting the real motion clips (DeepMimic, CMU, boxing) at their motion
     /// beats and time-warping the moves (0.5x-2x) so every motion beat lands on a music beat
-    /// (Kim et al. 2003). Output: DIR/manifest.json (provenance of every window) and
+    /// (Kim et al. 2003). Which move comes next follows the music's loudness: quiet passages
+    /// get slow moves or half time, loud ones fast moves or double time (`choreo data
+    /// ceiling` measures how much that tells a model). Output: DIR/manifest.json (provenance of every window) and
     /// DIR/windows.npz (480-frame windows, 50% overlap, 24 fps), 80/20 split by song.
     /// Analysed music is cached in DIR/cache, so rebuilding takes seconds.
     ///
@@ -22,6 +25,14 @@ pub enum Command {
     Build(BuildArgs),
     /// Print a corpus's size, split and styles.
     Info {
+        /// Corpus folder (with manifest.json).
+        dir: PathBuf,
+    },
+    /// How much the corpus's music says about its dance, before any training: energy
+    /// following (loudness vs joint-speed envelopes, own vs shuffled music) and a held-out
+    /// classifier from bar-level music features to the dance's energy class. A corpus whose
+    /// moves ignore the music scores chance; no model trained on it can listen.
+    Ceiling {
         /// Corpus folder (with manifest.json).
         dir: PathBuf,
     },
@@ -54,6 +65,10 @@ pub fn run(cmd: Command) -> anyhow::Result<()> {
         Command::Build(args) => build_cmd(args),
         Command::Info { dir } => {
             print!("{}", Corpus::load(&dir)?.summary());
+            Ok(())
+        }
+        Command::Ceiling { dir } => {
+            print!("{}", ceiling(&Corpus::load(&dir)?)?);
             Ok(())
         }
     }

@@ -9,7 +9,7 @@
 //!    random stream seeded by the build seed and the song name only, so a song's dance does
 //!    not change when other songs are added or removed.
 
-use crate::choreograph::{ChoreoParams, choreograph};
+use crate::choreograph::{ChoreoParams, choreograph_to_music};
 use crate::corpus::{ClipEntry, Corpus, PairedSong, SkippedSong, Split};
 use crate::graph::{ClipInput, LibraryParams, MoveLibrary};
 use crate::music::{MusicSource, analyze};
@@ -348,10 +348,13 @@ pub fn build(
         let duration = music.mfcc.len() as f64 / crate::corpus::FPS;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ fnv1a(&name));
         let allowed = |v: &crate::graph::Variant| pool.clips.contains(&v.clip);
-        let dance = match choreograph(
+        // MFCC 0 is the frame's mean log-mel power: the loudness the moves' energy follows.
+        let loudness: Vec<f64> = music.mfcc.iter().map(|m| f64::from(m[0])).collect();
+        let dance = match choreograph_to_music(
             &library,
             &allowed,
             &music.beat_times,
+            &loudness,
             duration,
             &cfg.choreo,
             &mut rng,

@@ -10,6 +10,13 @@
 //! turned to face where the previous move ended, placed where it ended, and its first
 //! [`ChoreoParams::blend_seconds`] are blended from the previous end pose (a decaying offset, so
 //! the join is continuous). When no move fits, the dancer holds the pose for one beat.
+//!
+//! With the music's loudness ([`choreograph_to_music`]) the choice also matches intensity, as
+//! music-driven animation does (Shiratori et al. 2006): each candidate's energy (its mean joint
+//! speed after the warp, ranked among the pool's moves) is compared with the music's loudness
+//! over the stretch it would fill (ranked within the song), and the gap costs
+//! [`ChoreoParams::intensity_weight_m`]. Quiet passages get slow, small moves or half time; loud
+//! ones fast moves or double time, so the music says *what* the dancer does, not only *when*.
 
 use crate::DataError;
 use crate::facing::{rotate_y, wrap_angle, yaw};
@@ -40,6 +47,13 @@ pub struct ChoreoParams {
     pub repeat_penalty_m: f64,
     /// How many recent moves the repeat penalty looks at (default 6).
     pub memory: usize,
+    /// Cost, in metres of pose distance, of a move whose energy rank is the whole range away
+    /// from the music's loudness rank (default 0.3 m: a full mismatch outweighs a poor join,
+    /// a 10 % mismatch weighs like a 3 cm one). 0 ignores the loudness.
+    pub intensity_weight_m: f64,
+    /// Standard deviation of the Gaussian that smooths the loudness before it is ranked, in
+    /// seconds (default 0.5 s: a phrase's level, not a single drum hit).
+    pub loudness_smooth_seconds: f64,
 }
 
 impl Default for ChoreoParams {
@@ -54,6 +68,8 @@ impl Default for ChoreoParams {
             offbeat_penalty: 0.5,
             repeat_penalty_m: 0.03,
             memory: 6,
+            intensity_weight_m: 0.3,
+            loudness_smooth_seconds: 0.5,
         }
     }
 }
@@ -76,6 +92,13 @@ pub struct Placement {
     pub step: usize,
     /// Pose distance of the join into this move, metres.
     pub join_cost_m: f64,
+    /// The music's loudness rank (0 quietest .. 1 loudest of the song) over the move, when the
+    /// dance was matched to the music's intensity.
+    #[serde(default)]
+    pub music_rank: Option<f64>,
+    /// The move's energy rank (0 slowest .. 1 fastest of the pool) after its warp.
+    #[serde(default)]
+    pub energy_rank: Option<f64>,
 }
 
 /// The synthesised dance.
@@ -132,15 +155,89 @@ struct Fit {
     intervals: usize,
     cost: f64,
     join: f64,
+    /// (music rank, energy rank) when matched to the loudness.
+    ranks: Option<(f64, f64)>,
+}
+
+/// What intensity matching reads: the song's per-frame loudness rank and the pool's energies.
+struct Intensity {
+    /// Rank in `[0, 1]` of each frame's smoothed loudness within the song.
+    music_rank: Vec<f64>,
+    /// Mean joint speeds (m/s) of the pool's moves as captured, sorted.
+    pool_speeds: Vec<f64>,
+    fps: f64,
+}
+
+impl Intensity {
+    fn new(loudness: &[f64], pool_speeds: Vec<f64>, params: &ChoreoParams) -> Option<Self> {
+        if loudness.is_empty() || params.intensity_weight_m <= 0.0 || pool_speeds.is_empty() {
+            return None;
+        }
+        let sigma = params.loudness_smooth_seconds * params.fps;
+        let smooth = choreo_motion::signal::gaussian_smooth(
+            loudness,
+            sigma,
+            choreo_motion::signal::GaussianKernel::Scipy { truncate: 4.0 },
+        );
+        let mut order: Vec<usize> = (0..smooth.len()).collect();
+        order.sort_by(|&a, &b| smooth[a].total_cmp(&smooth[b]).then(a.cmp(&b)));
+        let top = (smooth.len().max(2) - 1) as f64;
+        let mut music_rank = vec![0.0; smooth.len()];
+        for (rank, &frame) in order.iter().enumerate() {
+            music_rank[frame] = rank as f64 / top;
+        }
+        let mut pool_speeds = pool_speeds;
+        pool_speeds.sort_by(f64::total_cmp);
+        Some(Intensity {
+            music_rank,
+            pool_speeds,
+            fps: params.fps,
+        })
+    }
+
+    /// (music rank over `out`, energy rank of a move of `speed_mps` captured over `src`).
+    fn ranks(&self, src: &[f64], out: &[f64], speed_mps: f64) -> (f64, f64) {
+        let (s0, s1) = (src[0], src[src.len() - 1]);
+        let (o0, o1) = (out[0], out[out.len() - 1]);
+        let n = self.music_rank.len();
+        let f0 = ((o0 * self.fps).round().max(0.0) as usize).min(n.saturating_sub(1));
+        let f1 = ((o1 * self.fps).round().max(0.0) as usize).clamp(f0 + 1, n.max(f0 + 1));
+        let span = &self.music_rank[f0.min(n)..f1.min(n)];
+        let music = if span.is_empty() {
+            0.5
+        } else {
+            span.iter().sum::<f64>() / span.len() as f64
+        };
+        // A warp that stretches the move over a longer stretch slows it by the same factor.
+        let speed = speed_mps * (s1 - s0) / (o1 - o0).max(1e-9);
+        let below = self.pool_speeds.partition_point(|&v| v < speed);
+        let energy = below as f64 / self.pool_speeds.len() as f64;
+        (music, energy)
+    }
 }
 
 /// Synthesises `duration` seconds of dance to the music `beats` (seconds) from moves of
-/// `library` whose variant satisfies `allowed` (e.g. one style pool). Deterministic for a
-/// given `rng` state.
+/// `library` whose variant satisfies `allowed` (e.g. one style pool), timing only: which move
+/// comes next does not depend on the music. Deterministic for a given `rng` state.
 pub fn choreograph(
     library: &MoveLibrary,
     allowed: &dyn Fn(&crate::graph::Variant) -> bool,
     beats: &[f64],
+    duration: f64,
+    params: &ChoreoParams,
+    rng: &mut impl Rng,
+) -> Result<Choreography, DataError> {
+    choreograph_to_music(library, allowed, beats, &[], duration, params, rng)
+}
+
+/// [`choreograph`] that also matches each move's energy to the music's `loudness` (one value
+/// per output frame at `params.fps`, any monotone loudness scale such as dB or MFCC 0; empty:
+/// timing only).
+pub fn choreograph_to_music(
+    library: &MoveLibrary,
+    allowed: &dyn Fn(&crate::graph::Variant) -> bool,
+    beats: &[f64],
+    loudness: &[f64],
     duration: f64,
     params: &ChoreoParams,
     rng: &mut impl Rng,
@@ -159,6 +256,11 @@ pub fn choreograph(
     if pool.is_empty() {
         return Err(DataError::NoMoves("no move matches the style pool".into()));
     }
+    let intensity = Intensity::new(
+        loudness,
+        pool.iter().map(|&m| library.moves[m].speed_mps).collect(),
+        params,
+    );
     let fps = params.fps;
     let frames = (duration * fps).round() as usize;
     let mut positions: Vec<[f32; 3]> = Vec::with_capacity(frames * JOINTS);
@@ -173,7 +275,16 @@ pub fn choreograph(
     let frame_of = |t: f64| ((t * fps).ceil().max(0.0) as usize).min(frames);
 
     while cursor + 1 < grid.len() && frame_of(grid[cursor]) < frames {
-        let fits = feasible(library, &pool, &grid, cursor, last_move, &recent, params);
+        let fits = feasible(
+            library,
+            &pool,
+            &grid,
+            cursor,
+            last_move,
+            &recent,
+            intensity.as_ref(),
+            params,
+        );
         let chosen = pick(&fits, params, rng);
         let Some(fit) = chosen else {
             // Hold the pose for one beat: nothing can be warped onto this stretch of beats.
@@ -195,6 +306,8 @@ pub fn choreograph(
                 warp_factors: Vec::new(),
                 step: next - cursor,
                 join_cost_m: 0.0,
+                music_rank: None,
+                energy_rank: None,
             });
             end_pose = Some(pose);
             cursor = next;
@@ -246,6 +359,8 @@ pub fn choreograph(
             warp_factors: warp_factors(&src, &out),
             step: fit.step,
             join_cost_m: fit.join,
+            music_rank: fit.ranks.map(|r| r.0),
+            energy_rank: fit.ranks.map(|r| r.1),
         });
         last_move = Some(fit.mv);
         recent.push(mv.variant);
@@ -274,6 +389,7 @@ pub fn choreograph(
 }
 
 /// Every (move, step) that fits the grid from `cursor` within the warp limits, with its cost.
+#[allow(clippy::too_many_arguments)]
 fn feasible(
     library: &MoveLibrary,
     pool: &[usize],
@@ -281,6 +397,7 @@ fn feasible(
     cursor: usize,
     last_move: Option<usize>,
     recent: &[usize],
+    intensity: Option<&Intensity>,
     params: &ChoreoParams,
 ) -> Vec<Fit> {
     let mut fits = Vec::new();
@@ -292,7 +409,7 @@ fn feasible(
         let join = last_move.map_or(0.0, |l| library.transition_cost(l, m));
         let repeats = recent.iter().filter(|&&v| v == mv.variant).count() as f64;
         let intervals = mv.beats.len() - 1;
-        let mut best: Option<(usize, f64)> = None;
+        let mut best: Option<(usize, f64, Option<(f64, f64)>)> = None;
         for &step in &params.steps {
             if step == 0 || cursor + intervals * step >= grid.len() {
                 continue;
@@ -308,18 +425,24 @@ fn feasible(
                 } else {
                     0.0
                 };
-            if best.is_none_or(|(_, c)| timing < c) {
-                best = Some((step, timing));
+            // Timing cost is dimensionless; 0.1 of it weighs like 1 cm of pose distance.
+            let ranks = intensity.map(|i| i.ranks(&mv.beats, &out, mv.speed_mps));
+            let cost = 0.1 * timing
+                + ranks.map_or(0.0, |(music, energy)| {
+                    params.intensity_weight_m * (music - energy).abs()
+                });
+            if best.is_none_or(|(_, c, _)| cost < c) {
+                best = Some((step, cost, ranks));
             }
         }
-        if let Some((step, timing)) = best {
-            // Timing cost is dimensionless; 0.1 of it weighs like 1 cm of pose distance.
+        if let Some((step, cost, ranks)) = best {
             fits.push(Fit {
                 mv: m,
                 step,
                 intervals,
-                cost: join + 0.1 * timing + params.repeat_penalty_m * repeats,
+                cost: join + cost + params.repeat_penalty_m * repeats,
                 join,
+                ranks,
             });
         }
     }
@@ -415,6 +538,60 @@ mod tests {
             .map(|k| offset + k as f64 * step)
             .take_while(|&t| t < duration)
             .collect()
+    }
+
+    /// A song that is quiet for 20 s and loud for 20 s gets slower moves (or half time) in its
+    /// quiet half than in its loud half; without the loudness the halves are alike.
+    #[test]
+    fn loud_music_gets_energetic_moves() {
+        let lib = library();
+        let (duration, fps) = (40.0, 24.0);
+        let beats = song(110.0, 0.2, duration);
+        let frames = (duration * fps) as usize;
+        let loudness: Vec<f64> = (0..frames)
+            .map(|f| if f < frames / 2 { -30.0 } else { -10.0 })
+            .collect();
+        let speed_in = |dance: &Choreography, half: usize| {
+            let motion = Motion::new(
+                Fps::new(fps).unwrap(),
+                Skeleton::h36m(),
+                dance.positions.clone(),
+            )
+            .unwrap();
+            let speed = crate::speed_minima::mean_speed(&motion);
+            let (a, b) = (half * frames / 2, (half + 1) * frames / 2);
+            speed[a..b].iter().sum::<f64>() / (b - a) as f64
+        };
+        let params = ChoreoParams::default();
+        let matched = choreograph_to_music(
+            &lib,
+            &|_| true,
+            &beats,
+            &loudness,
+            duration,
+            &params,
+            &mut ChaCha8Rng::seed_from_u64(3),
+        )
+        .unwrap();
+        let (quiet, loud) = (speed_in(&matched, 0), speed_in(&matched, 1));
+        let ranked = matched.placements.iter().filter(|p| p.music_rank.is_some());
+        assert!(ranked.count() > 10, "placements record their ranks");
+        let timing_only = choreograph(
+            &lib,
+            &|_| true,
+            &beats,
+            duration,
+            &params,
+            &mut ChaCha8Rng::seed_from_u64(3),
+        )
+        .unwrap();
+        let (q, l) = (speed_in(&timing_only, 0), speed_in(&timing_only, 1));
+        eprintln!("matched: quiet {quiet:.3} loud {loud:.3} m/s; timing only: {q:.3} {l:.3} m/s");
+        // Two swing clips give a narrow energy range: the contrast is in the ratio of halves.
+        assert!(
+            loud / quiet > 1.15 * (l / q),
+            "matched: quiet half {quiet:.3} m/s, loud half {loud:.3} m/s; timing only: {q:.3}, {l:.3}"
+        );
     }
 
     #[test]

@@ -9,7 +9,7 @@
 
 use crate::DataError;
 use crate::facing::{canonical, mirror_positions, pose_distance};
-use crate::speed_minima::{BeatParams, motion_beats, smoothed_speed};
+use crate::speed_minima::{BeatParams, mean_speed, motion_beats, smoothed_speed};
 use choreo_motion::{Motion, h36m};
 
 /// How clips are cut into moves.
@@ -59,6 +59,8 @@ pub struct Move {
     /// Canonical (root-relative, facing +z) pose at the first and last beat.
     pub start_pose: Vec<[f32; 3]>,
     pub end_pose: Vec<[f32; 3]>,
+    /// Mean joint speed over the move as captured (m/s): its energy before any warp.
+    pub speed_mps: f64,
 }
 
 /// Every move of every clip.
@@ -113,6 +115,8 @@ impl MoveLibrary {
         let mut moves = Vec::new();
         for (v, variant) in variants.iter().enumerate() {
             let b = &variant.beats;
+            let speed = mean_speed(&variant.motion);
+            let fps = variant.motion.fps().get();
             for start in 0..b.len() {
                 for n in 1..=params.max_intervals {
                     let Some(slice) = b.get(start..=start + n) else {
@@ -123,6 +127,7 @@ impl MoveLibrary {
                         beats: slice.to_vec(),
                         start_pose: canonical(frame_at(&variant.motion, slice[0])),
                         end_pose: canonical(frame_at(&variant.motion, slice[n])),
+                        speed_mps: mean_over(&speed, slice[0] * fps, slice[n] * fps),
                     });
                 }
             }
@@ -152,6 +157,16 @@ impl MoveLibrary {
             .map(|v| v.motion.duration_seconds())
             .sum()
     }
+}
+
+/// Mean of `series` over the frames `[from, to)` (fractional bounds rounded), 0 when empty.
+fn mean_over(series: &[f64], from: f64, to: f64) -> f64 {
+    let a = (from.round().max(0.0) as usize).min(series.len());
+    let b = (to.round().max(0.0) as usize).clamp(a, series.len());
+    if b == a {
+        return 0.0;
+    }
+    series[a..b].iter().sum::<f64>() / (b - a) as f64
 }
 
 /// Motion beats of a clip in seconds, with the slow boundary frames of

@@ -40,6 +40,7 @@
 #![forbid(unsafe_code)]
 
 pub mod build;
+pub mod ceiling;
 pub mod choreograph;
 pub mod corpus;
 mod error;
@@ -55,7 +56,7 @@ mod summary;
 mod testutil;
 pub mod warp;
 
-pub use corpus::{Corpus, Manifest, Split, Window};
+pub use corpus::{Corpus, Manifest, Split, Window, shuffled_partner};
 pub use error::DataError;
 pub use summary::CorpusSummary;
 

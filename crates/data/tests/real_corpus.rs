@@ -128,7 +128,7 @@ fn real_corpus_is_split_by_song_warped_within_limits_and_on_the_beat() {
     let windows: Vec<&Window> = corpus.all_windows().iter().collect();
     let (mut own, mut other, mut n) = (0.0, 0.0, 0);
     for (i, w) in windows.iter().enumerate() {
-        let j = (i + windows.len() / 2) % windows.len();
+        let j = choreo_data::shuffled_partner(i, windows.len());
         if windows[j].song == w.song {
             continue;
         }
@@ -140,8 +140,11 @@ fn real_corpus_is_split_by_song_warped_within_limits_and_on_the_beat() {
     eprintln!(
         "motion beats within 1 frame of a music beat: own music {own:.2}, other music {other:.2}"
     );
+    // Matching the moves' energy to the music's loudness slows quiet stretches down (half
+    // time, 2x warps), whose broad speed minima land within one frame of a beat less often
+    // (0.55 here; 0.6+ with timing-only choreography): still far above the shuffled control.
     assert!(
-        own > 0.6 && own > other + 0.2,
+        own > 0.5 && own > other + 0.2,
         "own {own:.2} vs shuffled {other:.2}"
     );
 
@@ -169,4 +172,44 @@ fn real_clips_load_on_the_floor() {
             "{p}: lowest joint at {lowest} m"
         );
     }
+}
+
+/// The ceiling before any training: in the corpus matched to the music's intensity, the music
+/// predicts the dance's energy on held-out songs (a bar classifier beats chance) and the
+/// dance's energy follows its own music's loudness more than a shuffled song's. The timing-only
+/// corpus (intensity matching off) is the control: there the music says little about energy.
+#[test]
+fn music_predicts_the_dance_energy_of_held_out_songs() {
+    let dir = tempfile::tempdir().unwrap();
+    let build_with = |weight: f64| {
+        let mut cfg = BuildConfig {
+            seed: 11,
+            max_song_seconds: Some(45.0),
+            cache_dir: Some(dir.path().join("cache")),
+            ..BuildConfig::default()
+        };
+        cfg.choreo.intensity_weight_m = weight;
+        let corpus = build(&sources(), &cfg, &mut |_| {}).unwrap();
+        choreo_data::ceiling::ceiling(&corpus).unwrap()
+    };
+    let timing_only = build_with(0.0);
+    let matched = build_with(choreo_data::choreograph::ChoreoParams::default().intensity_weight_m);
+    eprintln!("timing only:\n{timing_only}intensity matched:\n{matched}");
+    let clf = matched.classifier.expect("enough bars");
+    assert!(
+        clf.accuracy > clf.chance + 0.1,
+        "held-out accuracy {:.3} vs chance {:.3}",
+        clf.accuracy,
+        clf.chance
+    );
+    for (split, f) in [("train", matched.train), ("held-out", matched.test)] {
+        assert!(f.own > f.shuffled + 0.2, "{split}: {f:?}");
+    }
+    let gap = |c: &choreo_data::ceiling::Ceiling| c.train.own - c.train.shuffled;
+    assert!(
+        gap(&matched) > gap(&timing_only) + 0.1,
+        "matched gap {:.3} vs timing-only {:.3}",
+        gap(&matched),
+        gap(&timing_only)
+    );
 }

@@ -97,13 +97,6 @@ pub fn heard_audio(
     (heard_mfcc, heard_beats)
 }
 
-/// The shuffled-music control's pairing: item `index` of `len` hears the music of the item half
-/// the list away. Half the list away, not a neighbour, because neighbouring corpus windows
-/// usually come from the same song. Used by `choreo eval --shuffle-music` and by the music gain.
-pub fn shuffled_partner(index: usize, len: usize) -> usize {
-    (index + len / 2) % len.max(1)
-}
-
 impl Sequence {
     /// Number of frames (`beats.len()`).
     pub fn frames(&self) -> usize {

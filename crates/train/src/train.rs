@@ -20,7 +20,7 @@ use crate::adam::{Adam, AdamHyper};
 use crate::tsmt::{Batch, DropoutRng, Tsmt};
 use choreo_model::checkpoint::{Checkpoint, TrainState};
 pub use choreo_model::train_config::TrainConfig;
-use choreo_model::{ModelError, Sequence, TsmtConfig, shuffled_partner};
+use choreo_model::{ModelError, Sequence, TsmtConfig};
 
 /// Reported after every optimizer step (and with `val_loss` after each epoch).
 #[derive(Clone, Debug)]
@@ -240,12 +240,14 @@ pub fn validation_loss(
 }
 
 /// How much a model listens: its teacher-forced loss (nats per coordinate) on `seqs` with their
-/// own music and with the music of its [`shuffled_partner`], as `(own, other)`. Near-equal
-/// losses mean the music does not change the model's next-frame predictions. Windows of at most
+/// own music and with the music of `partners` (`partners[i]`'s MFCC and beats replace those of
+/// `seqs[i]`, e.g. the shuffled-music control's pairing), as `(own, other)`. Near-equal losses
+/// mean the music does not change the model's next-frame predictions. Windows of at most
 /// `window` frames, `batch_size` at a time; `None` for fewer than two sequences.
 pub fn music_gain(
     ck: &Checkpoint,
     seqs: &[Sequence],
+    partners: &[&Sequence],
     window: usize,
     batch_size: usize,
 ) -> Result<Option<(f32, f32)>, ModelError> {
@@ -253,11 +255,18 @@ pub fn music_gain(
     if n < 2 {
         return Ok(None);
     }
+    if partners.len() != n {
+        return Err(ModelError::Input(format!(
+            "{} partner sequences for {n} sequences",
+            partners.len()
+        )));
+    }
     let p = ck.config.pose_dims;
     let m = ck.config.mfcc_dims;
-    let other: Vec<Sequence> = (0..n)
-        .map(|i| {
-            let (own, heard) = (&seqs[i], &seqs[shuffled_partner(i, n)]);
+    let other: Vec<Sequence> = seqs
+        .iter()
+        .zip(partners)
+        .map(|(own, heard)| {
             let t = own.frames().min(heard.frames());
             Sequence {
                 tokens: own.tokens[..t * p].to_vec(),

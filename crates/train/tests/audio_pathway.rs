@@ -84,7 +84,11 @@ fn a_beat_only_the_music_announces_is_learned_with_audio_and_not_without() {
         let hits = beat_hits(&run_dir.join("checkpoint"), &held_out);
         let ck = Checkpoint::load(&run_dir.join("checkpoint")).unwrap();
         let held_out_set: Vec<Sequence> = (100..104).map(sequence).collect();
-        let (own, other) = music_gain(&ck, &held_out_set, FRAMES, 4).unwrap().unwrap();
+        // Each held-out sequence hears the music of the one half the set away.
+        let partners: Vec<&Sequence> = (0..4).map(|i| &held_out_set[(i + 2) % 4]).collect();
+        let (own, other) = music_gain(&ck, &held_out_set, &partners, FRAMES, 4)
+            .unwrap()
+            .unwrap();
         eprintln!("{name}: loss {own} with its own music, {other} with other music");
         (dir, hits, other - own)
     };

@@ -1,0 +1,288 @@
+//! How much a corpus's music says about its dance: the ceiling a music-driven model can reach.
+//!
+//! Measured before any training, on the corpus alone:
+//! - **energy following** per window: Pearson r between the dance's mean-joint-speed envelope
+//!   and the music's loudness envelope (MFCC 0, the mean log-mel power), both smoothed by a
+//!   Gaussian of σ = 1 s (about a 2 s window), with the window's own music and with the music
+//!   of its [`shuffled partner`](shuffled_partner) in the same split;
+//! - **a held-out classifier** from bar-level music features (loudness, its change since the
+//!   previous bar, the broad timbre MFCC 1-2, all relative to the window; beat interval) to the energy
+//!   class the choreography chose
+//!   for that bar (the tercile of its mean joint speed among its window's bars): a
+//!   nearest-centroid classifier on standardised features, trained on the training split's
+//!   bars and scored on the held-out split's. Chance is the held-out share of its most common
+//!   class. A corpus whose moves ignore the music scores chance here, whatever the model.
+
+use std::fmt;
+
+use choreo_motion::signal::{GaussianKernel, gaussian_smooth};
+
+use crate::speed_minima::mean_speed;
+use crate::{Corpus, DataError, Split, Window, shuffled_partner};
+
+/// Music beats per bar of the classifier's examples.
+const BEATS_PER_BAR: usize = 4;
+/// MFCCs a bar's features hold: 0 (loudness) and 1-2 (broad spectral shape). More timbre
+/// dimensions only add noise to a nearest-centroid classifier on a few hundred bars.
+const FEATURE_MFCCS: usize = 3;
+/// σ of the envelopes' Gaussian, seconds.
+const ENVELOPE_SIGMA_S: f64 = 1.0;
+
+/// Energy following of one split: mean r with the windows' own music and with their
+/// partners' music.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Following {
+    /// Windows measured.
+    pub windows: usize,
+    /// Mean Pearson r with each window's own music.
+    pub own: f64,
+    /// Mean Pearson r with the shuffled partner's music.
+    pub shuffled: f64,
+}
+
+/// The held-out classifier's result.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BarClassifier {
+    /// Training bars.
+    pub train_bars: usize,
+    /// Held-out bars scored.
+    pub test_bars: usize,
+    /// Share of held-out bars whose energy class was predicted.
+    pub accuracy: f64,
+    /// Share of the held-out split's most common class (the accuracy of always guessing it).
+    pub chance: f64,
+}
+
+/// [`ceiling`]'s report.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ceiling {
+    /// Energy following on the training split.
+    pub train: Following,
+    /// Energy following on the held-out split.
+    pub test: Following,
+    /// Music -> energy class on held-out songs; None with too few bars.
+    pub classifier: Option<BarClassifier>,
+}
+
+/// Measures `corpus` (see the module docs).
+pub fn ceiling(corpus: &Corpus) -> Result<Ceiling, DataError> {
+    let train: Vec<&Window> = corpus.windows(Split::Train).collect();
+    let test: Vec<&Window> = corpus.windows(Split::Test).collect();
+    let envelopes = |ws: &[&Window]| -> Result<Vec<(Vec<f64>, Vec<f64>)>, DataError> {
+        ws.iter()
+            .map(|w| Ok((envelope(&mean_speed(&w.motion()?)), envelope(&loudness(w)))))
+            .collect()
+    };
+    let (train_env, test_env) = (envelopes(&train)?, envelopes(&test)?);
+    Ok(Ceiling {
+        train: following(&train_env),
+        test: following(&test_env),
+        classifier: classify(&train, &test)?,
+    })
+}
+
+/// MFCC 0 of each frame.
+fn loudness(w: &Window) -> Vec<f64> {
+    w.mfcc.iter().map(|m| f64::from(m[0])).collect()
+}
+
+fn envelope(x: &[f64]) -> Vec<f64> {
+    let sigma = ENVELOPE_SIGMA_S * crate::corpus::FPS;
+    gaussian_smooth(x, sigma, GaussianKernel::Scipy { truncate: 4.0 })
+}
+
+/// Pearson correlation of the common prefix; 0 when either side is constant.
+pub fn pearson(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    if n < 2 {
+        return 0.0;
+    }
+    let (a, b) = (&a[..n], &b[..n]);
+    let mean = |x: &[f64]| x.iter().sum::<f64>() / n as f64;
+    let (ma, mb) = (mean(a), mean(b));
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma) * (x - ma);
+        sbb += (y - mb) * (y - mb);
+    }
+    if saa <= 1e-12 || sbb <= 1e-12 {
+        return 0.0;
+    }
+    sab / (saa * sbb).sqrt()
+}
+
+fn following(env: &[(Vec<f64>, Vec<f64>)]) -> Following {
+    let n = env.len();
+    if n == 0 {
+        return Following {
+            windows: 0,
+            own: 0.0,
+            shuffled: 0.0,
+        };
+    }
+    let own = env.iter().map(|(s, l)| pearson(s, l)).sum::<f64>() / n as f64;
+    let shuffled = (0..n)
+        .map(|i| pearson(&env[i].0, &env[shuffled_partner(i, n)].1))
+        .sum::<f64>()
+        / n as f64;
+    Following {
+        windows: n,
+        own,
+        shuffled,
+    }
+}
+
+/// One bar: music features and the tercile (0 slow, 1, 2 fast) of the dance's mean joint
+/// speed among the bars of its window.
+struct Bar {
+    features: Vec<f64>,
+    class: usize,
+}
+
+/// Bars of `BEATS_PER_BAR` beats of every window. A song's loudness level says nothing about
+/// the energy of its moves (a quiet song still has its loud parts); what matters is where a
+/// bar stands within its song, so loudness and timbre are standardised within the window.
+fn bars(windows: &[&Window]) -> Result<Vec<Bar>, DataError> {
+    let mut out = Vec::new();
+    for w in windows {
+        let speed = mean_speed(&w.motion()?);
+        let beats: Vec<usize> = (0..w.num_frames()).filter(|&f| w.beats[f]).collect();
+        let mut rows: Vec<(Vec<f64>, f64)> = Vec::new();
+        for bar in beats.windows(BEATS_PER_BAR + 1).step_by(BEATS_PER_BAR) {
+            let (a, b) = (bar[0], bar[BEATS_PER_BAR]);
+            let frames = (b - a) as f64;
+            let mean_of =
+                |k: usize| w.mfcc[a..b].iter().map(|m| f64::from(m[k])).sum::<f64>() / frames;
+            let mut features: Vec<f64> = (0..FEATURE_MFCCS).map(mean_of).collect();
+            features.push(frames / BEATS_PER_BAR as f64);
+            rows.push((features, speed[a..b].iter().sum::<f64>() / frames));
+        }
+        if rows.len() < 2 {
+            continue;
+        }
+        // Standardise the MFCCs over the window's bars; the beat interval stays absolute.
+        for k in 0..FEATURE_MFCCS {
+            let n = rows.len() as f64;
+            let mean = rows.iter().map(|r| r.0[k]).sum::<f64>() / n;
+            let sd = (rows.iter().map(|r| (r.0[k] - mean).powi(2)).sum::<f64>() / n).sqrt();
+            for r in &mut rows {
+                r.0[k] = (r.0[k] - mean) / sd.max(1e-9);
+            }
+        }
+        // Like the loudness, the energy is ranked within its window: the choreography matches
+        // ranks, and a style pool's overall speed is not the music's doing.
+        let mut order: Vec<usize> = (0..rows.len()).collect();
+        order.sort_by(|&i, &j| rows[i].1.total_cmp(&rows[j].1));
+        let mut class = vec![0; rows.len()];
+        for (rank, &i) in order.iter().enumerate() {
+            class[i] = rank * 3 / rows.len();
+        }
+        let mut previous = None;
+        for ((mut features, _), class) in rows.into_iter().zip(class) {
+            let loud = features[0];
+            features.insert(1, loud - previous.unwrap_or(loud));
+            previous = Some(loud);
+            out.push(Bar { features, class });
+        }
+    }
+    Ok(out)
+}
+
+fn classify(train: &[&Window], test: &[&Window]) -> Result<Option<BarClassifier>, DataError> {
+    const CLASSES: usize = 3;
+    let (train, test) = (bars(train)?, bars(test)?);
+    if train.len() < 3 * CLASSES || test.is_empty() {
+        return Ok(None);
+    }
+    // Standardise each feature on the training bars.
+    let dims = train[0].features.len();
+    let mut mean = vec![0.0; dims];
+    let mut sd = vec![0.0; dims];
+    for b in &train {
+        for (m, v) in mean.iter_mut().zip(&b.features) {
+            *m += v / train.len() as f64;
+        }
+    }
+    for b in &train {
+        for ((s, v), m) in sd.iter_mut().zip(&b.features).zip(&mean) {
+            *s += (v - m) * (v - m) / train.len() as f64;
+        }
+    }
+    let z = |f: &[f64]| -> Vec<f64> {
+        f.iter()
+            .zip(&mean)
+            .zip(&sd)
+            .map(|((v, m), s)| (v - m) / s.sqrt().max(1e-9))
+            .collect()
+    };
+    let mut centroids = vec![vec![0.0; dims]; CLASSES];
+    let mut counts = [0usize; CLASSES];
+    for b in &train {
+        let c = b.class;
+        counts[c] += 1;
+        for (o, v) in centroids[c].iter_mut().zip(z(&b.features)) {
+            *o += v;
+        }
+    }
+    for (c, n) in centroids.iter_mut().zip(counts) {
+        c.iter_mut().for_each(|v| *v /= n.max(1) as f64);
+    }
+    let mut correct = 0usize;
+    let mut test_counts = [0usize; CLASSES];
+    for b in &test {
+        let x = z(&b.features);
+        let dist = |c: &Vec<f64>| c.iter().zip(&x).map(|(a, b)| (a - b) * (a - b)).sum::<f64>();
+        let predicted = (0..CLASSES)
+            .min_by(|&i, &j| dist(&centroids[i]).total_cmp(&dist(&centroids[j])))
+            .unwrap_or(0);
+        let truth = b.class;
+        test_counts[truth] += 1;
+        correct += usize::from(predicted == truth);
+    }
+    let most = test_counts.iter().copied().max().unwrap_or(0);
+    Ok(Some(BarClassifier {
+        train_bars: train.len(),
+        test_bars: test.len(),
+        accuracy: correct as f64 / test.len() as f64,
+        chance: most as f64 / test.len() as f64,
+    }))
+}
+
+impl fmt::Display for Ceiling {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (name, s) in [("train", &self.train), ("held-out", &self.test)] {
+            writeln!(
+                f,
+                "energy following, {name} ({} windows): r = {:.3} with own music, {:.3} with shuffled music (gap {:.3})",
+                s.windows,
+                s.own,
+                s.shuffled,
+                s.own - s.shuffled
+            )?;
+        }
+        match &self.classifier {
+            Some(c) => writeln!(
+                f,
+                "bar music -> energy class, held-out songs: accuracy {:.3} vs chance {:.3} ({} training bars, {} held-out bars)",
+                c.accuracy, c.chance, c.train_bars, c.test_bars
+            ),
+            None => writeln!(f, "bar classifier: too few bars"),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pearson_is_signed_and_safe_on_constants() {
+        let up: Vec<f64> = (0..50).map(f64::from).collect();
+        let down: Vec<f64> = up.iter().map(|v| -v).collect();
+        assert!((pearson(&up, &up) - 1.0).abs() < 1e-12);
+        assert!((pearson(&up, &down) + 1.0).abs() < 1e-12);
+        assert_eq!(pearson(&up, &[3.0; 50]), 0.0);
+        assert_eq!(pearson(&[], &up), 0.0);
+    }
+}
