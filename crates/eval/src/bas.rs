@@ -32,7 +32,14 @@ use choreo_motion::signal::{
 use crate::EvalError;
 use crate::joint_angles::check_h36m;
 
-const REF_FPS: f64 = 60.0;
+/// The frame rate (AIST++'s 60 fps) at which the references state their lengths in frames.
+pub const REF_FPS: f64 = 60.0;
+
+/// σ of the alignment Gaussian in both variants: 3 frames at [`REF_FPS`] (0.05 s).
+pub const SIGMA_FRAMES_AT_REF: f64 = 3.0;
+
+/// FACT's `argrelextrema` order: 10 frames at [`REF_FPS`] (1/6 s).
+pub const FACT_ORDER_AT_REF: f64 = 10.0;
 
 /// Bailando's `scipy.ndimage.gaussian_filter(speed, sigma)`: SciPy's default truncate 4.0
 /// (radius `int(4σ + 0.5)`) and `reflect` edges, so that the beats equal the oracle's.
@@ -60,10 +67,12 @@ pub fn fact_motion_beats(motion: &Motion) -> Result<Vec<usize>, EvalError> {
     let envelope: Vec<f64> = std::iter::once(0.0)
         .chain(joint_speed(motion, Reduce::Sum, SPEED_PRECISION))
         .collect();
-    let order = scale_frames(10.0, REF_FPS, motion.fps().get())
-        .round()
-        .max(1.0) as usize;
-    Ok(local_minima(&envelope, MinimumRule::Strict { order }))
+    Ok(local_minima(
+        &envelope,
+        MinimumRule::Strict {
+            order: fact_order(motion.fps().get()),
+        },
+    ))
 }
 
 /// Bailando motion beats: strict local minima of the mean joint speed smoothed with a Gaussian
@@ -76,8 +85,17 @@ pub fn bailando_motion_beats(motion: &Motion) -> Result<Vec<usize>, EvalError> {
     Ok(local_minima(&smooth, MinimumRule::Strict { order: 1 }))
 }
 
-/// Mean over `from` of exp(−d²/(2σ²)), d = distance (frames) to the nearest beat of `to`.
-fn gaussian_alignment(from: &[usize], to: &[usize], sigma: f64) -> f64 {
+/// FACT's minimum order ([`FACT_ORDER_AT_REF`]) in frames at `fps`, rounded, at least 1.
+pub fn fact_order(fps: f64) -> usize {
+    scale_frames(FACT_ORDER_AT_REF, REF_FPS, fps)
+        .round()
+        .max(1.0) as usize
+}
+
+/// Mean over `from` of exp(−d²/(2σ²)), d = distance (frames) to the nearest beat of `to`;
+/// 0 when either list is empty. The BAS formula of both variants, which differ only in
+/// which beats are `from`.
+pub fn gaussian_alignment(from: &[usize], to: &[usize], sigma: f64) -> f64 {
     if from.is_empty() || to.is_empty() {
         return 0.0;
     }
@@ -94,29 +112,49 @@ fn gaussian_alignment(from: &[usize], to: &[usize], sigma: f64) -> f64 {
     total / from.len() as f64
 }
 
+/// The FACT direction: every motion beat (frame index of a `frames`-long motion at `fps`)
+/// against its nearest music beat (seconds), σ = [`SIGMA_FRAMES_AT_REF`] scaled to `fps`.
+pub fn fact_score(motion_beats: &[usize], music_beats: &[f64], fps: f64, frames: usize) -> f64 {
+    let music_b = music_beat_frames(music_beats, fps, frames);
+    gaussian_alignment(
+        motion_beats,
+        &music_b,
+        scale_frames(SIGMA_FRAMES_AT_REF, REF_FPS, fps),
+    )
+}
+
+/// The Bailando direction: every music beat (seconds) against its nearest motion beat (frame
+/// index of a `frames`-long motion at `fps`), σ = [`SIGMA_FRAMES_AT_REF`] scaled to `fps`.
+pub fn bailando_score(motion_beats: &[usize], music_beats: &[f64], fps: f64, frames: usize) -> f64 {
+    let music_b = music_beat_frames(music_beats, fps, frames);
+    gaussian_alignment(
+        &music_b,
+        motion_beats,
+        scale_frames(SIGMA_FRAMES_AT_REF, REF_FPS, fps),
+    )
+}
+
 /// Beat Align Score, FACT/AIST++ variant: every motion beat against its nearest music beat.
 /// `music_beats` in seconds. 0 when the motion has no beat or the music none inside it.
 pub fn bas_fact(motion: &Motion, music_beats: &[f64]) -> Result<f64, EvalError> {
-    let fps = motion.fps().get();
     let motion_b = fact_motion_beats(motion)?;
-    let music_b = music_beat_frames(music_beats, fps, motion.num_frames());
-    Ok(gaussian_alignment(
+    Ok(fact_score(
         &motion_b,
-        &music_b,
-        scale_frames(3.0, REF_FPS, fps),
+        music_beats,
+        motion.fps().get(),
+        motion.num_frames(),
     ))
 }
 
 /// Beat Align Score, Bailando variant: every music beat against its nearest motion beat.
 /// `music_beats` in seconds. 0 when either side has no beat.
 pub fn bas_bailando(motion: &Motion, music_beats: &[f64]) -> Result<f64, EvalError> {
-    let fps = motion.fps().get();
     let motion_b = bailando_motion_beats(motion)?;
-    let music_b = music_beat_frames(music_beats, fps, motion.num_frames());
-    Ok(gaussian_alignment(
-        &music_b,
+    Ok(bailando_score(
         &motion_b,
-        scale_frames(3.0, REF_FPS, fps),
+        music_beats,
+        motion.fps().get(),
+        motion.num_frames(),
     ))
 }
 
