@@ -6,6 +6,7 @@
 //! | Authenticity, Coherence | [`plausibility`] (angles: [`joint_angles`], limits: [`limits`]) | paper §5.1.1, DeepMimic humanoid URDF |
 //! | motion beats, beat P/R/F (±2 frames) | [`motion_beats`] | Kim et al. 2003, paper §5.1.2 |
 //! | Beat Align Score, FACT and Bailando variants | [`bas`] | Li et al. 2021, Li et al. 2022 |
+//! | energy following, groove alignment (pelvis-height BAS) | [`music_following`] | (choreo: does the dance follow the music) |
 //! | FID (careful matrix square root) | [`fid`] | Heusel et al. 2017 |
 //! | A-seq-D, I-seq-D, S-music-D, Div_k, Div_g | [`diversity`] | paper §5.1.3, AIST++ |
 //! | kinetic features (FID_k, Div_k) | [`kinetic`] | AIST++ / fairmotion |
@@ -57,6 +58,7 @@ pub mod joint_angles;
 pub mod kinetic;
 pub mod limits;
 pub mod motion_beats;
+pub mod music_following;
 #[cfg(test)]
 mod oracle_tests;
 pub mod pfc;

@@ -2,8 +2,9 @@
 //! reflected edges, and local minima.
 //!
 //! These are the building blocks of every "motion beat" in choreo: the corpus builder's speed
-//! minima (`choreo_data::speed_minima`), the Beat Align Scores (`choreo_eval::bas`) and Kim et
-//! al.'s angular-acceleration beats (`choreo_eval::motion_beats`). The callers differ in
+//! minima (`choreo_data::speed_minima`), the Beat Align Scores (`choreo_eval::bas`), the
+//! music-following scores (`choreo_eval::music_following`) and Kim et al.'s
+//! angular-acceleration beats (`choreo_eval::motion_beats`). The callers differ in
 //! details that change results, so each detail is a parameter rather than a default, and each
 //! caller states its choice:
 //!
@@ -13,6 +14,8 @@
 //! | eval, BAS (FACT) | [`Reduce::Sum`], [`Precision::F32`] | none | [`MinimumRule::Strict`], order 10 @ 60 fps |
 //! | eval, BAS (Bailando) | [`Reduce::Mean`], [`Precision::F32`] | [`GaussianKernel::Scipy`], truncate 4 | [`MinimumRule::Strict`], order 1 |
 //! | eval, Kim et al. beats | (angular speed) | [`GaussianKernel::Scipy`], truncate 4 | (zero crossings) |
+//! | eval, energy following | [`Reduce::Mean`], [`Precision::F64`], × fps | [`GaussianKernel::Scipy`], truncate 4, FWHM 2 s | none |
+//! | eval, groove alignment | (pelvis height) | none | [`MinimumRule::Strict`], order 10 @ 60 fps |
 //!
 //! The SciPy variants reproduce `scipy.ndimage.gaussian_filter1d` and
 //! `scipy.signal.argrelextrema`, which the oracles in `tools/oracles/eval_bas.py` call.
