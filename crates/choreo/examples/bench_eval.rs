@@ -32,6 +32,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         key: format!("piece{}", i % 200),
         motion: window(i),
         music_beats: (0..40).map(|k| 0.25 + k as f64 * 0.5).collect(),
+        music_loudness: (0..480)
+            .map(|t| -30.0 + 10.0 * (t as f32 / 48.0).sin())
+            .collect(),
     };
     let ground_truth: Vec<Sample> = (0..200).map(sample).collect();
     let generated: Vec<Sample> = (0..1000).map(|i| sample(i + 7)).collect();

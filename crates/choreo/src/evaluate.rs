@@ -1,5 +1,7 @@
 //! [`evaluate`]: a model dances to every held-out window of a corpus and is scored against the
-//! ground truth with every metric of the paper and of the AIST++ protocol (`choreo_eval`).
+//! ground truth with every metric of the paper and of the AIST++ protocol (`choreo_eval`),
+//! and with the music-following scores, whose shuffled-music control pairs windows as
+//! [`shuffled_partner`] does.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -257,7 +259,9 @@ fn generate_all(
         };
         let dances = dancer.sampler().generate(&req, &mut |_| {})?;
         let root = w.positions.first().copied().unwrap_or([0.0; 3]);
+        // Scored against its own window's music, whatever it heard.
         let beats = w.beat_times();
+        let loudness = loudness(w);
         for tokens in dances {
             let mut motion = prep.decode(&tokens, root[0], root[2])?;
             if opts.smooth > 0.0 {
@@ -270,6 +274,7 @@ fn generate_all(
                 key: key.clone(),
                 motion,
                 music_beats: beats.clone(),
+                music_loudness: loudness.clone(),
             });
             progress(EvalProgress::Generating(generated.len(), opts.n));
         }
@@ -283,10 +288,19 @@ fn generate_all(
                 key: format!("{}#{index}", w.song),
                 motion: w.motion()?,
                 music_beats: w.beat_times(),
+                music_loudness: loudness(w),
             })
         })
         .collect::<Result<_, ChoreoError>>()?;
     Ok((ground_truth, generated))
+}
+
+/// The window's music loudness for energy following, one value per frame: MFCC coefficient 0,
+/// the orthonormal DCT-II's first coefficient of the 128-band log-mel spectrum (dB), i.e.
+/// √128 × the mean log-mel power in dB, a loudness proxy (unnormalised, as the corpus stores
+/// it; [`choreo_eval::music_following`] correlates, so scale and offset do not matter).
+fn loudness(w: &Window) -> Vec<f32> {
+    w.mfcc.iter().map(|c| c[0]).collect()
 }
 
 /// [`choreo_train::train::music_gain`] of the model on `windows`.
@@ -298,4 +312,23 @@ fn music_gain(dancer: &Dancer, windows: &[&Window]) -> Result<Option<MusicGain>,
         with_own_music: f64::from(own),
         with_other_music: f64::from(other),
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The report's shuffled-music control and `--shuffle-music` pair windows the same way.
+    #[test]
+    fn the_report_control_pairs_as_the_model_does() {
+        for n in 1..40 {
+            for i in 0..n {
+                assert_eq!(
+                    choreo_eval::report::shuffled_partner(i, n),
+                    shuffled_partner(i, n),
+                    "{i} of {n}"
+                );
+            }
+        }
+    }
 }

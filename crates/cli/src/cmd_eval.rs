@@ -16,8 +16,16 @@ use crate::args::{BoneArgs, PrecisionArg, bar};
 /// with Coherence and Authenticity (joint limits of the DeepMimic humanoid), motion-beat
 /// precision/recall/F against the real dance (Kim et al., ±2 frames), FID / A-seq-D / I-seq-D /
 /// S-music-D on style-classifier features, and the AIST++ columns (FID_k, FID_g, Div_k, Div_g,
-/// BAS in the FACT and Bailando variants, PFC). The same metrics are computed for the real
-/// dances. Writes the tables as Markdown to `-o` and as JSON beside it.
+/// BAS in the FACT and Bailando variants, PFC, bone drift). The same metrics are computed for
+/// the real dances. Writes the tables as Markdown to `-o` and as JSON beside it.
+///
+/// A third table asks whether the dances follow the music: BAS (FACT), BAS (Bailando),
+/// energy following (Pearson r between the mean joint speed and the music's loudness, MFCC 0,
+/// both smoothed by a Gaussian of 2 s FWHM; -1 to 1) and groove alignment (BAS FACT of the
+/// pelvis-height minima: is the body lowest on the beat; 0 to 1). Besides the real and the
+/// generated dances it has a control row: the real dances scored against the music of the
+/// window half the split away. The real dances' drop from their own music to that control is
+/// how much each score depends on the music at all; a model should beat the control.
 ///
 /// The style classifier (a 2-block transformer, paper §5.1.3) is trained on the corpus's
 /// training split and style labels unless `--classifier DIR` holds one; a freshly trained one is
@@ -218,6 +226,22 @@ mod tests {
         assert_eq!(json["ground_truth"]["beat_f"], 1.0);
         assert!(json["ground_truth"]["fid_k"].as_f64().unwrap() < 1e-6);
         assert!(json["model"]["coherence"].as_f64().unwrap() >= 0.0);
+        // Music following on real music and mocap: energy following is a correlation, groove
+        // alignment a BAS, for both rows and for the ground truth's shuffled-music control.
+        assert!(md.contains("## Music following") && md.contains("shuffled music (control)"));
+        for scores in [
+            &json["ground_truth"],
+            &json["model"],
+            &json["ground_truth_shuffled"],
+        ] {
+            let r = scores["energy_following"].as_f64().unwrap();
+            let g = scores["groove_alignment"].as_f64().unwrap();
+            assert!(
+                (-1.0..=1.0).contains(&r) && (0.0..=1.0).contains(&g),
+                "{scores}"
+            );
+            assert!(scores["bas_fact"].as_f64().unwrap() >= 0.0, "{scores}");
+        }
         // The classifier was saved, and a second run loads it instead of training.
         assert!(clf_dir.join("classifier.json").exists());
         run(args(0)).unwrap();
@@ -245,6 +269,10 @@ mod tests {
         let raw_json: serde_json::Value = serde_json::from_str(&raw_json).unwrap();
         assert_ne!(post_json["model"]["fid_k"], raw_json["model"]["fid_k"]);
         assert_eq!(post_json["ground_truth"], raw_json["ground_truth"]);
+        assert_eq!(
+            post_json["ground_truth_shuffled"],
+            raw_json["ground_truth_shuffled"]
+        );
         assert!(raw_json.get("music_gain").is_none_or(|g| g.is_null()));
 
         // The listening measurement: the tiny model's teacher-forced loss with the right and with

@@ -9,6 +9,14 @@
 //! the same way against itself, so its FID is 0 and its beat F-score 1 by measurement, not by
 //! decree. FID_k and FID_g use features z-scored with the ground truth's mean and std
 //! ([`crate::diversity::normalize_by_reference`]).
+//!
+//! Music following ([`crate::music_following`]): energy following and groove alignment join
+//! the two BAS variants as the music-dependent scores. Besides the ground truth and the model,
+//! they are computed for the *shuffled-music control*: every ground-truth dance scored against
+//! the music (beats and loudness) of its partner in the ground-truth set, the dance half the
+//! list away ([`shuffled_partner`], the pairing of `choreo eval --shuffle-music`). The gap
+//! between the ground truth's own-music and shuffled scores is how much each score depends on
+//! the music at all in this corpus: a model's score means little unless it beats the control.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -20,15 +28,28 @@ use crate::diversity::{
     intra_sequence_diversity, mean_pairwise_distance, normalize_by_reference, same_music_diversity,
 };
 use crate::motion_beats::{BEAT_TOLERANCE_FRAMES, beat_prf, motion_beats};
-use crate::{EvalError, bas, bones, fid, geometric, kinetic, pfc, plausibility};
+use crate::{EvalError, bas, bones, fid, geometric, kinetic, music_following, pfc, plausibility};
 
-/// One dance to evaluate: its motion (H36M), its music's beat times (seconds) and the key of
-/// its music (generated dances share the key of the ground-truth window they accompany).
+/// One dance to evaluate: its motion (H36M), its music's beat times (seconds) and loudness,
+/// and the key of its music (generated dances share the key of the ground-truth window they
+/// accompany, and its music).
 #[derive(Debug, Clone)]
 pub struct Sample {
     pub key: String,
     pub motion: Motion,
     pub music_beats: Vec<f64>,
+    /// The music's loudness, dB-like, one value per motion frame (choreo uses MFCC
+    /// coefficient 0; see [`crate::music_following`]). Empty when unknown: energy following
+    /// is then 0.
+    pub music_loudness: Vec<f32>,
+}
+
+/// The shuffled-music control's pairing: dance `index` of `len` is scored against the music of
+/// the dance half the list away (neighbouring corpus windows usually share a song). The same
+/// rule as `choreo_model::shuffled_partner`, which this crate does not depend on; the choreo
+/// crate's tests check that the two agree.
+pub fn shuffled_partner(index: usize, len: usize) -> usize {
+    (index + len / 2) % len.max(1)
 }
 
 /// Perceptual features of dances (the style classifier's penultimate layer, paper §5.1.3).
@@ -108,6 +129,36 @@ pub struct Row {
     /// Mean bone-length drift ([`crate::bones`]); absent in reports written before it existed.
     #[serde(default)]
     pub bone_drift: f64,
+    /// Mean energy following, Pearson r in [−1, 1] ([`crate::music_following`]); 0 in
+    /// reports written before it existed.
+    #[serde(default)]
+    pub energy_following: f64,
+    /// Mean groove alignment (FACT BAS of pelvis-height minima, [`crate::music_following`]);
+    /// 0 in reports written before it existed.
+    #[serde(default)]
+    pub groove_alignment: f64,
+}
+
+/// The music-dependent scores of a set of dances, each the mean over dances: the columns of
+/// the shuffled-music control.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MusicFollowing {
+    pub bas_fact: f64,
+    pub bas_bailando: f64,
+    pub energy_following: f64,
+    pub groove_alignment: f64,
+}
+
+impl Row {
+    /// The row's music-dependent scores.
+    pub fn music_following(&self) -> MusicFollowing {
+        MusicFollowing {
+            bas_fact: self.bas_fact,
+            bas_bailando: self.bas_bailando,
+            energy_following: self.energy_following,
+            groove_alignment: self.groove_alignment,
+        }
+    }
 }
 
 /// Teacher-forced held-out loss (nats per coordinate) of the model with each window's own music
@@ -138,6 +189,10 @@ pub struct Report {
     /// --music-gain`); absent when not measured.
     #[serde(default)]
     pub music_gain: Option<MusicGain>,
+    /// The shuffled-music control: the ground-truth dances scored against the music of their
+    /// [`shuffled_partner`]; absent in reports written before it existed.
+    #[serde(default)]
+    pub ground_truth_shuffled: Option<MusicFollowing>,
     /// Free-form provenance lines (model, corpus, split, seed) shown under the tables.
     pub notes: Vec<String>,
 }
@@ -154,11 +209,50 @@ struct PerDance {
     coherence: f64,
     authenticity: f64,
     beats: Vec<usize>,
-    bas_fact: f64,
-    bas_bailando: f64,
     bone_drift: f64,
     kinetic: Vec<f64>,
     geometric: Vec<f64>,
+    /// What the music-dependent scores need of the motion, to score it against any music.
+    music: MotionSide,
+    /// The music-dependent scores against the dance's own music.
+    own: MusicFollowing,
+}
+
+/// The motion's side of every music-dependent score: its FACT and Bailando motion beats, its
+/// pelvis-height minima and its speed envelope.
+struct MotionSide {
+    fps: f64,
+    frames: usize,
+    fact_beats: Vec<usize>,
+    bailando_beats: Vec<usize>,
+    pelvis_minima: Vec<usize>,
+    speed: Vec<f64>,
+}
+
+impl MotionSide {
+    fn new(m: &Motion) -> Result<Self, EvalError> {
+        Ok(MotionSide {
+            fps: m.fps().get(),
+            frames: m.num_frames(),
+            fact_beats: bas::fact_motion_beats(m)?,
+            bailando_beats: bas::bailando_motion_beats(m)?,
+            pelvis_minima: music_following::pelvis_minima(m)?,
+            speed: music_following::speed_envelope(m),
+        })
+    }
+
+    /// The scores against music with these beats (seconds) and loudness (per frame); the
+    /// same values as [`bas::bas_fact`], [`bas::bas_bailando`],
+    /// [`music_following::energy_following`] and [`music_following::groove_alignment`].
+    fn score(&self, beats: &[f64], loudness: &[f32]) -> Result<MusicFollowing, EvalError> {
+        let (fps, frames) = (self.fps, self.frames);
+        Ok(MusicFollowing {
+            bas_fact: bas::fact_score(&self.fact_beats, beats, fps, frames),
+            bas_bailando: bas::bailando_score(&self.bailando_beats, beats, fps, frames),
+            energy_following: music_following::energy_following_of(&self.speed, loudness, fps)?,
+            groove_alignment: bas::fact_score(&self.pelvis_minima, beats, fps, frames),
+        })
+    }
 }
 
 fn in_sample(set: &str, index: usize, key: &str, e: EvalError) -> EvalError {
@@ -179,15 +273,17 @@ fn measure(
     for (i, s) in samples.iter().enumerate() {
         let m = &s.motion;
         let d = (|| {
+            let music = MotionSide::new(m)?;
+            let own = music.score(&s.music_beats, &s.music_loudness)?;
             Ok::<_, EvalError>(PerDance {
                 coherence: plausibility::coherence(m)?,
                 authenticity: plausibility::authenticity(m)?,
                 beats: motion_beats(m)?,
-                bas_fact: bas::bas_fact(m, &s.music_beats)?,
-                bas_bailando: bas::bas_bailando(m, &s.music_beats)?,
                 bone_drift: bones::bone_length_drift(m)?,
                 kinetic: kinetic::kinetic_features(m)?,
                 geometric: geometric::geometric_features(m)?,
+                music,
+                own,
             })
         })()
         .map_err(|e| in_sample(set, i, &s.key, e))?;
@@ -287,11 +383,49 @@ fn row(
         fid_g: fid::fid(&g, &gg)?,
         div_k: mean_pairwise_distance(&k, "Div_k")?,
         div_g: mean_pairwise_distance(&g, "Div_g")?,
-        bas_fact: mean(per.iter().map(|d| d.bas_fact)),
-        bas_bailando: mean(per.iter().map(|d| d.bas_bailando)),
+        bas_fact: mean(per.iter().map(|d| d.own.bas_fact)),
+        bas_bailando: mean(per.iter().map(|d| d.own.bas_bailando)),
         pfc: pfc::pfc(&motions)?,
         bone_drift: mean(per.iter().map(|d| d.bone_drift)),
+        energy_following: mean(per.iter().map(|d| d.own.energy_following)),
+        groove_alignment: mean(per.iter().map(|d| d.own.groove_alignment)),
     })
+}
+
+/// The mean of each music-dependent score.
+fn mean_following(scores: &[MusicFollowing]) -> MusicFollowing {
+    MusicFollowing {
+        bas_fact: mean(scores.iter().map(|s| s.bas_fact)),
+        bas_bailando: mean(scores.iter().map(|s| s.bas_bailando)),
+        energy_following: mean(scores.iter().map(|s| s.energy_following)),
+        groove_alignment: mean(scores.iter().map(|s| s.groove_alignment)),
+    }
+}
+
+/// The shuffled-music control: every ground-truth dance against its [`shuffled_partner`]'s
+/// music.
+fn shuffled_control(samples: &[Sample], per: &[PerDance]) -> Result<MusicFollowing, EvalError> {
+    let n = samples.len();
+    let mut scores = Vec::with_capacity(n);
+    for (i, (s, d)) in samples.iter().zip(per).enumerate() {
+        let partner = &samples[shuffled_partner(i, n)];
+        let score = d
+            .music
+            .score(&partner.music_beats, &partner.music_loudness)
+            .map_err(|e| {
+                in_sample(
+                    "ground-truth",
+                    i,
+                    &s.key,
+                    EvalError::Invalid {
+                        what: format!("with the music `{}` (shuffled control)", partner.key),
+                        message: e.to_string(),
+                    },
+                )
+            })?;
+        scores.push(score);
+    }
+    Ok(mean_following(&scores))
 }
 
 /// Computes every metric for `generated` and `ground_truth` (≥ 2 dances each).
@@ -342,6 +476,7 @@ pub fn evaluate(
         &gt,
         embedded.as_ref().map(|(g, m)| (m, g)),
     )?;
+    let shuffled = shuffled_control(ground_truth, &gt)?;
     Ok(Report {
         ground_truth: gt_row,
         model: model_row,
@@ -350,6 +485,7 @@ pub fn evaluate(
         seconds_per_dance: mean(generated.iter().map(|s| s.motion.duration_seconds())),
         classifier: embedder.and_then(|e| e.accuracy()),
         music_gain: None,
+        ground_truth_shuffled: Some(shuffled),
         notes: Vec::new(),
     })
 }
@@ -362,7 +498,7 @@ fn cell(v: Option<f64>) -> String {
 }
 
 impl Report {
-    /// The two tables in Markdown.
+    /// The three tables (paper, AIST++, music following) in Markdown.
     pub fn to_markdown(&self) -> String {
         let mut s = String::from("# choreo evaluation\n\n");
         s.push_str(&format!(
@@ -426,6 +562,30 @@ impl Report {
              FID_k/FID_g/Div use features z-scored by the ground truth. PFC ×10⁴ (EDGE). Bone \
              drift: mean |bone length / its median over the dance − 1| (0 for rigid bones).\n",
         );
+        s.push_str("\n## Music following\n\n");
+        s.push_str("| | BAS (FACT)↑ | BAS (Bailando)↑ | Energy following↑ | Groove alignment↑ |\n");
+        s.push_str("|---|---|---|---|---|\n");
+        let mut rows = vec![("Ground truth", self.ground_truth.music_following())];
+        if let Some(c) = self.ground_truth_shuffled {
+            rows.push(("Ground truth, shuffled music (control)", c));
+        }
+        rows.push(("Model", self.model.music_following()));
+        for (name, r) in rows {
+            s.push_str(&format!(
+                "| {name} | {} | {} | {} | {} |\n",
+                cell(Some(r.bas_fact)),
+                cell(Some(r.bas_bailando)),
+                cell(Some(r.energy_following)),
+                cell(Some(r.groove_alignment)),
+            ));
+        }
+        s.push_str(
+            "\nEnergy following: Pearson r between the mean joint speed and the music's loudness \
+             (MFCC 0), both smoothed by a Gaussian of 2 s FWHM. Groove alignment: BAS (FACT) of \
+             the pelvis-height minima. The control scores each ground-truth dance against the \
+             music of the window half the list away: the ground truth's drop from its own \
+             music to the control is how much each score depends on the music.\n",
+        );
         if let Some(g) = &self.music_gain {
             s.push_str(&format!(
                 "\nListening (teacher-forced held-out loss, nats per coordinate): {:.4} with each \
@@ -486,6 +646,18 @@ mod tests {
                 key: format!("song{i}"),
                 motion: make(240, seed * 1000 + i as u64),
                 music_beats: (1..20).map(|k| k as f64 * 0.5).collect(),
+                music_loudness: loudness(240, i),
+            })
+            .collect()
+    }
+
+    /// A loudness envelope (dB) that rises and falls once over the window, at a phase that
+    /// differs between songs.
+    fn loudness(frames: usize, song: usize) -> Vec<f32> {
+        (0..frames)
+            .map(|t| {
+                let x = 2.0 * std::f64::consts::PI * (t as f64 / frames as f64 + song as f64 * 0.3);
+                (-30.0 + 10.0 * x.sin()) as f32
             })
             .collect()
     }
@@ -572,8 +744,27 @@ mod tests {
         let json = r.write(&md).unwrap();
         let text = std::fs::read_to_string(&md).unwrap();
         assert!(text.contains("| Model |") && text.contains("BAS (Bailando)"));
-        let back: Report = serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
+        let text = std::fs::read_to_string(json).unwrap();
+        let back: Report = serde_json::from_str(&text).unwrap();
         assert_eq!(back.model.authenticity, r.model.authenticity);
+        assert!(back.ground_truth_shuffled.is_some());
+        assert!((back.model.groove_alignment - r.model.groove_alignment).abs() < 1e-12);
+        // A report written before the music-following columns still loads, with 0 and None.
+        let mut old: serde_json::Value = serde_json::from_str(&text).unwrap();
+        for row in ["ground_truth", "model"] {
+            for key in ["energy_following", "groove_alignment"] {
+                assert!(old[row].as_object_mut().unwrap().remove(key).is_some());
+            }
+        }
+        assert!(
+            old.as_object_mut()
+                .unwrap()
+                .remove("ground_truth_shuffled")
+                .is_some()
+        );
+        let back_old: Report = serde_json::from_value(old).unwrap();
+        assert_eq!(back_old.model.energy_following, 0.0);
+        assert!(back_old.ground_truth_shuffled.is_none());
         // No temporary files are left behind, and a missing folder is an error naming the file.
         let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
         assert_eq!(names.len(), 2);
@@ -598,6 +789,92 @@ mod tests {
         assert!(m.bas_fact < g.bas_fact - 0.2, "{m:?} vs {g:?}");
         assert!(m.bas_bailando < g.bas_bailando - 0.2, "{m:?} vs {g:?}");
         assert!(m.fid.is_none());
+    }
+
+    /// Song `song` of `songs`: beats every 0.5 s from frame `song`, loudness rising and
+    /// falling once over the window, half a cycle out of phase with the song `songs / 2` away.
+    fn song(song: usize, songs: usize, frames: usize) -> (Vec<f64>, Vec<f32>) {
+        let beats = (0..frames / 12)
+            .map(|k| (song + 12 * k) as f64 / 24.0)
+            .collect();
+        let loud = (0..frames)
+            .map(|t| {
+                let x = 2.0 * std::f64::consts::PI * (t as f64 / frames as f64)
+                    + 2.0 * std::f64::consts::PI * song as f64 / songs as f64;
+                (-30.0 + 10.0 * x.sin()) as f32
+            })
+            .collect();
+        (beats, loud)
+    }
+
+    /// A body that bounces with its pelvis lowest a quarter frame after every beat of `song`
+    /// and sways sideways in step, both the more the louder the music.
+    fn following(song: usize, songs: usize, frames: usize) -> Sample {
+        let (beats, loud) = self::song(song, songs, frames);
+        let rest = crate::testutil::rest_pose();
+        let f: Vec<_> = (0..frames)
+            .map(|t| {
+                let a = 0.2 + 0.8 * (f64::from(loud[t]) + 40.0) / 20.0;
+                let x = 2.0 * std::f64::consts::PI * (t as f64 - song as f64 - 0.25) / 12.0;
+                let y = -0.03 * a * (1.0 + x.cos());
+                let sway = 0.05 * a * x.cos();
+                rest.map(|v| v + glam::DVec3::new(sway, y, 0.0))
+            })
+            .collect();
+        Sample {
+            key: format!("song{song}"),
+            motion: crate::testutil::motion_from(&f, 24.0),
+            music_beats: beats,
+            music_loudness: loud,
+        }
+    }
+
+    #[test]
+    fn dances_that_follow_their_music_beat_the_shuffled_control() {
+        let gt: Vec<Sample> = (0..8).map(|i| following(i, 8, 480)).collect();
+        let r = evaluate(&gt, &gt, None, &mut |_, _, _| {}).unwrap();
+        let own = r.ground_truth.music_following();
+        let control = r.ground_truth_shuffled.unwrap();
+        assert!(own.energy_following > 0.95, "{own:?}");
+        assert!(own.groove_alignment > 0.95, "{own:?}");
+        // The partner's loudness is half a cycle away and its beats 4 frames off.
+        assert!(control.energy_following < -0.9, "{control:?}");
+        assert!(control.groove_alignment < 0.05, "{control:?}");
+        // The body also stops at the top of each bounce, on the half-beats, which FACT counts
+        // against it.
+        assert!(
+            own.bas_fact > control.bas_fact + 0.1 && own.bas_bailando > control.bas_bailando + 0.5,
+            "{own:?} vs {control:?}"
+        );
+        // The control uses the same formulas as the rows: each dance against its partner's
+        // music, scored as a generated set of its own, gives the same means.
+        let swapped: Vec<Sample> = (0..8)
+            .map(|i| Sample {
+                music_beats: gt[shuffled_partner(i, 8)].music_beats.clone(),
+                music_loudness: gt[shuffled_partner(i, 8)].music_loudness.clone(),
+                ..gt[i].clone()
+            })
+            .collect();
+        let r2 = evaluate(&gt, &swapped, None, &mut |_, _, _| {}).unwrap();
+        assert_eq!(r2.model.music_following(), control);
+        let md = r.to_markdown();
+        assert!(
+            md.contains("| Ground truth, shuffled music (control) |")
+                && md.contains("Energy following↑")
+                && md.contains("Groove alignment↑"),
+            "{md}"
+        );
+    }
+
+    #[test]
+    fn shuffled_partner_is_half_the_list_away() {
+        assert_eq!(
+            (0..5).map(|i| shuffled_partner(i, 5)).collect::<Vec<_>>(),
+            [2, 3, 4, 0, 1]
+        );
+        for n in 2..20 {
+            assert!((0..n).all(|i| shuffled_partner(i, n) != i && shuffled_partner(i, n) < n));
+        }
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! retargeted to H36M and resampled to 24 fps, plus the URDF the rotation limits come from.
 
 use choreo_eval::report::{Sample, evaluate};
-use choreo_eval::{bas, limits, motion_beats, plausibility};
+use choreo_eval::{bas, limits, motion_beats, music_following, plausibility};
 use choreo_motion::{Fps, Motion, Skeleton, io, resample, retarget};
 
 fn clip(rel: &str) -> Motion {
@@ -144,6 +144,7 @@ fn real_clips_against_themselves_and_shifted_against_their_beats() {
                 key: format!("{name}@{start}"),
                 motion: w,
                 music_beats: beats,
+                music_loudness: Vec::new(),
             });
             start += 120;
         }
@@ -179,4 +180,58 @@ fn real_clips_against_themselves_and_shifted_against_their_beats() {
     );
     assert!(r2.model.bas_fact < r.model.bas_fact, "{:?}", r2.model);
     assert!(r2.model.beat_f < 0.6, "{:?}", r2.model);
+}
+
+#[test]
+fn music_following_on_real_mocap() {
+    let mut measured = 0;
+    for (name, m) in all_clips() {
+        let n = m.num_frames();
+        let speed = music_following::speed_envelope(&m);
+        // "Music" as loud as the dance is fast (frame t hears step t − 1 → t), its negation,
+        // the dance's speed played backwards, and a slow real-world-like swell of 8 s.
+        let own: Vec<f32> = std::iter::once(0.0)
+            .chain(speed.iter().map(|&v| v as f32))
+            .collect();
+        let negated: Vec<f32> = own.iter().map(|v| -v).collect();
+        let reversed: Vec<f32> = own.iter().rev().copied().collect();
+        let swell: Vec<f32> = (0..n)
+            .map(|t| (-30.0 + 10.0 * (t as f64 / 24.0 * std::f64::consts::PI / 4.0).sin()) as f32)
+            .collect();
+        let r = |loud: &[f32]| music_following::energy_following(&m, loud).unwrap();
+        for (what, v) in [
+            ("own", r(&own)),
+            ("negated", r(&negated)),
+            ("reversed", r(&reversed)),
+            ("swell", r(&swell)),
+        ] {
+            assert!(
+                v.is_finite() && (-1.0..=1.0).contains(&v),
+                "{name} {what}: {v}"
+            );
+        }
+        if n < 48 {
+            assert_eq!(r(&own), 0.0, "{name}: under 2 s");
+            continue;
+        }
+        measured += 1;
+        assert!(r(&own) > 0.999, "{name}: {}", r(&own));
+        assert!(r(&negated) < -0.999, "{name}: {}", r(&negated));
+
+        // Groove: music beats on the clip's own pelvis minima score 1; the same beats 4 frames
+        // (1/6 s) later score less; a fixed 120 bpm grid scores in [0, 1].
+        let minima = music_following::pelvis_minima(&m).unwrap();
+        let at = |shift: usize| -> Vec<f64> {
+            minima.iter().map(|&f| (f + shift) as f64 / 24.0).collect()
+        };
+        let g = |beats: &[f64]| music_following::groove_alignment(&m, beats).unwrap();
+        let grid: Vec<f64> = (0..n / 12).map(|k| k as f64 * 0.5).collect();
+        let g_grid = g(&grid);
+        assert!((0.0..=1.0).contains(&g_grid), "{name}: {g_grid}");
+        if !minima.is_empty() {
+            assert_eq!(g(&at(0)), 1.0, "{name}");
+            assert!(g(&at(4)) < 0.1, "{name}: {}", g(&at(4)));
+        }
+    }
+    assert!(measured >= 10, "{measured} clips of 2 s or more");
 }
