@@ -10,7 +10,7 @@ use choreo_data::prep::Preprocessing;
 use choreo_data::retime::{RetimeParams, beat_sync};
 use choreo_data::{Corpus, Split, Window};
 use choreo_eval::report::{Embedder, MusicGain, Report, Sample, Stage};
-use choreo_data::shuffled_partner;
+use choreo_eval::shuffled_partner;
 use choreo_model::{GenerateRequest, Precision};
 use choreo_train::classifier::ClassifierConfig;
 
@@ -315,23 +315,4 @@ fn music_gain(dancer: &Dancer, windows: &[&Window]) -> Result<Option<MusicGain>,
         with_own_music: f64::from(own),
         with_other_music: f64::from(other),
     }))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The report's shuffled-music control and `--shuffle-music` pair windows the same way.
-    #[test]
-    fn the_report_control_pairs_as_the_model_does() {
-        for n in 1..40 {
-            for i in 0..n {
-                assert_eq!(
-                    choreo_eval::report::shuffled_partner(i, n),
-                    shuffled_partner(i, n),
-                    "{i} of {n}"
-                );
-            }
-        }
-    }
 }

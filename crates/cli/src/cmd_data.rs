@@ -2,8 +2,8 @@
 
 use anyhow::Context;
 use choreo_data::Corpus;
-use choreo_data::ceiling::ceiling;
 use choreo_data::build::{BuildConfig, BuildEvent, build, default_data_dir, default_sources};
+use choreo_data::ceiling::ceiling;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::time::Instant;

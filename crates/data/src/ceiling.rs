@@ -1,10 +1,10 @@
 //! How much a corpus's music says about its dance: the ceiling a music-driven model can reach.
 //!
 //! Measured before any training, on the corpus alone:
-//! - **energy following** per window: Pearson r between the dance's mean-joint-speed envelope
-//!   and the music's loudness envelope (MFCC 0, the mean log-mel power), both smoothed by a
-//!   Gaussian of σ = 1 s (about a 2 s window), with the window's own music and with the music
-//!   of its [`shuffled partner`](shuffled_partner) in the same split;
+//! - **energy following** per window, the evaluation's metric
+//!   ([`choreo_eval::music_following::energy_following`]: Pearson r of the dance's joint-speed
+//!   and the music's loudness envelopes, loudness = MFCC 0), with the window's own music and
+//!   with the music of its [`shuffled partner`](shuffled_partner) in the same split;
 //! - **a held-out classifier** from bar-level music features (loudness, its change since the
 //!   previous bar, the broad timbre MFCC 1-2, all relative to the window; beat interval) to the energy
 //!   class the choreography chose
@@ -15,18 +15,17 @@
 
 use std::fmt;
 
-use choreo_motion::signal::{GaussianKernel, gaussian_smooth};
+use choreo_eval::music_following::{energy_following_of, speed_envelope};
+use choreo_eval::shuffled_partner;
 
 use crate::speed_minima::mean_speed;
-use crate::{Corpus, DataError, Split, Window, shuffled_partner};
+use crate::{Corpus, DataError, Split, Window};
 
 /// Music beats per bar of the classifier's examples.
 const BEATS_PER_BAR: usize = 4;
 /// MFCCs a bar's features hold: 0 (loudness) and 1-2 (broad spectral shape). More timbre
 /// dimensions only add noise to a nearest-centroid classifier on a few hundred bars.
 const FEATURE_MFCCS: usize = 3;
-/// σ of the envelopes' Gaussian, seconds.
-const ENVELOPE_SIGMA_S: f64 = 1.0;
 
 /// Energy following of one split: mean r with the windows' own music and with their
 /// partners' music.
@@ -68,69 +67,50 @@ pub struct Ceiling {
 pub fn ceiling(corpus: &Corpus) -> Result<Ceiling, DataError> {
     let train: Vec<&Window> = corpus.windows(Split::Train).collect();
     let test: Vec<&Window> = corpus.windows(Split::Test).collect();
-    let envelopes = |ws: &[&Window]| -> Result<Vec<(Vec<f64>, Vec<f64>)>, DataError> {
-        ws.iter()
-            .map(|w| Ok((envelope(&mean_speed(&w.motion()?)), envelope(&loudness(w)))))
-            .collect()
-    };
-    let (train_env, test_env) = (envelopes(&train)?, envelopes(&test)?);
     Ok(Ceiling {
-        train: following(&train_env),
-        test: following(&test_env),
+        train: following(&train)?,
+        test: following(&test)?,
         classifier: classify(&train, &test)?,
     })
 }
 
-/// MFCC 0 of each frame.
-fn loudness(w: &Window) -> Vec<f64> {
-    w.mfcc.iter().map(|m| f64::from(m[0])).collect()
+/// MFCC 0 of each frame: the loudness `choreo eval` scores against too.
+fn loudness(w: &Window) -> Vec<f32> {
+    w.mfcc.iter().map(|m| m[0]).collect()
 }
 
-fn envelope(x: &[f64]) -> Vec<f64> {
-    let sigma = ENVELOPE_SIGMA_S * crate::corpus::FPS;
-    gaussian_smooth(x, sigma, GaussianKernel::Scipy { truncate: 4.0 })
-}
-
-/// Pearson correlation of the common prefix; 0 when either side is constant.
-pub fn pearson(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    if n < 2 {
-        return 0.0;
-    }
-    let (a, b) = (&a[..n], &b[..n]);
-    let mean = |x: &[f64]| x.iter().sum::<f64>() / n as f64;
-    let (ma, mb) = (mean(a), mean(b));
-    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
-    for (x, y) in a.iter().zip(b) {
-        sab += (x - ma) * (y - mb);
-        saa += (x - ma) * (x - ma);
-        sbb += (y - mb) * (y - mb);
-    }
-    if saa <= 1e-12 || sbb <= 1e-12 {
-        return 0.0;
-    }
-    sab / (saa * sbb).sqrt()
-}
-
-fn following(env: &[(Vec<f64>, Vec<f64>)]) -> Following {
-    let n = env.len();
+fn following(windows: &[&Window]) -> Result<Following, DataError> {
+    let n = windows.len();
     if n == 0 {
-        return Following {
+        return Ok(Following {
             windows: 0,
             own: 0.0,
             shuffled: 0.0,
-        };
+        });
     }
-    let own = env.iter().map(|(s, l)| pearson(s, l)).sum::<f64>() / n as f64;
-    let shuffled = (0..n)
-        .map(|i| pearson(&env[i].0, &env[shuffled_partner(i, n)].1))
-        .sum::<f64>()
-        / n as f64;
-    Following {
+    let fps = crate::corpus::FPS;
+    let invalid = |i: usize| {
+        move |source| DataError::Metric {
+            window: i,
+            song: windows[i].song.clone(),
+            source,
+        }
+    };
+    let speeds: Vec<Vec<f64>> = windows
+        .iter()
+        .map(|w| Ok(speed_envelope(&w.motion()?)))
+        .collect::<Result<_, DataError>>()?;
+    let (mut own, mut shuffled) = (0.0, 0.0);
+    for (i, speed) in speeds.iter().enumerate() {
+        own += energy_following_of(speed, &loudness(windows[i]), fps).map_err(invalid(i))?;
+        let partner = windows[shuffled_partner(i, n)];
+        shuffled += energy_following_of(speed, &loudness(partner), fps).map_err(invalid(i))?;
+    }
+    Ok(Following {
         windows: n,
-        own,
-        shuffled,
-    }
+        own: own / n as f64,
+        shuffled: shuffled / n as f64,
+    })
 }
 
 /// One bar: music features and the tercile (0 slow, 1, 2 fast) of the dance's mean joint
@@ -232,7 +212,12 @@ fn classify(train: &[&Window], test: &[&Window]) -> Result<Option<BarClassifier>
     let mut test_counts = [0usize; CLASSES];
     for b in &test {
         let x = z(&b.features);
-        let dist = |c: &Vec<f64>| c.iter().zip(&x).map(|(a, b)| (a - b) * (a - b)).sum::<f64>();
+        let dist = |c: &Vec<f64>| {
+            c.iter()
+                .zip(&x)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+        };
         let predicted = (0..CLASSES)
             .min_by(|&i, &j| dist(&centroids[i]).total_cmp(&dist(&centroids[j])))
             .unwrap_or(0);
@@ -269,20 +254,5 @@ impl fmt::Display for Ceiling {
             ),
             None => writeln!(f, "bar classifier: too few bars"),
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn pearson_is_signed_and_safe_on_constants() {
-        let up: Vec<f64> = (0..50).map(f64::from).collect();
-        let down: Vec<f64> = up.iter().map(|v| -v).collect();
-        assert!((pearson(&up, &up) - 1.0).abs() < 1e-12);
-        assert!((pearson(&up, &down) + 1.0).abs() < 1e-12);
-        assert_eq!(pearson(&up, &[3.0; 50]), 0.0);
-        assert_eq!(pearson(&[], &up), 0.0);
     }
 }

@@ -155,9 +155,12 @@ struct Fit {
     intervals: usize,
     cost: f64,
     join: f64,
-    /// (music rank, energy rank) when matched to the loudness.
-    ranks: Option<(f64, f64)>,
+    /// When matched to the loudness.
+    ranks: Option<Ranks>,
 }
+
+/// (music loudness rank, move energy rank), each in `[0, 1]`.
+type Ranks = (f64, f64);
 
 /// What intensity matching reads: the song's per-frame loudness rank and the pool's energies.
 struct Intensity {
@@ -196,7 +199,7 @@ impl Intensity {
     }
 
     /// (music rank over `out`, energy rank of a move of `speed_mps` captured over `src`).
-    fn ranks(&self, src: &[f64], out: &[f64], speed_mps: f64) -> (f64, f64) {
+    fn ranks(&self, src: &[f64], out: &[f64], speed_mps: f64) -> Ranks {
         let (s0, s1) = (src[0], src[src.len() - 1]);
         let (o0, o1) = (out[0], out[out.len() - 1]);
         let n = self.music_rank.len();
@@ -409,7 +412,7 @@ fn feasible(
         let join = last_move.map_or(0.0, |l| library.transition_cost(l, m));
         let repeats = recent.iter().filter(|&&v| v == mv.variant).count() as f64;
         let intervals = mv.beats.len() - 1;
-        let mut best: Option<(usize, f64, Option<(f64, f64)>)> = None;
+        let mut best: Option<(usize, f64, Option<Ranks>)> = None;
         for &step in &params.steps {
             if step == 0 || cursor + intervals * step >= grid.len() {
                 continue;

@@ -74,14 +74,6 @@ impl Window {
     }
 }
 
-/// The shuffled-music control's pairing: item `index` of `len` hears the music of the item half
-/// the list away. Half the list, not a neighbour, because neighbouring windows usually come
-/// from the same song. `choreo eval --shuffle-music`, the music gain and the corpus ceiling
-/// all pair this way.
-pub fn shuffled_partner(index: usize, len: usize) -> usize {
-    (index + len / 2) % len.max(1)
-}
-
 /// Music of one song on the 24 fps grid, as the audio front end reports it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Music {

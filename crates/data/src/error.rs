@@ -30,6 +30,14 @@ pub enum DataError {
     Audio(#[from] choreo_audio::AudioError),
     #[error(transparent)]
     Motion(#[from] choreo_motion::MotionError),
+    /// A metric of the corpus ceiling (names the window at fault).
+    #[error("window {window} of `{song}`: {source}")]
+    Metric {
+        window: usize,
+        song: String,
+        #[source]
+        source: choreo_eval::EvalError,
+    },
 }
 
 impl DataError {

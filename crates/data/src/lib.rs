@@ -56,7 +56,7 @@ mod summary;
 mod testutil;
 pub mod warp;
 
-pub use corpus::{Corpus, Manifest, Split, Window, shuffled_partner};
+pub use corpus::{Corpus, Manifest, Split, Window};
 pub use error::DataError;
 pub use summary::CorpusSummary;
 

@@ -128,7 +128,7 @@ fn real_corpus_is_split_by_song_warped_within_limits_and_on_the_beat() {
     let windows: Vec<&Window> = corpus.all_windows().iter().collect();
     let (mut own, mut other, mut n) = (0.0, 0.0, 0);
     for (i, w) in windows.iter().enumerate() {
-        let j = choreo_data::shuffled_partner(i, windows.len());
+        let j = choreo_eval::shuffled_partner(i, windows.len());
         if windows[j].song == w.song {
             continue;
         }

@@ -68,3 +68,4 @@ pub mod report;
 mod testutil;
 
 pub use error::EvalError;
+pub use report::shuffled_partner;

@@ -45,9 +45,9 @@ pub struct Sample {
 }
 
 /// The shuffled-music control's pairing: dance `index` of `len` is scored against the music of
-/// the dance half the list away (neighbouring corpus windows usually share a song). The same
-/// rule as `choreo_model::shuffled_partner`, which this crate does not depend on; the choreo
-/// crate's tests check that the two agree.
+/// the dance half the list away (neighbouring corpus windows usually share a song). The one
+/// definition: `choreo eval --shuffle-music`, the music gain and the corpus ceiling
+/// (`choreo_data::ceiling`) pair this way too.
 pub fn shuffled_partner(index: usize, len: usize) -> usize {
     (index + len / 2) % len.max(1)
 }
