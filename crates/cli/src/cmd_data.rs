@@ -58,6 +58,11 @@ pub struct BuildArgs {
     /// Cache folder for analysed music (default: OUT/cache).
     #[arg(long)]
     cache: Option<PathBuf>,
+    /// How strongly a move's energy must match the music's loudness, in metres of pose
+    /// distance for a full mismatch; 0 builds the timing-only corpus (moves chosen without
+    /// listening), the control of `choreo data ceiling`.
+    #[arg(long, default_value_t = choreo_data::choreograph::ChoreoParams::default().intensity_weight_m, value_parser = crate::args::non_negative)]
+    intensity_weight: f64,
 }
 
 pub fn run(cmd: Command) -> anyhow::Result<()> {
@@ -81,12 +86,13 @@ fn build_cmd(args: BuildArgs) -> anyhow::Result<()> {
     if let Some(n) = args.songs_per_source {
         sources.limit_songs_per_group(n);
     }
-    let cfg = BuildConfig {
+    let mut cfg = BuildConfig {
         seed: args.seed,
         max_song_seconds: args.max_seconds,
         cache_dir: Some(args.cache.unwrap_or_else(|| args.out.join("cache"))),
         ..BuildConfig::default()
     };
+    cfg.choreo.intensity_weight_m = args.intensity_weight;
     let started = Instant::now();
     let bar = ProgressBar::new(sources.songs.len() as u64);
     bar.set_style(
