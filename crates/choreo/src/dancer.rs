@@ -44,6 +44,10 @@ pub struct DanceOptions {
     pub bones: BoneOptions,
     /// Distance between neighbouring dancers on the floor grid, metres (1.5).
     pub spacing_m: f32,
+    /// Classifier-free music guidance weight (1: off, the model as trained; see
+    /// [`choreo_model::Sampler::generate_guided`]). Above 1 the dance follows the music more
+    /// than the model does by itself; it needs a model trained with `music_dropout`.
+    pub music_guidance: f32,
 }
 
 impl Default for DanceOptions {
@@ -58,6 +62,7 @@ impl Default for DanceOptions {
             beat_sync: true,
             bones: BoneOptions::default(),
             spacing_m: 1.5,
+            music_guidance: 1.0,
         }
     }
 }
@@ -143,6 +148,13 @@ impl DanceOptions {
             return Err(ChoreoError::option(
                 "seconds",
                 format!("must be positive (got {s})"),
+            ));
+        }
+        let max = choreo_model::sample::MAX_GUIDANCE;
+        if !(self.music_guidance.is_finite() && (0.0..=max).contains(&self.music_guidance)) {
+            return Err(ChoreoError::option(
+                "music guidance",
+                format!("must be in 0..={max} (got {})", self.music_guidance),
             ));
         }
         if !(self.spacing_m.is_finite() && self.spacing_m >= 0.0) {
@@ -296,7 +308,9 @@ impl Dancer {
         };
         let tokens = self
             .sampler
-            .generate(&request, &mut |done| progress(done, frames))?;
+            .generate_guided(&request, opts.music_guidance, &mut |done| {
+                progress(done, frames)
+            })?;
         let cols = (opts.dancers as f64).sqrt().ceil() as usize;
         let mut dances = Dances {
             motions: Vec::with_capacity(tokens.len()),

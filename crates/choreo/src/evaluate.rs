@@ -51,6 +51,8 @@ pub struct EvalOptions {
     pub bones: BoneOptions,
     /// Also measure the music gain (teacher-forced loss with own vs other music).
     pub music_gain: bool,
+    /// Classifier-free music guidance of the sampler (1: off).
+    pub music_guidance: f32,
 }
 
 impl EvalOptions {
@@ -72,6 +74,7 @@ impl EvalOptions {
             precision: Precision::F32,
             bones: BoneOptions::OFF,
             music_gain: false,
+            music_guidance: 1.0,
         }
     }
 }
@@ -198,6 +201,9 @@ fn provenance(opts: &EvalOptions, windows: usize) -> String {
             opts.bones.tolerance, opts.bones.redraws
         );
     }
+    if opts.music_guidance != 1.0 {
+        note += &format!(", music guidance {}", opts.music_guidance);
+    }
     if opts.shuffle_music {
         note += "; control: each dance hears the music of another window";
     }
@@ -258,7 +264,9 @@ fn generate_all(
             seed: opts.seed.wrapping_add(k as u64),
             bones: bones.clone(),
         };
-        let dances = dancer.sampler().generate(&req, &mut |_| {})?;
+        let dances = dancer
+            .sampler()
+            .generate_guided(&req, opts.music_guidance, &mut |_| {})?;
         let root = w.positions.first().copied().unwrap_or([0.0; 3]);
         // Scored against its own window's music, whatever it heard.
         let beats = w.beat_times();

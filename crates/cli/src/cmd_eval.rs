@@ -85,6 +85,9 @@ pub struct Args {
     /// means the music does not change what the model predicts.
     #[arg(long)]
     music_gain: bool,
+    /// Classifier-free music guidance of the sampler (see `choreo generate --help`; 1 = off).
+    #[arg(long, default_value_t = 1.0)]
+    music_guidance: f32,
     /// Markdown report path (JSON is written beside it with the extension `.json`).
     #[arg(long, short)]
     output: PathBuf,
@@ -110,6 +113,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         precision: args.precision.into(),
         bones: args.bones.options(0.0),
         music_gain: args.music_gain,
+        music_guidance: args.music_guidance,
         ..EvalOptions::new(args.model.clone(), args.data.clone())
     };
     let template = "{msg:>12} [{bar:40}] {pos}/{len} ({eta})";
@@ -211,6 +215,7 @@ mod tests {
                 bone_redraws: 8,
             },
             music_gain: false,
+            music_guidance: 1.0,
             output: output.clone(),
         };
         run(args(20)).unwrap();

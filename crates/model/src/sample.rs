@@ -41,6 +41,10 @@ pub struct GenerateRequest {
 
 type DancerSampler = (TokenSampler, ChaCha8Rng);
 
+/// Largest music guidance [`Sampler::generate_guided`] accepts: far past it the logits are
+/// extrapolated so far that sampling is no longer the model's.
+pub const MAX_GUIDANCE: f32 = 10.0;
+
 /// A loaded model ready to sample.
 pub struct Sampler {
     engine: Engine,
@@ -143,14 +147,35 @@ impl Sampler {
         req: &GenerateRequest,
         progress: &mut (dyn FnMut(usize) + Send),
     ) -> Result<Vec<Vec<u16>>, ModelError> {
+        self.generate_guided(req, 1.0, progress)
+    }
+
+    /// [`Sampler::generate`] with classifier-free music guidance (Ho & Salimans 2022; EDGE uses
+    /// it for dance): every step's logits are `l(no music) + w * (l(music) - l(no music))`,
+    /// where "no music" is the feature mean (zero normalised MFCC) without beats, the input a
+    /// model trained with `music_dropout` learned for a missing song. `w` = 1 is plain
+    /// sampling (the same bytes as `generate`); `w` > 1 follows the music more than the model
+    /// does by itself, `w` = 0 ignores it. The guided run decodes twice per frame.
+    pub fn generate_guided(
+        &self,
+        req: &GenerateRequest,
+        music_guidance: f32,
+        progress: &mut (dyn FnMut(usize) + Send),
+    ) -> Result<Vec<Vec<u16>>, ModelError> {
+        if !(music_guidance.is_finite() && (0.0..=MAX_GUIDANCE).contains(&music_guidance)) {
+            return Err(ModelError::Input(format!(
+                "music guidance {music_guidance} must be in 0..={MAX_GUIDANCE}"
+            )));
+        }
         // The decoding loop runs on a worker of the thread pool, so it takes part in its own
         // parallel steps instead of handing each one to the pool and sleeping until it ends.
-        rayon::scope(|_| self.generate_on_pool(req, progress))
+        rayon::scope(|_| self.generate_on_pool(req, music_guidance, progress))
     }
 
     fn generate_on_pool(
         &self,
         req: &GenerateRequest,
+        music_guidance: f32,
         progress: &mut (dyn FnMut(usize) + Send),
     ) -> Result<Vec<Vec<u16>>, ModelError> {
         let k = self.check(req)?;
@@ -178,8 +203,27 @@ impl Sampler {
             .collect();
         let (mfcc, beats) = heard_audio(c, &req.mfcc, &req.beats, 0, req.frames);
         let mut dec = Decoder::new(&self.engine, n, &mfcc, &beats, req.frames);
+        let mut silent = (music_guidance != 1.0).then(|| {
+            let (no_mfcc, no_beats) = (vec![0.0; mfcc.len()], vec![false; beats.len()]);
+            Decoder::new(&self.engine, n, &no_mfcc, &no_beats, req.frames)
+        });
+        let mut guided = Vec::new();
         for t in k..req.frames {
             let logits = dec.step(t, &hist);
+            let logits: &[f32] = match silent.as_mut() {
+                None => logits,
+                Some(s) => {
+                    let unconditional = s.step(t, &hist);
+                    guided.clear();
+                    guided.extend(
+                        unconditional
+                            .iter()
+                            .zip(logits)
+                            .map(|(u, m)| u + music_guidance * (m - u)),
+                    );
+                    &guided
+                }
+            };
             let (_, rest) = hist.split_at_mut(t * n * p);
             let frame = &mut rest[..n * p];
             let draw = |((out, lg), (s, rng)): ((&mut [u16], &[f32]), &mut DancerSampler)| {
@@ -263,6 +307,33 @@ mod tests {
             seed,
             bones: None,
         }
+    }
+
+    /// Guidance 1 is plain sampling; another weight changes the dance of a model that hears the
+    /// music, and changes nothing for a model without an audio stream (its "music" and "no
+    /// music" logits are the same, so the guided logits are too, bit for bit).
+    #[test]
+    fn music_guidance_moves_only_a_listening_model() {
+        let s = sampler();
+        let req = request(40, 2, 5);
+        let plain = s.generate(&req, &mut |_| {}).unwrap();
+        assert_eq!(plain, s.generate_guided(&req, 1.0, &mut |_| {}).unwrap());
+        assert_ne!(plain, s.generate_guided(&req, 3.0, &mut |_| {}).unwrap());
+        assert!(s.generate_guided(&req, f32::NAN, &mut |_| {}).is_err());
+        assert!(s.generate_guided(&req, -1.0, &mut |_| {}).is_err());
+
+        let deaf_cfg = TsmtConfig {
+            window: 16,
+            audio_features: crate::AudioFeatures::None,
+            ..TsmtConfig::tiny()
+        };
+        let w = Layout::new(&deaf_cfg).init(4);
+        let deaf =
+            Sampler::new(&Checkpoint::new(deaf_cfg, serde_json::json!({}), w).unwrap()).unwrap();
+        assert_eq!(
+            deaf.generate(&req, &mut |_| {}).unwrap(),
+            deaf.generate_guided(&req, 3.0, &mut |_| {}).unwrap()
+        );
     }
 
     #[test]

@@ -46,6 +46,11 @@ pub struct TrainConfig {
     /// A song's tempo is constant, so without it the pose history alone predicts the next
     /// motion beat; with a drifting tempo only the music can. 0 disables it.
     pub tempo_jitter: f32,
+    /// Music dropout: the share of training windows whose music is replaced by "no music"
+    /// (zero normalised MFCC, no beats), so the model also learns to dance without it and
+    /// sampling can use classifier-free guidance (`Sampler::generate_guided`; EDGE drops 25 %).
+    /// 0 disables it.
+    pub music_dropout: f32,
 }
 
 impl Default for TrainConfig {
@@ -66,6 +71,7 @@ impl Default for TrainConfig {
             max_steps: None,
             init_from: None,
             tempo_jitter: 0.0,
+            music_dropout: 0.0,
         }
     }
 }
@@ -95,6 +101,12 @@ impl TrainConfig {
         }
         if !(self.weight_decay >= 0.0 && self.grad_clip >= 0.0 && self.adam_eps > 0.0) {
             return bad("weight_decay and grad_clip must be >= 0, adam_eps > 0".into());
+        }
+        if !(0.0..1.0).contains(&self.music_dropout) {
+            return bad(format!(
+                "music_dropout {} must be in [0, 1)",
+                self.music_dropout
+            ));
         }
         Ok(())
     }

@@ -123,6 +123,19 @@ fn make_batch(cfg: &TsmtConfig, seqs: &[Sequence], wins: &[Win]) -> Result<Batch
     Batch::from_windows(cfg, &parts, len)
 }
 
+/// Music dropout: each window of `batch` loses its music with probability `p`, replaced by
+/// "no music" (zero normalised MFCC, i.e. the feature mean, and no beats), the input
+/// [`choreo_model::Sampler::generate_guided`] feeds for the unconditional logits.
+fn drop_music(batch: &mut Batch, mfcc_dims: usize, p: f32, rng: &mut impl Rng) {
+    let frames = batch.frames;
+    for b in 0..batch.batch {
+        if rng.random::<f32>() < p {
+            batch.mfcc[b * frames * mfcc_dims..(b + 1) * frames * mfcc_dims].fill(0.0);
+            batch.beats[b * frames..(b + 1) * frames].fill(false);
+        }
+    }
+}
+
 /// Copies the weights of `old` into `weights` (a fresh initialisation of `model`) parameter by
 /// parameter, matched by name. A parameter whose shape differs but whose width (columns) agrees
 /// takes the old leading rows and keeps its fresh remainder: the head's fusion layer reads
@@ -443,6 +456,13 @@ pub fn train(
             } else {
                 make_batch(model, train, &chosen)?
             };
+            let mut batch = batch;
+            if cfg.music_dropout > 0.0 {
+                let mut rng = ChaCha8Rng::seed_from_u64(
+                    cfg.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ state.global_step,
+                );
+                drop_music(&mut batch, model.mfcc_dims, cfg.music_dropout, &mut rng);
+            }
             let mut drop = DropoutRng::new(
                 cfg.seed.wrapping_mul(0xD1B5_4A32_D192_ED03) ^ state.global_step,
                 model.dropout,
@@ -509,6 +529,34 @@ pub fn train(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn music_dropout_silences_whole_windows_at_its_rate() {
+        let cfg = TsmtConfig::tiny();
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let mut batch = Batch::random(&cfg, 400, 12, 1.0, 0.5, &mut rng);
+        let before = batch.clone();
+        drop_music(&mut batch, cfg.mfcc_dims, 0.25, &mut rng);
+        let m = cfg.mfcc_dims * 12;
+        let silent: Vec<bool> = (0..400)
+            .map(|b| batch.mfcc[b * m..(b + 1) * m].iter().all(|&v| v == 0.0))
+            .collect();
+        let share = silent.iter().filter(|&&s| s).count() as f64 / 400.0;
+        assert!((0.18..0.32).contains(&share), "{share}");
+        for (b, &s) in silent.iter().enumerate() {
+            let beats = &batch.beats[b * 12..(b + 1) * 12];
+            if s {
+                assert!(beats.iter().all(|&x| !x));
+            } else {
+                assert_eq!(
+                    batch.mfcc[b * m..(b + 1) * m],
+                    before.mfcc[b * m..(b + 1) * m]
+                );
+                assert_eq!(beats, &before.beats[b * 12..(b + 1) * 12]);
+            }
+        }
+        assert_eq!(batch.tokens, before.tokens, "the dance itself is kept");
+    }
 
     #[test]
     fn windows_overlap_by_half_and_keep_short_sequences() {
