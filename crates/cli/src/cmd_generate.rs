@@ -73,10 +73,11 @@ pub struct Args {
     precision: PrecisionArg,
     #[command(flatten)]
     bones: BoneArgs,
-    /// Classifier-free music guidance: each frame's logits become l(no music) + W * (l(music)
-    /// - l(no music)). 1 samples the model as trained; above 1 the dance follows the music
-    /// more than the model does by itself (EDGE uses 2), at twice the sampling cost. It needs
-    /// a model trained with `music_dropout`; the shipped model was not, so the default is 1.
+    /// Classifier-free music guidance: each frame's logits become u + W * (m - u), with m the
+    /// logits with the music and u those without it. 1 samples the model as trained; above 1
+    /// the dance follows the music more than the model does by itself (EDGE uses 2), at twice
+    /// the sampling cost. It needs a model trained with `music_dropout`; the shipped model was
+    /// not, so the default is 1.
     #[arg(long, default_value_t = 1.0)]
     music_guidance: f32,
 }
