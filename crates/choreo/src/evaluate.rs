@@ -53,6 +53,9 @@ pub struct EvalOptions {
     pub music_gain: bool,
     /// Classifier-free music guidance of the sampler (1: off).
     pub music_guidance: f32,
+    /// Sampling runs with different seeds (1); with 2 or more the report holds the model
+    /// metrics' standard deviation over them (the first run's values are the report's).
+    pub seeds: usize,
 }
 
 impl EvalOptions {
@@ -75,6 +78,7 @@ impl EvalOptions {
             bones: BoneOptions::OFF,
             music_gain: false,
             music_guidance: 1.0,
+            seeds: 1,
         }
     }
 }
@@ -97,6 +101,9 @@ pub fn evaluate(
     opts: &EvalOptions,
     progress: &mut dyn FnMut(EvalProgress),
 ) -> Result<Report, ChoreoError> {
+    if opts.seeds == 0 {
+        return Err(ChoreoError::option("seeds", "must be at least 1"));
+    }
     if opts.n < 2 {
         return Err(ChoreoError::option(
             "n",
@@ -162,6 +169,29 @@ pub fn evaluate(
         generated.len(),
         ground_truth.len()
     ));
+    if opts.seeds > 1 {
+        let mut rows = vec![report.model.clone()];
+        for run in 1..opts.seeds {
+            // A seed base far from the first run's, whose pieces use seed, seed + 1, ...
+            let other = EvalOptions {
+                seed: opts.seed.wrapping_add((run as u64) << 32),
+                ..opts.clone()
+            };
+            let (_, generated) = generate_all(&other, &dancer, &windows, progress)?;
+            let r = choreo_eval::report::evaluate(
+                &ground_truth,
+                &generated,
+                embedder.as_ref().map(|e| e as &dyn Embedder),
+                &mut |_, _, _| {},
+            )?;
+            rows.push(r.model);
+        }
+        report.model_spread = Some(choreo_eval::report::seed_spread(&rows)?);
+        notes.push(format!(
+            "seed spread: {} sampling runs (seed bases {} + k * 2^32)",
+            opts.seeds, opts.seed
+        ));
+    }
     if opts.music_gain {
         report.music_gain = music_gain(&dancer, &windows)?;
     }

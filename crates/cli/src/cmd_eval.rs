@@ -85,6 +85,10 @@ pub struct Args {
     /// means the music does not change what the model predicts.
     #[arg(long)]
     music_gain: bool,
+    /// Sampling runs with different seeds: with 2 or more the report adds the model metrics'
+    /// standard deviation over them, so a gap between two models can be read against it.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=32))]
+    seeds: u16,
     /// Classifier-free music guidance of the sampler (see `choreo generate --help`; 1 = off).
     #[arg(long, default_value_t = 1.0)]
     music_guidance: f32,
@@ -114,6 +118,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bones: args.bones.options(0.0),
         music_gain: args.music_gain,
         music_guidance: args.music_guidance,
+        seeds: usize::from(args.seeds),
         ..EvalOptions::new(args.model.clone(), args.data.clone())
     };
     let template = "{msg:>12} [{bar:40}] {pos}/{len} ({eta})";
@@ -216,6 +221,7 @@ mod tests {
             },
             music_gain: false,
             music_guidance: 1.0,
+            seeds: 1,
             output: output.clone(),
         };
         run(args(20)).unwrap();
@@ -294,6 +300,19 @@ mod tests {
             let v = listen_json["music_gain"][key].as_f64().unwrap();
             assert!(v.is_finite() && v > 0.0, "{key} = {v}");
         }
+
+        // Two sampling seeds: the report adds the model's run-to-run spread.
+        let mut spread = args(0);
+        spread.seeds = 2;
+        run(spread).unwrap();
+        let spread_json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(output.with_extension("json")).unwrap())
+                .unwrap();
+        assert_eq!(spread_json["model_spread"]["seeds"], 2);
+        let sd = spread_json["model_spread"]["sd"]["bas_fact"]
+            .as_f64()
+            .unwrap();
+        assert!(sd.is_finite() && sd >= 0.0, "{sd}");
 
         let mut bad = args(0);
         bad.split = "holdout".into();

@@ -193,8 +193,60 @@ pub struct Report {
     /// [`shuffled_partner`]; absent in reports written before it existed.
     #[serde(default)]
     pub ground_truth_shuffled: Option<MusicFollowing>,
+    /// Standard deviation of every model metric over runs with different sampling seeds
+    /// ([`seed_spread`]), so "clearly above" has a scale; absent for a single run.
+    #[serde(default)]
+    pub model_spread: Option<SeedSpread>,
     /// Free-form provenance lines (model, corpus, split, seed) shown under the tables.
     pub notes: Vec<String>,
+}
+
+/// The model row's run-to-run spread: the sample standard deviation of each metric over
+/// `seeds` runs that differ only in the sampling seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SeedSpread {
+    /// Runs measured.
+    pub seeds: usize,
+    /// Per-metric standard deviation (n - 1), in the metric's own unit.
+    pub sd: Row,
+}
+
+/// The field-wise sample standard deviation of `rows` (at least 2); a metric that is absent
+/// in any row is absent in the spread.
+pub fn seed_spread(rows: &[Row]) -> Result<SeedSpread, EvalError> {
+    let invalid = |message: String| EvalError::Invalid {
+        what: "seed spread".into(),
+        message,
+    };
+    if rows.len() < 2 {
+        return Err(invalid(format!("needs 2 or more runs, got {}", rows.len())));
+    }
+    let values: Vec<serde_json::Value> = rows
+        .iter()
+        .map(|r| serde_json::to_value(r).map_err(|e| invalid(e.to_string())))
+        .collect::<Result<_, _>>()?;
+    let mut sd = serde_json::Map::new();
+    if let Some(first) = values[0].as_object() {
+        for key in first.keys() {
+            let xs: Option<Vec<f64>> = values.iter().map(|v| v[key].as_f64()).collect();
+            let value = match xs {
+                Some(xs) => {
+                    let n = xs.len() as f64;
+                    let mean = xs.iter().sum::<f64>() / n;
+                    let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+                    serde_json::json!(var.sqrt())
+                }
+                None => serde_json::Value::Null,
+            };
+            sd.insert(key.clone(), value);
+        }
+    }
+    let sd: Row = serde_json::from_value(serde_json::Value::Object(sd))
+        .map_err(|e| invalid(e.to_string()))?;
+    Ok(SeedSpread {
+        seeds: rows.len(),
+        sd,
+    })
 }
 
 /// Stages reported to the progress callback, with (done, total) counts.
@@ -486,6 +538,7 @@ pub fn evaluate(
         classifier: embedder.and_then(|e| e.accuracy()),
         music_gain: None,
         ground_truth_shuffled: Some(shuffled),
+        model_spread: None,
         notes: Vec::new(),
     })
 }
@@ -499,6 +552,24 @@ fn cell(v: Option<f64>) -> String {
 
 impl Report {
     /// The three tables (paper, AIST++, music following) in Markdown.
+    /// The rows of the tables: ground truth, model, and the model's seed spread if measured.
+    fn rows(&self) -> Vec<(String, &Row)> {
+        let mut rows = vec![
+            ("Ground truth".to_string(), &self.ground_truth),
+            ("Model".to_string(), &self.model),
+        ];
+        if let Some(spread) = &self.model_spread {
+            rows.push((self.spread_name(), &spread.sd));
+        }
+        rows
+    }
+
+    fn spread_name(&self) -> String {
+        self.model_spread.as_ref().map_or(String::new(), |s| {
+            format!("Model, sd over {} seeds", s.seeds)
+        })
+    }
+
     pub fn to_markdown(&self) -> String {
         let mut s = String::from("# choreo evaluation\n\n");
         s.push_str(&format!(
@@ -508,7 +579,7 @@ impl Report {
         s.push_str("## Paper metrics (Li et al. 2020, \"Learning to Generate Diverse Dance Motions with Transformer\", §5.1)\n\n");
         s.push_str("| | Coherence↑ | Authenticity↑ | Beat P↑ | Beat R↑ | Beat F↑ | FID↓ | A-seq-D↑ | I-seq-D↑ | S-music-D↑ |\n");
         s.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
-        for (name, r) in [("Ground truth", &self.ground_truth), ("Model", &self.model)] {
+        for (name, r) in self.rows() {
             s.push_str(&format!(
                 "| {name} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                 cell(Some(r.coherence)),
@@ -527,7 +598,7 @@ impl Report {
             "| | FID_k↓ | FID_g↓ | Div_k↑ | Div_g↑ | BAS (FACT)↑ | BAS (Bailando)↑ | PFC↓ | Bone drift↓ |\n",
         );
         s.push_str("|---|---|---|---|---|---|---|---|---|\n");
-        for (name, r) in [("Ground truth", &self.ground_truth), ("Model", &self.model)] {
+        for (name, r) in self.rows() {
             s.push_str(&format!(
                 "| {name} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                 cell(Some(r.fid_k)),
@@ -570,6 +641,10 @@ impl Report {
             rows.push(("Ground truth, shuffled music (control)", c));
         }
         rows.push(("Model", self.model.music_following()));
+        let spread_name = self.spread_name();
+        if let Some(spread) = &self.model_spread {
+            rows.push((spread_name.as_str(), spread.sd.music_following()));
+        }
         for (name, r) in rows {
             s.push_str(&format!(
                 "| {name} | {} | {} | {} | {} |\n",
@@ -700,6 +775,27 @@ mod tests {
             assert_eq!(a.authenticity, 1.0, "{a:?}");
             assert_eq!(c.coherence, 1.0, "{c:?}");
         }
+    }
+
+    /// The spread is the sample standard deviation per metric; a metric missing in one run is
+    /// missing in the spread; the Markdown shows it as its own row.
+    #[test]
+    fn seed_spread_is_the_per_metric_standard_deviation() {
+        let gt = set(12, 1, dance_at);
+        let r = evaluate(&gt, &gt, Some(&Stats), &mut |_, _, _| {}).unwrap();
+        let (mut a, mut b) = (r.model.clone(), r.model.clone());
+        a.bas_fact = 0.2;
+        b.bas_fact = 0.4;
+        b.fid = None;
+        let spread = seed_spread(&[a.clone(), b]).unwrap();
+        assert_eq!(spread.seeds, 2);
+        assert!((spread.sd.bas_fact - 0.2f64 / 2f64.sqrt()).abs() < 1e-12);
+        assert_eq!(spread.sd.coherence, 0.0);
+        assert!(spread.sd.fid.is_none());
+        assert!(seed_spread(&[a]).is_err());
+        let mut shown = r.clone();
+        shown.model_spread = Some(spread);
+        assert!(shown.to_markdown().contains("| Model, sd over 2 seeds |"));
     }
 
     #[test]
