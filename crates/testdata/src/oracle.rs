@@ -60,6 +60,9 @@ pub fn script(script: &str) -> Result<PathBuf, OracleError> {
     }
 }
 
+/// Held while an oracle runs (see [`run_with_stdin`]).
+static ORACLE_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Runs `python3 tools/oracles/<script> args...` and returns its standard output.
 pub fn run<S: AsRef<OsStr>>(script: &str, args: &[S]) -> Result<String, OracleError> {
     run_with_stdin(script, args, &[])
@@ -72,6 +75,12 @@ pub fn run_with_stdin<S: AsRef<OsStr>>(
     stdin: &[u8],
 ) -> Result<String, OracleError> {
     let script = script(script_name)?;
+    // One oracle at a time per test process: librosa's numba kernels compile into a shared
+    // on-disk cache, and two interpreters filling an empty cache at once crash (SIGSEGV).
+    // Test binaries run one after another, so this serialises every oracle of a test run.
+    let _one_at_a_time = ORACLE_LOCK
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let spawn_err = |source| OracleError::Spawn {
         script: script.clone(),
         source,
