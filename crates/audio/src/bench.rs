@@ -144,6 +144,34 @@ impl SyntheticSong {
     }
 }
 
+/// The song a benchmark times: the user's file, or the [`SyntheticSong`] when none is given
+/// (kept, and so on disk, for as long as this value lives).
+#[derive(Debug)]
+pub enum BenchSong {
+    /// A song file given by the user.
+    File(PathBuf),
+    /// The generated reference song.
+    Synthetic(SyntheticSong),
+}
+
+impl BenchSong {
+    /// `file`, else a freshly written [`SyntheticSong`].
+    pub fn new(file: Option<&Path>) -> Result<Self, AudioError> {
+        Ok(match file {
+            Some(f) => BenchSong::File(f.to_path_buf()),
+            None => BenchSong::Synthetic(SyntheticSong::create()?),
+        })
+    }
+
+    /// The song's file.
+    pub fn path(&self) -> &Path {
+        match self {
+            BenchSong::File(f) => f,
+            BenchSong::Synthetic(s) => s.path(),
+        }
+    }
+}
+
 impl Drop for SyntheticSong {
     fn drop(&mut self) {
         // Best effort: a leftover temporary folder is harmless.

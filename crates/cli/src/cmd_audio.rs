@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use choreo_audio::bench::{BenchConfig, SyntheticSong, time_song};
+use choreo_audio::bench::{BenchConfig, BenchSong, time_song};
 use choreo_audio::features::FeatureConfig;
 use choreo_audio::{NormalizeConfig, analyze_file_with, wav};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -133,19 +133,11 @@ pub struct BenchArgs {
 }
 
 pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
-    // Lives until the timing is done: the synthetic song's file is removed on drop.
-    let synthetic;
-    let file = match &args.file {
-        Some(f) => f.as_path(),
-        None => {
-            synthetic = SyntheticSong::create()?;
-            synthetic.path()
-        }
-    };
+    let song = BenchSong::new(args.file.as_deref())?;
     let cfg = BenchConfig {
         fps: args.fps,
         repeat: args.repeat,
     };
-    println!("{}", time_song(file, &cfg)?);
+    println!("{}", time_song(song.path(), &cfg)?);
     Ok(())
 }

@@ -4,7 +4,7 @@ use std::ffi::OsStr;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use choreo_audio::bench::{BenchConfig, SyntheticSong, time_song};
+use choreo_audio::bench::{BenchConfig, BenchSong, time_song};
 use serde_json::Value;
 
 use crate::write_f32;
@@ -28,14 +28,8 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     // Lives until librosa is done with the file: the synthetic song is removed on drop.
-    let synthetic;
-    let file = match &args.file {
-        Some(f) => f.as_path(),
-        None => {
-            synthetic = SyntheticSong::create()?;
-            synthetic.path()
-        }
-    };
+    let song = BenchSong::new(args.file.as_deref())?;
+    let file = song.path();
     let cfg = BenchConfig {
         fps: args.fps,
         repeat: args.repeat,
