@@ -124,7 +124,8 @@ pub fn evaluate(
     }
     let dancer = Dancer::load(&ModelSource::Dir(opts.model.clone()), opts.precision)?;
     let t_gen = Instant::now();
-    let (ground_truth, generated) = generate_all(opts, &dancer, &windows, progress)?;
+    let generated = generate_all(opts, &dancer, &windows, progress)?;
+    let ground_truth = ground_truth(&windows)?;
     let gen_s = t_gen.elapsed().as_secs_f64();
 
     let cfg = ClassifierConfig {
@@ -177,7 +178,7 @@ pub fn evaluate(
                 seed: opts.seed.wrapping_add((run as u64) << 32),
                 ..opts.clone()
             };
-            let (_, generated) = generate_all(&other, &dancer, &windows, progress)?;
+            let generated = generate_all(&other, &dancer, &windows, progress)?;
             let r = choreo_eval::report::evaluate(
                 &ground_truth,
                 &generated,
@@ -240,15 +241,14 @@ fn provenance(opts: &EvalOptions, windows: usize) -> String {
     note
 }
 
-/// Every window's ground truth, and `opts.n` dances: for each window in turn (cycled), the
-/// model dances `opts.dancers` times to its music (or its partner's), seeded with its first
-/// real frame, as the public code does.
+/// `opts.n` dances: for each window in turn (cycled), the model dances `opts.dancers` times to
+/// its music (or its partner's), seeded with its first real frame, as the public code does.
 fn generate_all(
     opts: &EvalOptions,
     dancer: &Dancer,
     windows: &[&Window],
     progress: &mut dyn FnMut(EvalProgress),
-) -> Result<(Vec<Sample>, Vec<Sample>), ChoreoError> {
+) -> Result<Vec<Sample>, ChoreoError> {
     let prep: &Preprocessing = dancer.preprocessing();
     let bones = opts.bones.constraint(prep)?;
     let dancers = opts.dancers.max(1);
@@ -300,7 +300,7 @@ fn generate_all(
         let root = w.positions.first().copied().unwrap_or([0.0; 3]);
         // Scored against its own window's music, whatever it heard.
         let beats = w.beat_times();
-        let loudness = loudness(w);
+        let loudness = w.loudness();
         for tokens in dances {
             let mut motion = prep.decode(&tokens, root[0], root[2])?;
             if opts.smooth > 0.0 {
@@ -318,8 +318,13 @@ fn generate_all(
             progress(EvalProgress::Generating(generated.len(), opts.n));
         }
     }
-    // The ground truth is the whole split, whatever `n`, so its row does not depend on `n`.
-    let ground_truth = windows
+    Ok(generated)
+}
+
+/// Every window of the split, keyed as the generated dances: the ground truth is the whole
+/// split, whatever `n`, so its row does not depend on `n`.
+fn ground_truth(windows: &[&Window]) -> Result<Vec<Sample>, ChoreoError> {
+    windows
         .iter()
         .enumerate()
         .map(|(index, w)| {
@@ -327,19 +332,10 @@ fn generate_all(
                 key: format!("{}#{index}", w.song),
                 motion: w.motion()?,
                 music_beats: w.beat_times(),
-                music_loudness: loudness(w),
+                music_loudness: w.loudness(),
             })
         })
-        .collect::<Result<_, ChoreoError>>()?;
-    Ok((ground_truth, generated))
-}
-
-/// The window's music loudness for energy following, one value per frame: MFCC coefficient 0,
-/// the orthonormal DCT-II's first coefficient of the 128-band log-mel spectrum (dB), i.e.
-/// √128 × the mean log-mel power in dB, a loudness proxy (unnormalised, as the corpus stores
-/// it; [`choreo_eval::music_following`] correlates, so scale and offset do not matter).
-fn loudness(w: &Window) -> Vec<f32> {
-    w.mfcc.iter().map(|c| c[0]).collect()
+        .collect()
 }
 
 /// [`choreo_train::train::music_gain`] of the model on `windows`.

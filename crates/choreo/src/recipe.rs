@@ -52,21 +52,22 @@ pub struct TrainRecipe {
 impl TrainRecipe {
     /// Reads and checks a recipe file.
     pub fn load(path: &Path) -> Result<TrainRecipe, ChoreoError> {
-        let fail = |message: String| ChoreoError::Recipe {
+        let text = std::fs::read_to_string(path).map_err(|e| ChoreoError::Recipe {
             path: path.to_path_buf(),
-            message,
-        };
-        let text = std::fs::read_to_string(path).map_err(|e| fail(e.to_string()))?;
-        TrainRecipe::parse(&text).map_err(|e| match e {
-            ChoreoError::Recipe { message, .. } => fail(message),
-            other => other,
-        })
+            message: e.to_string(),
+        })?;
+        TrainRecipe::parse_from(&text, path)
     }
 
     /// A recipe from its TOML text (errors name no file).
     pub fn parse(text: &str) -> Result<TrainRecipe, ChoreoError> {
+        TrainRecipe::parse_from(text, Path::new(""))
+    }
+
+    /// A recipe from the TOML text of the file `path` (named in errors).
+    fn parse_from(text: &str, path: &Path) -> Result<TrainRecipe, ChoreoError> {
         let fail = |message: String| ChoreoError::Recipe {
-            path: PathBuf::new(),
+            path: path.to_path_buf(),
             message,
         };
         let file: RecipeFile = toml::from_str(text).map_err(|e| fail(e.to_string()))?;

@@ -74,11 +74,6 @@ pub fn ceiling(corpus: &Corpus) -> Result<Ceiling, DataError> {
     })
 }
 
-/// MFCC 0 of each frame: the loudness `choreo eval` scores against too.
-fn loudness(w: &Window) -> Vec<f32> {
-    w.mfcc.iter().map(|m| m[0]).collect()
-}
-
 fn following(windows: &[&Window]) -> Result<Following, DataError> {
     let n = windows.len();
     if n == 0 {
@@ -102,9 +97,9 @@ fn following(windows: &[&Window]) -> Result<Following, DataError> {
         .collect::<Result<_, DataError>>()?;
     let (mut own, mut shuffled) = (0.0, 0.0);
     for (i, speed) in speeds.iter().enumerate() {
-        own += energy_following_of(speed, &loudness(windows[i]), fps).map_err(invalid(i))?;
+        own += energy_following_of(speed, &windows[i].loudness(), fps).map_err(invalid(i))?;
         let partner = windows[shuffled_partner(i, n)];
-        shuffled += energy_following_of(speed, &loudness(partner), fps).map_err(invalid(i))?;
+        shuffled += energy_following_of(speed, &partner.loudness(), fps).map_err(invalid(i))?;
     }
     Ok(Following {
         windows: n,

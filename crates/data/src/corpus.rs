@@ -63,6 +63,14 @@ impl Window {
         )?)
     }
 
+    /// The music's loudness, one value per frame: MFCC coefficient 0, the orthonormal DCT-II's
+    /// first coefficient of the 128-band log-mel spectrum (dB), i.e. √128 × the mean log-mel
+    /// power in dB (unnormalised, as the corpus stores it). What energy following and the
+    /// choreographer's intensity matching read as loudness; correlations ignore its scale.
+    pub fn loudness(&self) -> Vec<f32> {
+        self.mfcc.iter().map(|m| m[0]).collect()
+    }
+
     /// Times (s) of the music beats of the window, from its first frame.
     pub fn beat_times(&self) -> Vec<f64> {
         self.beats
