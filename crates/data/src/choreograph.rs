@@ -202,15 +202,13 @@ impl Intensity {
     fn ranks(&self, src: &[f64], out: &[f64], speed_mps: f64) -> Ranks {
         let (s0, s1) = (src[0], src[src.len() - 1]);
         let (o0, o1) = (out[0], out[out.len() - 1]);
-        let n = self.music_rank.len();
-        let f0 = ((o0 * self.fps).round().max(0.0) as usize).min(n.saturating_sub(1));
-        let f1 = ((o1 * self.fps).round().max(0.0) as usize).clamp(f0 + 1, n.max(f0 + 1));
-        let span = &self.music_rank[f0.min(n)..f1.min(n)];
-        let music = if span.is_empty() {
-            0.5
-        } else {
-            span.iter().sum::<f64>() / span.len() as f64
-        };
+        // `Intensity::new` never keeps an empty song, so the span holds at least one frame.
+        let frames = self.music_rank.len();
+        let frame = |t: f64| (t * self.fps).round().max(0.0) as usize;
+        let f0 = frame(o0).min(frames - 1);
+        let f1 = frame(o1).clamp(f0 + 1, frames);
+        let span = &self.music_rank[f0..f1];
+        let music = span.iter().sum::<f64>() / span.len() as f64;
         // A warp that stretches the move over a longer stretch slows it by the same factor.
         let speed = speed_mps * (s1 - s0) / (o1 - o0).max(1e-9);
         let below = self.pool_speeds.partition_point(|&v| v < speed);
