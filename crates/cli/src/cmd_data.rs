@@ -63,6 +63,10 @@ pub struct BuildArgs {
     /// listening), the control of `choreo data ceiling`.
     #[arg(long, default_value_t = choreo_data::choreograph::ChoreoParams::default().intensity_weight_m, value_parser = crate::args::non_negative)]
     intensity_weight: f64,
+    /// Keep every move's amplitude as captured: no loudness-scaled upper body, no accents, no
+    /// pelvis bounce on the beat (the moves are still chosen by --intensity-weight).
+    #[arg(long)]
+    no_expression: bool,
 }
 
 pub fn run(cmd: Command) -> anyhow::Result<()> {
@@ -93,6 +97,9 @@ fn build_cmd(args: BuildArgs) -> anyhow::Result<()> {
         ..BuildConfig::default()
     };
     cfg.choreo.intensity_weight_m = args.intensity_weight;
+    if args.no_expression {
+        cfg.expression = None;
+    }
     let started = Instant::now();
     let bar = ProgressBar::new(sources.songs.len() as u64);
     bar.set_style(

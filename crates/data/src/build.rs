@@ -11,6 +11,7 @@
 
 use crate::choreograph::{ChoreoParams, choreograph_to_music};
 use crate::corpus::{ClipEntry, Corpus, PairedSong, SkippedSong, Split};
+use crate::expression::{ExpressionParams, express};
 use crate::graph::{ClipInput, LibraryParams, MoveLibrary};
 use crate::music::{MusicSource, analyze};
 use crate::{DataError, split};
@@ -83,6 +84,9 @@ pub struct BuildConfig {
     pub pools: Vec<Pool>,
     pub library: LibraryParams,
     pub choreo: ChoreoParams,
+    /// How the music shapes each frame's amplitude and bounce (default: on; `None` keeps the
+    /// moves as captured).
+    pub expression: Option<ExpressionParams>,
     /// Songs are cut to this length in seconds (default: whole songs).
     pub max_song_seconds: Option<f64>,
     /// Where analysed features are cached (default: none).
@@ -99,6 +103,7 @@ impl Default for BuildConfig {
             pools: default_pools(),
             library: LibraryParams::default(),
             choreo: ChoreoParams::default(),
+            expression: Some(ExpressionParams::default()),
             max_song_seconds: None,
             cache_dir: None,
             min_beats: 8,
@@ -350,7 +355,7 @@ pub fn build(
         let allowed = |v: &crate::graph::Variant| pool.clips.contains(&v.clip);
         // MFCC 0 is the frame's mean log-mel power: the loudness the moves' energy follows.
         let loudness: Vec<f64> = music.mfcc.iter().map(|m| f64::from(m[0])).collect();
-        let dance = match choreograph_to_music(
+        let mut dance = match choreograph_to_music(
             &library,
             &allowed,
             &music.beat_times,
@@ -365,6 +370,15 @@ pub fn build(
                 continue;
             }
         };
+        if let Some(expression) = &cfg.expression {
+            express(
+                &mut dance.positions,
+                dance.fps,
+                &music.beat_times,
+                &loudness,
+                expression,
+            );
+        }
         progress(&BuildEvent::SongDone {
             index: i,
             total,

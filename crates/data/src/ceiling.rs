@@ -5,6 +5,8 @@
 //!   ([`choreo_eval::music_following::energy_following`]: Pearson r of the dance's joint-speed
 //!   and the music's loudness envelopes, loudness = MFCC 0), with the window's own music and
 //!   with the music of its [`shuffled partner`](shuffled_partner) in the same split;
+//! - **groove alignment** per window (pelvis lows on the beat), with its own beats and its
+//!   partner's;
 //! - **a held-out classifier** from bar-level music features (loudness, its change since the
 //!   previous bar, the broad timbre MFCC 1-2, all relative to the window; beat interval) to the energy
 //!   class the choreography chose
@@ -15,7 +17,7 @@
 
 use std::fmt;
 
-use choreo_eval::music_following::{energy_following_of, speed_envelope};
+use choreo_eval::music_following::{energy_following_of, groove_alignment, speed_envelope};
 use choreo_eval::shuffled_partner;
 
 use crate::speed_minima::mean_speed;
@@ -37,6 +39,10 @@ pub struct Following {
     pub own: f64,
     /// Mean Pearson r with the shuffled partner's music.
     pub shuffled: f64,
+    /// Mean groove alignment ([`choreo_eval::music_following::groove_alignment`]: pelvis
+    /// lows on the beat) with the window's own beats and with its partner's.
+    pub groove_own: f64,
+    pub groove_shuffled: f64,
 }
 
 /// The held-out classifier's result.
@@ -81,6 +87,8 @@ fn following(windows: &[&Window]) -> Result<Following, DataError> {
             windows: 0,
             own: 0.0,
             shuffled: 0.0,
+            groove_own: 0.0,
+            groove_shuffled: 0.0,
         });
     }
     let fps = crate::corpus::FPS;
@@ -91,20 +99,27 @@ fn following(windows: &[&Window]) -> Result<Following, DataError> {
             source,
         }
     };
-    let speeds: Vec<Vec<f64>> = windows
+    let motions: Vec<choreo_motion::Motion> = windows
         .iter()
-        .map(|w| Ok(speed_envelope(&w.motion()?)))
+        .map(|w| w.motion())
         .collect::<Result<_, DataError>>()?;
     let (mut own, mut shuffled) = (0.0, 0.0);
-    for (i, speed) in speeds.iter().enumerate() {
-        own += energy_following_of(speed, &windows[i].loudness(), fps).map_err(invalid(i))?;
+    let (mut groove_own, mut groove_shuffled) = (0.0, 0.0);
+    for (i, motion) in motions.iter().enumerate() {
+        let speed = speed_envelope(motion);
+        own += energy_following_of(&speed, &windows[i].loudness(), fps).map_err(invalid(i))?;
         let partner = windows[shuffled_partner(i, n)];
-        shuffled += energy_following_of(speed, &partner.loudness(), fps).map_err(invalid(i))?;
+        shuffled += energy_following_of(&speed, &partner.loudness(), fps).map_err(invalid(i))?;
+        groove_own += groove_alignment(motion, &windows[i].beat_times()).map_err(invalid(i))?;
+        groove_shuffled += groove_alignment(motion, &partner.beat_times()).map_err(invalid(i))?;
     }
+    let n_f = n as f64;
     Ok(Following {
         windows: n,
-        own: own / n as f64,
-        shuffled: shuffled / n as f64,
+        own: own / n_f,
+        shuffled: shuffled / n_f,
+        groove_own: groove_own / n_f,
+        groove_shuffled: groove_shuffled / n_f,
     })
 }
 
@@ -239,6 +254,13 @@ impl fmt::Display for Ceiling {
                 s.own,
                 s.shuffled,
                 s.own - s.shuffled
+            )?;
+            writeln!(
+                f,
+                "groove alignment, {name}: {:.3} with own beats, {:.3} with shuffled beats (gap {:.3})",
+                s.groove_own,
+                s.groove_shuffled,
+                s.groove_own - s.groove_shuffled
             )?;
         }
         match &self.classifier {

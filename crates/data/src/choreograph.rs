@@ -176,19 +176,8 @@ impl Intensity {
         if loudness.is_empty() || params.intensity_weight_m <= 0.0 || pool_speeds.is_empty() {
             return None;
         }
-        let sigma = params.loudness_smooth_seconds * params.fps;
-        let smooth = choreo_motion::signal::gaussian_smooth(
-            loudness,
-            sigma,
-            choreo_motion::signal::GaussianKernel::Scipy { truncate: 4.0 },
-        );
-        let mut order: Vec<usize> = (0..smooth.len()).collect();
-        order.sort_by(|&a, &b| smooth[a].total_cmp(&smooth[b]).then(a.cmp(&b)));
-        let top = (smooth.len().max(2) - 1) as f64;
-        let mut music_rank = vec![0.0; smooth.len()];
-        for (rank, &frame) in order.iter().enumerate() {
-            music_rank[frame] = rank as f64 / top;
-        }
+        let music_rank =
+            crate::expression::loudness_rank(loudness, params.loudness_smooth_seconds * params.fps);
         let mut pool_speeds = pool_speeds;
         pool_speeds.sort_by(f64::total_cmp);
         Some(Intensity {

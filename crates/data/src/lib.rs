@@ -44,6 +44,7 @@ pub mod ceiling;
 pub mod choreograph;
 pub mod corpus;
 mod error;
+pub mod expression;
 pub mod facing;
 pub mod graph;
 pub mod music;

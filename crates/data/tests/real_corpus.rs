@@ -5,6 +5,7 @@ use choreo_data::build::{BuildConfig, ClipSource, SongSource, Sources, build, lo
 use choreo_data::music::MusicSource;
 use choreo_data::speed_minima::{BeatParams, motion_beats};
 use choreo_data::{Corpus, Split, Window};
+use choreo_eval::music_following::groove_alignment;
 use choreo_motion::{Fps, Motion, Skeleton};
 use std::collections::HashMap;
 
@@ -142,10 +143,30 @@ fn real_corpus_is_split_by_song_warped_within_limits_and_on_the_beat() {
     );
     // Matching the moves' energy to the music's loudness slows quiet stretches down (half
     // time, 2x warps), whose broad speed minima land within one frame of a beat less often
-    // (0.55 here; 0.6+ with timing-only choreography): still far above the shuffled control.
+    // (0.6+ with timing-only choreography), and the expression pass moves the rest: accents
+    // speed the body up on strong onsets and the bounce keeps the pelvis moving through the
+    // beat, so a dancer lands on the beat without a dead stop (0.42 here against 0.24 with
+    // another song's beats).
     assert!(
-        own > 0.5 && own > other + 0.2,
+        own > 0.35 && own > other + 0.12,
         "own {own:.2} vs shuffled {other:.2}"
+    );
+    // What the beat shows instead: the pelvis is lowest on it (groove alignment).
+    let (mut groove_own, mut groove_other) = (0.0, 0.0);
+    for (i, w) in windows.iter().enumerate() {
+        let partner = windows[choreo_eval::shuffled_partner(i, windows.len())];
+        let motion = w.motion().unwrap();
+        groove_own += groove_alignment(&motion, &w.beat_times()).unwrap();
+        groove_other += groove_alignment(&motion, &partner.beat_times()).unwrap();
+    }
+    let (groove_own, groove_other) = (
+        groove_own / windows.len() as f64,
+        groove_other / windows.len() as f64,
+    );
+    eprintln!("groove alignment: own beats {groove_own:.3}, other beats {groove_other:.3}");
+    assert!(
+        groove_own > groove_other + 0.15,
+        "groove {groove_own:.3} vs shuffled {groove_other:.3}"
     );
 
     // Saved and reloaded intact; a second build reuses the cached features and is identical.

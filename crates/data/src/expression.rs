@@ -1,0 +1,506 @@
+//! Expression: the music shapes *how big* and *how bouncy* every frame of the dance is, on top
+//! of the move choice ([`crate::choreograph`]).
+//!
+//! Choosing moves by loudness only speaks at move boundaries, every bar or two; between them a
+//! move plays as captured and the music tells nothing the motion's own past does not. Dancers
+//! also follow the music within a move (Shiratori et al. 2006 match intensity continuously;
+//! Kim et al. 2003 exaggerate or damp a move's amplitude), so this pass does three things:
+//!
+//! - **amplitude**: the upper body (spine, head, arms) is drawn towards its slow average pose
+//!   in quiet passages and left as captured in loud ones. Each bone's direction is interpolated
+//!   between its own Gaussian-smoothed direction and the captured one by
+//!   `quiet_amplitude + (1 - quiet_amplitude) * loudness rank`, and bone lengths are kept;
+//! - **accents**: a rising loudness (an onset) adds up to `accent_gain` to that amplitude for a
+//!   short decaying moment, so hits in the music are hits in the dance;
+//! - **bounce**: the pelvis dips by up to `bounce_m` on every beat (lowest on the beat, as real
+//!   dancers do, rather than a dead stop), deeper when the music is louder. The feet stay where
+//!   they were and the knees bend (two-bone IK), so the bounce is a knee bend, not a sink into
+//!   the floor.
+//!
+//! The legs are never scaled, so foot contacts of the mocap survive.
+
+use choreo_motion::h36m;
+use choreo_motion::signal::{GaussianKernel, gaussian_smooth};
+
+/// Settings of [`express`]; [`Default`] gives the corpus values.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExpressionParams {
+    /// Upper-body amplitude of the quietest frame of a song, relative to the move as captured
+    /// (default 0.35; 1 turns the amplitude rule off).
+    pub quiet_amplitude: f64,
+    /// Extra amplitude on the strongest onsets of a song (default 0.25; 0 turns accents off).
+    pub accent_gain: f64,
+    /// Decay time constant of an accent in seconds (default 0.15 s).
+    pub accent_decay_seconds: f64,
+    /// Standard deviation in seconds of the Gaussian that gives each bone its slow average
+    /// direction, the pose that quiet passages shrink towards (default 0.75 s).
+    pub base_smooth_seconds: f64,
+    /// Standard deviation in seconds of the loudness smoothing before it is ranked (default
+    /// 0.25 s: faster than the move choice's, so the amplitude follows a phrase within a move).
+    pub loudness_smooth_seconds: f64,
+    /// Pelvis dip on the beat at full loudness, metres (default 0.05 m; 0 turns it off).
+    pub bounce_m: f64,
+    /// Fraction of the dip that remains in the quietest passage (default 0.3).
+    pub quiet_bounce: f64,
+}
+
+impl Default for ExpressionParams {
+    fn default() -> Self {
+        Self {
+            quiet_amplitude: 0.35,
+            accent_gain: 0.25,
+            accent_decay_seconds: 0.15,
+            base_smooth_seconds: 0.75,
+            loudness_smooth_seconds: 0.25,
+            bounce_m: 0.05,
+            quiet_bounce: 0.3,
+        }
+    }
+}
+
+/// Rank in `[0, 1]` of each frame's loudness within the song after Gaussian smoothing with
+/// standard deviation `sigma_frames` (0 quietest, 1 loudest; ties by frame order).
+pub fn loudness_rank(loudness: &[f64], sigma_frames: f64) -> Vec<f64> {
+    let smooth = gaussian_smooth(
+        loudness,
+        sigma_frames,
+        GaussianKernel::Scipy { truncate: 4.0 },
+    );
+    let mut order: Vec<usize> = (0..smooth.len()).collect();
+    order.sort_by(|&a, &b| smooth[a].total_cmp(&smooth[b]).then(a.cmp(&b)));
+    let top = (smooth.len().max(2) - 1) as f64;
+    let mut rank = vec![0.0; smooth.len()];
+    for (r, &frame) in order.iter().enumerate() {
+        rank[frame] = r as f64 / top;
+    }
+    rank
+}
+
+/// Per-frame accent strength in `[0, 1]`: the loudness rise from the previous frame, divided by
+/// the song's 95th-percentile rise, held with an exponential decay of `decay_frames`.
+pub fn accents(loudness: &[f64], decay_frames: f64) -> Vec<f64> {
+    let rise: Vec<f64> = (0..loudness.len())
+        .map(|t| {
+            if t == 0 {
+                0.0
+            } else {
+                (loudness[t] - loudness[t - 1]).max(0.0)
+            }
+        })
+        .collect();
+    let mut sorted: Vec<f64> = rise.iter().copied().filter(|r| *r > 0.0).collect();
+    sorted.sort_by(f64::total_cmp);
+    let Some(&scale) = sorted.get((sorted.len() as f64 * 0.95) as usize) else {
+        return vec![0.0; loudness.len()];
+    };
+    let keep = if decay_frames > 0.0 {
+        (-1.0 / decay_frames).exp()
+    } else {
+        0.0
+    };
+    let mut held = 0.0f64;
+    rise.iter()
+        .map(|r| {
+            held = (held * keep).max((r / scale).min(1.0));
+            held
+        })
+        .collect()
+}
+
+/// Beat phase in `[0, 1)` of each frame (0 on a beat), from beat times in seconds extended
+/// with the median interval before the first and after the last beat. `None` with fewer than
+/// two beats.
+pub fn beat_phase(beats: &[f64], frames: usize, fps: f64) -> Option<Vec<f64>> {
+    let mut b: Vec<f64> = beats.iter().copied().filter(|t| t.is_finite()).collect();
+    b.sort_by(f64::total_cmp);
+    b.dedup_by(|x, y| (*x - *y).abs() < 1e-3);
+    if b.len() < 2 {
+        return None;
+    }
+    let mut gaps: Vec<f64> = b.windows(2).map(|w| w[1] - w[0]).collect();
+    gaps.sort_by(f64::total_cmp);
+    let step = gaps[gaps.len() / 2];
+    let end = frames as f64 / fps;
+    while b[0] > 0.0 {
+        b.insert(0, b[0] - step);
+    }
+    while b[b.len() - 1] <= end {
+        b.push(b[b.len() - 1] + step);
+    }
+    let mut k = 0;
+    Some(
+        (0..frames)
+            .map(|f| {
+                let t = f as f64 / fps;
+                while k + 2 < b.len() && b[k + 1] <= t {
+                    k += 1;
+                }
+                ((t - b[k]) / (b[k + 1] - b[k])).clamp(0.0, 1.0 - 1e-9)
+            })
+            .collect(),
+    )
+}
+
+/// Upper-body joints whose bone (from the parent) the amplitude rule scales, parents first.
+const UPPER: [usize; 10] = [
+    h36m::SPINE,
+    h36m::THORAX,
+    h36m::NECK,
+    h36m::HEAD,
+    h36m::LSHOULDER,
+    h36m::LELBOW,
+    h36m::LWRIST,
+    h36m::RSHOULDER,
+    h36m::RELBOW,
+    h36m::RWRIST,
+];
+
+/// Applies the expression rules to a dance of H36M joint positions (frame-major, 17 per frame)
+/// at `fps`, given the song's `beats` (seconds) and per-frame `loudness` (any monotone scale,
+/// e.g. MFCC 0). Frames beyond the loudness are left alone; fewer than two beats skip the
+/// bounce.
+pub fn express(
+    positions: &mut [[f32; 3]],
+    fps: f64,
+    beats: &[f64],
+    loudness: &[f64],
+    params: &ExpressionParams,
+) {
+    let joints = h36m::NUM_JOINTS;
+    let frames = (positions.len() / joints).min(loudness.len());
+    if frames < 2 {
+        return;
+    }
+    let loudness = &loudness[..frames];
+    let rank = loudness_rank(loudness, params.loudness_smooth_seconds * fps);
+    let accent = accents(loudness, params.accent_decay_seconds * fps);
+    let amplitude: Vec<f64> = (0..frames)
+        .map(|t| {
+            params.quiet_amplitude
+                + (1.0 - params.quiet_amplitude) * rank[t]
+                + params.accent_gain * accent[t]
+        })
+        .collect();
+    scale_upper_body(
+        positions,
+        frames,
+        &amplitude,
+        params.base_smooth_seconds * fps,
+    );
+    if params.bounce_m > 0.0
+        && let Some(phase) = beat_phase(beats, frames, fps)
+    {
+        for t in 0..frames {
+            let depth =
+                params.bounce_m * (params.quiet_bounce + (1.0 - params.quiet_bounce) * rank[t]);
+            let dip = depth * 0.5 * (1.0 + (std::f64::consts::TAU * phase[t]).cos());
+            bend_knees(&mut positions[t * joints..(t + 1) * joints], dip as f32);
+        }
+    }
+}
+
+/// Interpolates every upper-body bone between its smoothed and captured direction by the
+/// frame's amplitude, keeping its length, and rebuilds the joints from the root outwards.
+fn scale_upper_body(positions: &mut [[f32; 3]], frames: usize, amplitude: &[f64], sigma: f64) {
+    let joints = h36m::NUM_JOINTS;
+    // The captured bone vectors, read before any joint moves.
+    let bone = |p: &[[f32; 3]], t: usize, j: usize, parent: usize| -> [f64; 3] {
+        let (a, b) = (p[t * joints + parent], p[t * joints + j]);
+        [
+            f64::from(b[0] - a[0]),
+            f64::from(b[1] - a[1]),
+            f64::from(b[2] - a[2]),
+        ]
+    };
+    let mut captured: Vec<Vec<[f64; 3]>> = Vec::with_capacity(UPPER.len());
+    let mut base: Vec<Vec<[f64; 3]>> = Vec::with_capacity(UPPER.len());
+    for &j in &UPPER {
+        let parent = h36m::PARENTS[j].unwrap_or(h36m::HIP);
+        let v: Vec<[f64; 3]> = (0..frames).map(|t| bone(positions, t, j, parent)).collect();
+        let mut smooth = vec![[0.0; 3]; frames];
+        for axis in 0..3 {
+            let x: Vec<f64> = v.iter().map(|b| b[axis]).collect();
+            let s = gaussian_smooth(&x, sigma, GaussianKernel::Scipy { truncate: 4.0 });
+            for (out, value) in smooth.iter_mut().zip(s) {
+                out[axis] = value;
+            }
+        }
+        captured.push(v);
+        base.push(smooth);
+    }
+    for t in 0..frames {
+        let a = amplitude[t];
+        for (k, &j) in UPPER.iter().enumerate() {
+            let parent = h36m::PARENTS[j].unwrap_or(h36m::HIP);
+            let (c, b) = (captured[k][t], base[k][t]);
+            let length = norm(c);
+            let mixed = [
+                b[0] + a * (c[0] - b[0]),
+                b[1] + a * (c[1] - b[1]),
+                b[2] + a * (c[2] - b[2]),
+            ];
+            let n = norm(mixed);
+            // A bone whose average direction cancels out (a full turn within the smoothing
+            // window) keeps its captured direction.
+            let dir = if n > 1e-6 * length.max(1e-9) {
+                [mixed[0] / n, mixed[1] / n, mixed[2] / n]
+            } else if length > 0.0 {
+                [c[0] / length, c[1] / length, c[2] / length]
+            } else {
+                continue;
+            };
+            let p = positions[t * joints + parent];
+            positions[t * joints + j] = [
+                p[0] + (length * dir[0]) as f32,
+                p[1] + (length * dir[1]) as f32,
+                p[2] + (length * dir[2]) as f32,
+            ];
+        }
+    }
+}
+
+/// Lowers the pelvis and everything above it by `dip` metres in one frame and bends each knee
+/// so the ankles stay where they were (the analytic two-bone solution in the plane of hip,
+/// ankle and the captured knee).
+fn bend_knees(frame: &mut [[f32; 3]], dip: f32) {
+    if dip <= 0.0 {
+        return;
+    }
+    let legs = [
+        (h36m::RHIP, h36m::RKNEE, h36m::RANKLE),
+        (h36m::LHIP, h36m::LKNEE, h36m::LANKLE),
+    ];
+    let lower_leg: Vec<usize> = legs.iter().flat_map(|&(_, k, a)| [k, a]).collect();
+    let old = frame.to_vec();
+    for (j, p) in frame.iter_mut().enumerate() {
+        if !lower_leg.contains(&j) {
+            p[1] -= dip;
+        }
+    }
+    for (hip, knee, ankle) in legs {
+        let h = to64(frame[hip]);
+        let a = to64(old[ankle]);
+        let k0 = to64(old[knee]);
+        let l1 = norm(sub(to64(old[knee]), to64(old[hip])));
+        let l2 = norm(sub(a, k0));
+        let d = sub(a, h);
+        let dist = norm(d);
+        if dist < 1e-9 || l1 < 1e-9 || l2 < 1e-9 {
+            continue;
+        }
+        let u = [d[0] / dist, d[1] / dist, d[2] / dist];
+        let reach = dist.clamp((l1 - l2).abs() + 1e-6, l1 + l2 - 1e-6);
+        let along = (l1 * l1 - l2 * l2 + reach * reach) / (2.0 * reach);
+        let out = (l1 * l1 - along * along).max(0.0).sqrt();
+        // The knee bends the way it did: the captured knee's offset across the hip-ankle line;
+        // a straight leg bends forward, where the pelvis faces ((lhip - rhip) x up).
+        let rel = sub(k0, h);
+        let mut v = across(rel, u);
+        if norm(v) < 0.01 {
+            let (l, r) = (old[h36m::LHIP], old[h36m::RHIP]);
+            let forward = [f64::from(r[2] - l[2]), 0.0, f64::from(l[0] - r[0])];
+            v = across(forward, u);
+        }
+        let nv = norm(v);
+        if nv < 1e-9 {
+            continue;
+        }
+        v = [v[0] / nv, v[1] / nv, v[2] / nv];
+        let new_knee = [
+            h[0] + along * u[0] + out * v[0],
+            h[1] + along * u[1] + out * v[1],
+            h[2] + along * u[2] + out * v[2],
+        ];
+        let new_ankle = [
+            h[0] + reach * u[0],
+            h[1] + reach * u[1],
+            h[2] + reach * u[2],
+        ];
+        frame[knee] = to32(new_knee);
+        frame[ankle] = to32(new_ankle);
+    }
+}
+
+/// The part of `a` perpendicular to the unit vector `u`.
+fn across(a: [f64; 3], u: [f64; 3]) -> [f64; 3] {
+    let k = dot(a, u);
+    [a[0] - k * u[0], a[1] - k * u[1], a[2] - k * u[2]]
+}
+
+fn to64(p: [f32; 3]) -> [f64; 3] {
+    [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]
+}
+
+fn to32(p: [f64; 3]) -> [f32; 3] {
+    [p[0] as f32, p[1] as f32, p[2] as f32]
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn norm(a: [f64; 3]) -> f64 {
+    dot(a, a).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testutil::swing;
+
+    const FPS: f64 = 24.0;
+
+    fn bone_length(frame: &[[f32; 3]], j: usize) -> f64 {
+        let parent = h36m::PARENTS[j].unwrap_or(h36m::HIP);
+        norm(sub(to64(frame[j]), to64(frame[parent])))
+    }
+
+    fn wrist_speed(positions: &[[f32; 3]], frames: std::ops::Range<usize>) -> f64 {
+        let j = h36m::NUM_JOINTS;
+        let n = frames.len() as f64;
+        frames
+            .map(|t| {
+                norm(sub(
+                    to64(positions[(t + 1) * j + h36m::LWRIST]),
+                    to64(positions[t * j + h36m::LWRIST]),
+                ))
+            })
+            .sum::<f64>()
+            / n
+    }
+
+    /// A 20 s swing whose music is quiet for 10 s, then loud: the quiet half's swing shrinks
+    /// more than the loud half's, and no bone changes length.
+    #[test]
+    fn quiet_music_shrinks_the_upper_body_and_keeps_bones() {
+        let motion = swing(FPS, 20.0, 1.0);
+        let captured = motion.positions().to_vec();
+        let frames = captured.len() / h36m::NUM_JOINTS;
+        let loudness: Vec<f64> = (0..frames)
+            .map(|t| if t < frames / 2 { -30.0 } else { -10.0 })
+            .collect();
+        let params = ExpressionParams {
+            bounce_m: 0.0,
+            accent_gain: 0.0,
+            ..ExpressionParams::default()
+        };
+        let mut p = captured.clone();
+        express(&mut p, FPS, &[], &loudness, &params);
+        let quiet = 24..200;
+        let loud = 280..456;
+        let before = wrist_speed(&captured, quiet.clone()) / wrist_speed(&captured, loud.clone());
+        let after = wrist_speed(&p, quiet) / wrist_speed(&p, loud);
+        assert!(
+            (before - 1.0).abs() < 0.05,
+            "the captured swing is even: {before}"
+        );
+        // Amplitude follows the loudness *rank*: the quiet half spans ranks 0-0.5 (amplitude
+        // 0.35-0.67), the loud half 0.5-1 (0.67-1).
+        assert!(
+            after < 0.85,
+            "quiet/loud wrist speed after expression: {after}"
+        );
+        for t in 0..frames {
+            let (a, b) = (&captured[t * 17..(t + 1) * 17], &p[t * 17..(t + 1) * 17]);
+            for j in 1..17 {
+                let (la, lb) = (bone_length(a, j), bone_length(b, j));
+                assert!((la - lb).abs() < 1e-4, "frame {t} joint {j}: {la} -> {lb}");
+            }
+            for j in [h36m::HIP, h36m::RANKLE, h36m::LANKLE, h36m::RKNEE] {
+                assert_eq!(
+                    a[j], b[j],
+                    "legs and root are not scaled (frame {t}, joint {j})"
+                );
+            }
+        }
+    }
+
+    /// With beats every half second the pelvis is lowest on the beat, the ankles do not move
+    /// and the legs keep their length (the knees bend forward).
+    #[test]
+    fn the_pelvis_dips_on_the_beat_with_the_feet_planted() {
+        let motion = swing(FPS, 10.0, 0.0);
+        let captured = motion.positions().to_vec();
+        let frames = captured.len() / 17;
+        let beats: Vec<f64> = (0..20).map(|k| 0.25 + 0.5 * f64::from(k)).collect();
+        let loudness = vec![-20.0; frames];
+        let params = ExpressionParams {
+            quiet_amplitude: 1.0,
+            accent_gain: 0.0,
+            ..ExpressionParams::default()
+        };
+        let mut p = captured.clone();
+        express(&mut p, FPS, &beats, &loudness, &params);
+        let height: Vec<f32> = (0..frames).map(|t| p[t * 17][1]).collect();
+        let lows = choreo_motion::signal::local_minima(
+            &height.iter().map(|&h| f64::from(h)).collect::<Vec<_>>(),
+            choreo_motion::signal::MinimumRule::Strict { order: 2 },
+        );
+        assert!(lows.len() >= 15, "{} pelvis lows", lows.len());
+        for low in lows {
+            let t = low as f64 / FPS;
+            let off = beats
+                .iter()
+                .map(|b| (b - t).abs())
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                off <= 0.5 / FPS + 1e-9,
+                "pelvis low at {t} s is {off} s from a beat"
+            );
+        }
+        let dip = captured[0][1] - height.iter().copied().fold(f32::INFINITY, f32::min);
+        assert!(dip > 0.005 && dip <= 0.0501, "deepest dip {dip} m");
+        for t in 0..frames {
+            let (a, b) = (&captured[t * 17..(t + 1) * 17], &p[t * 17..(t + 1) * 17]);
+            for j in [h36m::RANKLE, h36m::LANKLE] {
+                for axis in 0..3 {
+                    assert!(
+                        (a[j][axis] - b[j][axis]).abs() < 1e-5,
+                        "ankle {j} moved at frame {t}"
+                    );
+                }
+            }
+            for j in [h36m::RKNEE, h36m::RANKLE, h36m::LKNEE, h36m::LANKLE] {
+                assert!((bone_length(a, j) - bone_length(b, j)).abs() < 1e-4);
+            }
+            // Forward is +z for the rest pose: a bent knee moves forward, never backward.
+            assert!(b[h36m::RKNEE][2] >= a[h36m::RKNEE][2] - 1e-6);
+        }
+    }
+
+    /// Accents follow rises of the loudness and decay; a flat song has none.
+    #[test]
+    fn accents_mark_loudness_rises() {
+        let mut loudness = vec![-20.0; 100];
+        for l in loudness.iter_mut().skip(50) {
+            *l = -5.0;
+        }
+        let a = accents(&loudness, 3.0);
+        assert_eq!(a[49], 0.0);
+        assert!((a[50] - 1.0).abs() < 1e-12);
+        assert!(a[53] < a[51] && a[53] > 0.0);
+        assert!(accents(&vec![-20.0; 100], 3.0).iter().all(|&x| x == 0.0));
+    }
+
+    #[test]
+    fn beat_phase_is_zero_on_beats_and_extends_past_them() {
+        let phase = beat_phase(&[1.0, 2.0, 3.0], 96, FPS).unwrap();
+        assert!(phase[24].abs() < 1e-9 && phase[48].abs() < 1e-9);
+        assert!((phase[36] - 0.5).abs() < 1e-9);
+        assert!(
+            (phase[12] - 0.5).abs() < 1e-9,
+            "before the first beat: {}",
+            phase[12]
+        );
+        assert!(
+            (phase[84] - 0.5).abs() < 1e-9,
+            "after the last beat: {}",
+            phase[84]
+        );
+        assert!(beat_phase(&[1.0], 96, FPS).is_none());
+    }
+}
