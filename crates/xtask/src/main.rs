@@ -1,12 +1,14 @@
-//! `cargo xtask`: choreo's developer tools. They compare choreo with the Python reference
+//! `cargo xtask`: choreo's developer tools. Most compare choreo with the Python reference
 //! implementations of `tools/oracles/` (librosa, mir_eval), so they run only in a source
 //! checkout with the oracles installed (`pip install -r tools/oracles/requirements.txt`); the
-//! shipped `choreo` binary never needs Python.
+//! shipped `choreo` binary never needs Python. `following-plot` draws the figure of
+//! `docs/music-following.svg`.
 //!
 //! ```text
 //! cargo xtask beat-eval .data/music/openmsx --soundfont .data/music/TimGM6mb.sf2 --librosa
 //! cargo xtask bench-audio song.ogg --librosa
 //! cargo xtask module-cycles
+//! cargo xtask following-plot --model models/default SONG --shuffled OTHER -o docs/music-following.svg
 //! ```
 
 use std::path::Path;
@@ -17,6 +19,7 @@ use clap::{Parser, Subcommand};
 
 mod beat_eval;
 mod bench_audio;
+mod following_plot;
 mod module_graph;
 
 #[derive(Parser)]
@@ -30,6 +33,9 @@ struct Cli {
 enum Command {
     BeatEval(beat_eval::Args),
     BenchAudio(bench_audio::Args),
+    /// Plot a model's dance energy against the music's loudness, hearing the song and hearing
+    /// another song (an SVG for docs/).
+    FollowingPlot(following_plot::Args),
     /// Check that no crate has an import cycle between its top-level modules.
     ModuleCycles,
 }
@@ -39,6 +45,7 @@ fn main() -> ExitCode {
     let res = match cli.command {
         Command::BeatEval(args) => beat_eval::run(args),
         Command::BenchAudio(args) => bench_audio::run(args),
+        Command::FollowingPlot(args) => following_plot::run(args),
         Command::ModuleCycles => {
             module_graph::run(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."))
         }
