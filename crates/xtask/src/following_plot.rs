@@ -73,12 +73,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         smooth_envelope(&x, fps)
     };
     let (loud_own, loud_other) = (loud(&own), loud(&other));
-    let r_own = pearson(&heard_own, &loud_own);
-    let r_other = pearson(&heard_other, &loud_own);
+    // The dance starts from a calm real seed pose and takes a few seconds to reach its level,
+    // which a quiet intro rewards whatever the model hears: r is also given past that start.
+    let settled = ((SETTLE_SECONDS * fps) as usize).min(loud_own.len() / 2);
+    let r = |energy: &[f64]| {
+        [
+            pearson(energy, &loud_own),
+            pearson(&energy[settled..], &loud_own[settled..]),
+        ]
+    };
+    let (r_own, r_other) = (r(&heard_own), r(&heard_other));
     println!(
-        "energy vs {} loudness: r = {r_own:.3} hearing it, {r_other:.3} hearing {}",
+        "energy vs {} loudness: r = {:.3} hearing it, {:.3} hearing {}; after {SETTLE_SECONDS} s: {:.3} and {:.3}",
         name(&args.song),
-        name(&args.shuffled)
+        r_own[0],
+        r_other[0],
+        name(&args.shuffled),
+        r_own[1],
+        r_other[1],
     );
     draw(
         &args,
@@ -90,6 +102,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     .with_context(|| format!("drawing {}", args.out.display()))
 }
 
+/// Seconds after which the dance is taken to have left its seed pose behind.
+const SETTLE_SECONDS: f64 = 20.0;
+
 fn name(p: &std::path::Path) -> String {
     p.file_stem()
         .map_or_else(String::new, |s| s.to_string_lossy().into_owned())
@@ -100,7 +115,7 @@ fn draw(
     fps: f64,
     loud: [&Vec<f64>; 2],
     energy: [&Vec<f64>; 2],
-    r: [f64; 2],
+    r: [[f64; 2]; 2],
 ) -> anyhow::Result<()> {
     let root = SVGBackend::new(&args.out, (900, 560)).into_drawing_area();
     root.fill(&WHITE)?;
@@ -151,6 +166,7 @@ fn draw(
         .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], RGBColor(150, 150, 150)));
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()?;
@@ -177,19 +193,20 @@ fn draw(
     chart
         .draw_series(LineSeries::new(series(energy[0]), blue.stroke_width(2)))?
         .label(format!(
-            "hearing {own}: r = {:.2} with the loudness of {own}",
-            r[0]
+            "hearing {own}: r = {:.2} with the loudness of {own} ({:.2} after {SETTLE_SECONDS} s)",
+            r[0][0], r[0][1]
         ))
         .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], blue.stroke_width(2)));
     chart
         .draw_series(LineSeries::new(series(energy[1]), red.stroke_width(2)))?
         .label(format!(
-            "hearing {other}: r = {:.2} with the loudness of {own}",
-            r[1]
+            "hearing {other}: r = {:.2} with the loudness of {own} ({:.2} after {SETTLE_SECONDS} s)",
+            r[1][0], r[1][1]
         ))
         .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], red.stroke_width(2)));
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()?;
