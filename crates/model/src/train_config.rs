@@ -51,6 +51,11 @@ pub struct TrainConfig {
     /// sampling can use classifier-free guidance (`Sampler::generate_guided`; EDGE drops 25 %).
     /// 0 disables it.
     pub music_dropout: f32,
+    /// Standard deviation, in quantizer bins, of Gaussian noise added to every input pose token
+    /// (the past the model reads), while the loss still predicts the clean next frame. A past
+    /// known only roughly no longer tells the exact phase of a bounce or the amplitude of a
+    /// move, so the music has to. 0 disables it.
+    pub history_noise: f32,
 }
 
 impl Default for TrainConfig {
@@ -72,6 +77,7 @@ impl Default for TrainConfig {
             init_from: None,
             tempo_jitter: 0.0,
             music_dropout: 0.0,
+            history_noise: 0.0,
         }
     }
 }
@@ -106,6 +112,12 @@ impl TrainConfig {
             return bad(format!(
                 "music_dropout {} must be in [0, 1)",
                 self.music_dropout
+            ));
+        }
+        if !(self.history_noise.is_finite() && self.history_noise >= 0.0) {
+            return bad(format!(
+                "history_noise {} must be a finite number of bins >= 0",
+                self.history_noise
             ));
         }
         Ok(())

@@ -136,6 +136,24 @@ fn drop_music(batch: &mut Batch, mfcc_dims: usize, p: f32, rng: &mut impl Rng) {
     }
 }
 
+/// History noise: every input token of `batch` moves by a Gaussian number of bins with
+/// standard deviation `sd` (rounded, clamped to the bins), and the clean tokens become the
+/// targets.
+fn noisy_history(batch: &mut Batch, n_bins: usize, sd: f32, rng: &mut impl Rng) {
+    let top = (n_bins - 1) as f32;
+    let clean = batch.tokens.clone();
+    for t in batch.tokens.iter_mut() {
+        // Box-Muller: one standard normal from two uniforms.
+        let (u1, u2) = (
+            rng.random::<f32>().max(f32::MIN_POSITIVE),
+            rng.random::<f32>(),
+        );
+        let z = (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos();
+        *t = (f32::from(*t) + sd * z).round().clamp(0.0, top) as u16;
+    }
+    batch.targets = Some(clean);
+}
+
 /// Copies the weights of `old` into `weights` (a fresh initialisation of `model`) parameter by
 /// parameter, matched by name. A parameter whose shape differs but whose width (columns) agrees
 /// takes the old leading rows and keeps its fresh remainder: the head's fusion layer reads
@@ -463,6 +481,12 @@ pub fn train(
                 );
                 drop_music(&mut batch, model.mfcc_dims, cfg.music_dropout, &mut rng);
             }
+            if cfg.history_noise > 0.0 {
+                let mut rng = ChaCha8Rng::seed_from_u64(
+                    cfg.seed.wrapping_mul(0x94D0_49BB_1331_11EB) ^ state.global_step,
+                );
+                noisy_history(&mut batch, model.n_bins, cfg.history_noise, &mut rng);
+            }
             let mut drop = DropoutRng::new(
                 cfg.seed.wrapping_mul(0xD1B5_4A32_D192_ED03) ^ state.global_step,
                 model.dropout,
@@ -556,6 +580,32 @@ mod tests {
             }
         }
         assert_eq!(batch.tokens, before.tokens, "the dance itself is kept");
+    }
+
+    /// The past is noisy at the asked spread, the targets are the clean tokens.
+    #[test]
+    fn history_noise_blurs_the_input_and_keeps_clean_targets() {
+        let cfg = TsmtConfig::tiny();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut batch = Batch::random(&cfg, 4, 32, 1.0, 0.2, &mut rng);
+        for t in batch.tokens.iter_mut() {
+            *t = (cfg.n_bins / 2) as u16;
+        }
+        let clean = batch.tokens.clone();
+        noisy_history(&mut batch, cfg.n_bins, 4.0, &mut rng);
+        assert_eq!(batch.targets.as_deref(), Some(&clean[..]));
+        let diffs: Vec<f64> = batch
+            .tokens
+            .iter()
+            .zip(&clean)
+            .map(|(&a, &b)| f64::from(a) - f64::from(b))
+            .collect();
+        let n = diffs.len() as f64;
+        let mean = diffs.iter().sum::<f64>() / n;
+        let sd = (diffs.iter().map(|d| (d - mean) * (d - mean)).sum::<f64>() / n).sqrt();
+        assert!(mean.abs() < 0.3, "mean shift {mean}");
+        assert!((sd - 4.0).abs() < 0.4, "sd {sd} bins");
+        assert!(batch.tokens.iter().all(|&t| (t as usize) < cfg.n_bins));
     }
 
     #[test]

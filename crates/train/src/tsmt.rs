@@ -36,6 +36,9 @@ pub struct Batch {
     pub mfcc: Vec<f32>,
     /// `batch * frames` beat flags.
     pub beats: Vec<bool>,
+    /// What the loss predicts when it differs from the input `tokens` (`history_noise`: the
+    /// model reads a noisy past and predicts the clean next frame); `None`: `tokens`.
+    pub targets: Option<Vec<u16>>,
 }
 
 impl Batch {
@@ -54,6 +57,7 @@ impl Batch {
             tokens: Vec::with_capacity(parts.len() * frames * p),
             mfcc: Vec::with_capacity(parts.len() * frames * m),
             beats: Vec::with_capacity(parts.len() * frames),
+            targets: None,
         };
         for (seq, start) in parts {
             let end = start + frames;
@@ -95,6 +99,7 @@ impl Batch {
             beats: (0..batch * frames)
                 .map(|_| rng.random_bool(beat_p))
                 .collect(),
+            targets: None,
         }
     }
 }
@@ -396,13 +401,10 @@ impl Tsmt {
         let logits = self.logits_inner(batch, drop)?;
         let (bsz, t, p) = (batch.batch, batch.frames, self.cfg.pose_dims);
         let mut targets = Vec::with_capacity(bsz * (t - 1) * p);
+        let clean = batch.targets.as_deref().unwrap_or(&batch.tokens);
         for w in 0..bsz {
             let base = w * t * p;
-            targets.extend(
-                batch.tokens[base + p..base + t * p]
-                    .iter()
-                    .map(|&v| v as i64),
-            );
+            targets.extend(clean[base + p..base + t * p].iter().map(|&v| v as i64));
         }
         let targets =
             Tensor::<4, Int>::from_data(TensorData::new(targets, [bsz, t - 1, p, 1]), &self.device);
@@ -434,7 +436,21 @@ impl Tsmt {
                 b.batch, b.frames
             )));
         }
-        if let Some(bad) = b.tokens.iter().find(|&&v| v as usize >= c.n_bins) {
+        if b.targets
+            .as_ref()
+            .is_some_and(|t| t.len() != b.tokens.len())
+        {
+            return Err(ModelError::Input(
+                "batch targets do not match its tokens".into(),
+            ));
+        }
+        let targets = b.targets.iter().flatten();
+        if let Some(bad) = b
+            .tokens
+            .iter()
+            .chain(targets)
+            .find(|&&v| v as usize >= c.n_bins)
+        {
             return Err(ModelError::Input(format!(
                 "token {bad} is out of range for {} bins",
                 c.n_bins
