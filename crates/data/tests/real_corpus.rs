@@ -195,14 +195,16 @@ fn real_clips_load_on_the_floor() {
     }
 }
 
-/// The ceiling before any training: in the corpus matched to the music's intensity, the music
-/// predicts the dance's energy on held-out songs (a bar classifier beats chance) and the
-/// dance's energy follows its own music's loudness more than a shuffled song's. The timing-only
-/// corpus (intensity matching off) is the control: there the music says little about energy.
+/// The ceiling before any training: in the default corpus (moves matched to the music's
+/// intensity, expression on), the music predicts the dance's energy on held-out songs (a bar
+/// classifier beats chance), the dance's energy follows its own music's loudness more than a
+/// shuffled song's, and the pelvis is lowest on its own beats. The timing-only corpus
+/// (intensity matching and expression off) is the control: there the music says little about
+/// energy and nothing about the bounce.
 #[test]
 fn music_predicts_the_dance_energy_of_held_out_songs() {
     let dir = tempfile::tempdir().unwrap();
-    let build_with = |weight: f64| {
+    let build_with = |weight: f64, expression: bool| {
         let mut cfg = BuildConfig {
             seed: 11,
             max_song_seconds: Some(45.0),
@@ -210,11 +212,17 @@ fn music_predicts_the_dance_energy_of_held_out_songs() {
             ..BuildConfig::default()
         };
         cfg.choreo.intensity_weight_m = weight;
+        if !expression {
+            cfg.expression = None;
+        }
         let corpus = build(&sources(), &cfg, &mut |_| {}).unwrap();
         choreo_data::ceiling::ceiling(&corpus).unwrap()
     };
-    let timing_only = build_with(0.0);
-    let matched = build_with(choreo_data::choreograph::ChoreoParams::default().intensity_weight_m);
+    let timing_only = build_with(0.0, false);
+    let matched = build_with(
+        choreo_data::choreograph::ChoreoParams::default().intensity_weight_m,
+        true,
+    );
     eprintln!("timing only:\n{timing_only}intensity matched:\n{matched}");
     let clf = matched.classifier.expect("enough bars");
     assert!(
@@ -232,5 +240,15 @@ fn music_predicts_the_dance_energy_of_held_out_songs() {
         "matched gap {:.3} vs timing-only {:.3}",
         gap(&matched),
         gap(&timing_only)
+    );
+    for (split, f) in [("train", matched.train), ("held-out", matched.test)] {
+        assert!(f.groove_own > f.groove_shuffled + 0.1, "{split}: {f:?}");
+    }
+    let t = timing_only.test;
+    assert!(
+        (t.groove_own - t.groove_shuffled).abs() < 0.1,
+        "timing-only held-out groove {:.3} vs shuffled {:.3}",
+        t.groove_own,
+        t.groove_shuffled
     );
 }
