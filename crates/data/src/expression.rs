@@ -19,6 +19,7 @@
 //!
 //! The legs are never scaled, so foot contacts of the mocap survive.
 
+use crate::choreograph::half_beat_grid;
 use choreo_motion::h36m;
 use choreo_motion::signal::{GaussianKernel, gaussian_smooth};
 
@@ -111,22 +112,9 @@ pub fn accents(loudness: &[f64], decay_frames: f64) -> Vec<f64> {
 /// with the median interval before the first and after the last beat. `None` with fewer than
 /// two beats.
 pub fn beat_phase(beats: &[f64], frames: usize, fps: f64) -> Option<Vec<f64>> {
-    let mut b: Vec<f64> = beats.iter().copied().filter(|t| t.is_finite()).collect();
-    b.sort_by(f64::total_cmp);
-    b.dedup_by(|x, y| (*x - *y).abs() < 1e-3);
-    if b.len() < 2 {
-        return None;
-    }
-    let mut gaps: Vec<f64> = b.windows(2).map(|w| w[1] - w[0]).collect();
-    gaps.sort_by(f64::total_cmp);
-    let step = gaps[gaps.len() / 2];
-    let end = frames as f64 / fps;
-    while b[0] > 0.0 {
-        b.insert(0, b[0] - step);
-    }
-    while b[b.len() - 1] <= end {
-        b.push(b[b.len() - 1] + step);
-    }
+    // The choreographer's grid: the same cleaned and extended beats, every other knot.
+    let grid = half_beat_grid(beats, frames as f64 / fps).ok()?;
+    let b: Vec<f64> = grid.iter().copied().step_by(2).collect();
     let mut k = 0;
     Some(
         (0..frames)
