@@ -21,6 +21,7 @@
 use crate::DataError;
 use crate::facing::{rotate_y, wrap_angle, yaw};
 use crate::graph::{JOINTS, MoveLibrary, frame_at};
+use crate::song_cues::{half_beat_grid, loudness_rank};
 use crate::warp::{WarpLimits, render, warp_factors};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -113,42 +114,6 @@ pub struct Choreography {
     pub placed_beats: Vec<f64>,
 }
 
-/// The song's beats extended to cover `[0, duration]` and subdivided into half beats.
-///
-/// `beats` are seconds; unsorted, duplicate or non-finite values are cleaned. Errors with fewer
-/// than two distinct beats.
-pub fn half_beat_grid(beats: &[f64], duration: f64) -> Result<Vec<f64>, String> {
-    let mut b: Vec<f64> = beats.iter().copied().filter(|t| t.is_finite()).collect();
-    b.sort_by(f64::total_cmp);
-    b.dedup_by(|x, y| (*x - *y).abs() < 1e-3);
-    if b.len() < 2 {
-        return Err(format!("needs at least two beats, found {}", b.len()));
-    }
-    let mut gaps: Vec<f64> = b.windows(2).map(|w| w[1] - w[0]).collect();
-    gaps.sort_by(f64::total_cmp);
-    let step = gaps[gaps.len() / 2];
-    let mut full = Vec::new();
-    let mut t = b[0];
-    while t > 0.0 {
-        t -= step;
-        full.push(t);
-    }
-    full.reverse();
-    full.extend_from_slice(&b);
-    let mut t = b[b.len() - 1];
-    while t < duration {
-        t += step;
-        full.push(t);
-    }
-    let mut grid = Vec::with_capacity(2 * full.len());
-    for w in full.windows(2) {
-        grid.push(w[0]);
-        grid.push(0.5 * (w[0] + w[1]));
-    }
-    grid.extend(full.last());
-    Ok(grid)
-}
-
 struct Fit {
     mv: usize,
     step: usize,
@@ -176,8 +141,7 @@ impl Intensity {
         if loudness.is_empty() || params.intensity_weight_m <= 0.0 || pool_speeds.is_empty() {
             return None;
         }
-        let music_rank =
-            crate::expression::loudness_rank(loudness, params.loudness_smooth_seconds * params.fps);
+        let music_rank = loudness_rank(loudness, params.loudness_smooth_seconds * params.fps);
         let mut pool_speeds = pool_speeds;
         pool_speeds.sort_by(f64::total_cmp);
         Some(Intensity {
@@ -582,15 +546,6 @@ mod tests {
             loud / quiet > 1.15 * (l / q),
             "matched: quiet half {quiet:.3} m/s, loud half {loud:.3} m/s; timing only: {q:.3}, {l:.3}"
         );
-    }
-
-    #[test]
-    fn grid_covers_the_song_in_half_beats() {
-        let g = half_beat_grid(&[1.0, 1.5, 2.0, f64::NAN, 1.5], 3.0).unwrap();
-        assert!(g[0] <= 0.0 && *g.last().unwrap() >= 3.0);
-        assert!(g.windows(2).all(|w| (w[1] - w[0] - 0.25).abs() < 1e-9));
-        assert!(g.iter().any(|&t| (t - 1.0).abs() < 1e-9));
-        assert!(half_beat_grid(&[1.0], 3.0).is_err());
     }
 
     #[test]

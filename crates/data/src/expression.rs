@@ -19,7 +19,7 @@
 //!
 //! The legs are never scaled, so foot contacts of the mocap survive.
 
-use crate::choreograph::half_beat_grid;
+use crate::song_cues::{half_beat_grid, loudness_rank};
 use choreo_motion::h36m;
 use choreo_motion::signal::{GaussianKernel, gaussian_smooth};
 
@@ -57,24 +57,6 @@ impl Default for ExpressionParams {
             quiet_bounce: 0.3,
         }
     }
-}
-
-/// Rank in `[0, 1]` of each frame's loudness within the song after Gaussian smoothing with
-/// standard deviation `sigma_frames` (0 quietest, 1 loudest; ties by frame order).
-pub fn loudness_rank(loudness: &[f64], sigma_frames: f64) -> Vec<f64> {
-    let smooth = gaussian_smooth(
-        loudness,
-        sigma_frames,
-        GaussianKernel::Scipy { truncate: 4.0 },
-    );
-    let mut order: Vec<usize> = (0..smooth.len()).collect();
-    order.sort_by(|&a, &b| smooth[a].total_cmp(&smooth[b]).then(a.cmp(&b)));
-    let top = (smooth.len().max(2) - 1) as f64;
-    let mut rank = vec![0.0; smooth.len()];
-    for (r, &frame) in order.iter().enumerate() {
-        rank[frame] = r as f64 / top;
-    }
-    rank
 }
 
 /// Per-frame accent strength in `[0, 1]`: the loudness rise from the previous frame, divided by

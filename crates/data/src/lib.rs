@@ -50,6 +50,7 @@ pub mod graph;
 pub mod music;
 pub mod prep;
 pub mod retime;
+pub mod song_cues;
 pub mod speed_minima;
 pub mod split;
 mod summary;
