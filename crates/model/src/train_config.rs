@@ -56,6 +56,12 @@ pub struct TrainConfig {
     /// known only roughly no longer tells the exact phase of a bounce or the amplitude of a
     /// move, so the music has to. 0 disables it.
     pub history_noise: f32,
+    /// Amplitude augmentation of the past: in each training window, every input pose token's
+    /// distance from its 0.75 s moving average is scaled by one factor drawn log-uniformly
+    /// from `[1 / (1 + a), 1 + a]`, while the loss still predicts the clean next frame. The
+    /// past then no longer tells how big the moves are, and the music (whose loudness set the
+    /// corpus's amplitude) has to. 0 disables it.
+    pub history_amplitude: f32,
 }
 
 impl Default for TrainConfig {
@@ -78,6 +84,7 @@ impl Default for TrainConfig {
             tempo_jitter: 0.0,
             music_dropout: 0.0,
             history_noise: 0.0,
+            history_amplitude: 0.0,
         }
     }
 }
@@ -118,6 +125,12 @@ impl TrainConfig {
             return bad(format!(
                 "history_noise {} must be a finite number of bins >= 0",
                 self.history_noise
+            ));
+        }
+        if !(self.history_amplitude.is_finite() && (0.0..=4.0).contains(&self.history_amplitude)) {
+            return bad(format!(
+                "history_amplitude {} must be in [0, 4] (a scale range of 1/(1+a) to 1+a)",
+                self.history_amplitude
             ));
         }
         Ok(())

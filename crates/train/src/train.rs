@@ -154,6 +154,45 @@ fn noisy_history(batch: &mut Batch, n_bins: usize, sd: f32, rng: &mut impl Rng) 
     batch.targets = Some(clean);
 }
 
+/// Frames of the moving average that [`scaled_history`] scales around (0.75 s at 24 fps).
+const AMPLITUDE_BASE_FRAMES: usize = 18;
+
+/// Amplitude augmentation (`history_amplitude`): in each window, every input token's distance
+/// from its centred moving average over `2 * AMPLITUDE_BASE_FRAMES + 1` frames (per
+/// coordinate, clipped at the window's edges) is scaled by one factor drawn log-uniformly from
+/// `[1 / (1 + a), 1 + a]`, rounded and clamped to the bins; the clean tokens become the targets.
+/// Tokens are uniform bins, so scaling bins scales positions.
+fn scaled_history(batch: &mut Batch, pose_dims: usize, n_bins: usize, a: f32, rng: &mut impl Rng) {
+    let top = (n_bins - 1) as f32;
+    let frames = batch.frames;
+    let clean = batch.targets.take().unwrap_or_else(|| batch.tokens.clone());
+    let span = ((1.0 + a).ln()).max(0.0);
+    let mut prefix = vec![0.0f64; frames + 1];
+    for w in 0..batch.batch {
+        let scale = (span * rng.random_range(-1.0f32..=1.0)).exp();
+        let base = w * frames * pose_dims;
+        for c in 0..pose_dims {
+            let at = |t: usize| base + t * pose_dims + c;
+            // Averages of the (possibly noisy) input, from prefix sums.
+            for t in 0..frames {
+                prefix[t + 1] = prefix[t] + f64::from(batch.tokens[at(t)]);
+            }
+            let smooth: Vec<f32> = (0..frames)
+                .map(|t| {
+                    let lo = t.saturating_sub(AMPLITUDE_BASE_FRAMES);
+                    let hi = (t + AMPLITUDE_BASE_FRAMES + 1).min(frames);
+                    ((prefix[hi] - prefix[lo]) / (hi - lo) as f64) as f32
+                })
+                .collect();
+            for (t, m) in smooth.iter().enumerate() {
+                let v = &mut batch.tokens[at(t)];
+                *v = (m + scale * (f32::from(*v) - m)).round().clamp(0.0, top) as u16;
+            }
+        }
+    }
+    batch.targets = Some(clean);
+}
+
 /// Copies the weights of `old` into `weights` (a fresh initialisation of `model`) parameter by
 /// parameter, matched by name. A parameter whose shape differs but whose width (columns) agrees
 /// takes the old leading rows and keeps its fresh remainder: the head's fusion layer reads
@@ -487,6 +526,18 @@ pub fn train(
                 );
                 noisy_history(&mut batch, model.n_bins, cfg.history_noise, &mut rng);
             }
+            if cfg.history_amplitude > 0.0 {
+                let mut rng = ChaCha8Rng::seed_from_u64(
+                    cfg.seed.wrapping_mul(0xBF58_476D_1CE4_E5B9) ^ state.global_step,
+                );
+                scaled_history(
+                    &mut batch,
+                    model.pose_dims,
+                    model.n_bins,
+                    cfg.history_amplitude,
+                    &mut rng,
+                );
+            }
             let mut drop = DropoutRng::new(
                 cfg.seed.wrapping_mul(0xD1B5_4A32_D192_ED03) ^ state.global_step,
                 model.dropout,
@@ -605,6 +656,54 @@ mod tests {
         let sd = (diffs.iter().map(|d| (d - mean) * (d - mean)).sum::<f64>() / n).sqrt();
         assert!(mean.abs() < 0.3, "mean shift {mean}");
         assert!((sd - 4.0).abs() < 0.4, "sd {sd} bins");
+        assert!(batch.tokens.iter().all(|&t| (t as usize) < cfg.n_bins));
+    }
+
+    /// Each window's swing around its moving average grows or shrinks by one factor within the
+    /// asked range; the average, the targets and the bins are kept.
+    #[test]
+    fn history_amplitude_scales_each_window_around_its_moving_average() {
+        let cfg = TsmtConfig::tiny();
+        let (p, frames) = (cfg.pose_dims, 96);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut batch = Batch::random(&cfg, 6, frames, 1.0, 0.2, &mut rng);
+        // A slow sine per coordinate (period 24 frames, 20 bins around the middle).
+        for w in 0..6 {
+            for t in 0..frames {
+                for c in 0..p {
+                    let phase = std::f32::consts::TAU * (t as f32 / 24.0 + c as f32 / p as f32);
+                    batch.tokens[(w * frames + t) * p + c] =
+                        (150.0 + 20.0 * phase.sin()).round() as u16;
+                }
+            }
+        }
+        let clean = batch.tokens.clone();
+        scaled_history(&mut batch, p, cfg.n_bins, 0.5, &mut rng);
+        assert_eq!(batch.targets.as_deref(), Some(&clean[..]));
+        let swing = |tokens: &[u16], w: usize| -> f64 {
+            // Mean absolute distance from the middle away from the window edges.
+            let (lo, hi) = (24, frames - 24);
+            let mut sum = 0.0;
+            for t in lo..hi {
+                for c in 0..p {
+                    sum += (f64::from(tokens[(w * frames + t) * p + c]) - 150.0).abs();
+                }
+            }
+            sum / ((hi - lo) * p) as f64
+        };
+        let ratios: Vec<f64> = (0..6)
+            .map(|w| swing(&batch.tokens, w) / swing(&clean, w))
+            .collect();
+        for r in &ratios {
+            assert!(
+                (1.0 / 1.5 - 0.05..=1.5 + 0.05).contains(r),
+                "ratios {ratios:?}"
+            );
+        }
+        assert!(
+            ratios.iter().any(|r| *r > 1.1) && ratios.iter().any(|r| *r < 0.9),
+            "{ratios:?}"
+        );
         assert!(batch.tokens.iter().all(|&t| (t as usize) < cfg.n_bins));
     }
 
