@@ -124,6 +124,16 @@ pub enum ChoreoError {
     /// A metric could not be computed.
     #[error(transparent)]
     Eval(#[from] EvalError),
+    /// A preview could not be drawn or encoded.
+    #[error(transparent)]
+    Render(#[from] choreo_render::RenderError),
+    /// A dance file could not be read.
+    #[error("reading the dance {path}")]
+    Dance {
+        path: PathBuf,
+        #[source]
+        source: MotionError,
+    },
 }
 
 impl ChoreoError {

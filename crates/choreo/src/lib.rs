@@ -6,6 +6,7 @@
 //!   model compiled into the crate), [`Dancer::analyze`] for a song, [`Dancer::dance`] for
 //!   [`Dances`] (sampling, decoding, floor placement, smoothing, retiming onto the beat);
 //! - [`output`]: one file per dancer, format by name;
+//! - [`preview`](mod@preview): dance files drawn as an MP4/GIF with the song, or a PNG sheet;
 //! - [`sequences`](fn@sequences): corpus windows as the model reads them;
 //! - with the `train` feature (it pulls in burn; inference never does): [`evaluate`](mod@evaluate)
 //!   (every metric on a corpus's held-out songs), [`style`] (the style classifier as the
@@ -31,6 +32,7 @@ mod error;
 #[cfg(feature = "train")]
 pub mod evaluate;
 pub mod output;
+pub mod preview;
 #[cfg(feature = "train")]
 pub mod recipe;
 mod sequences;

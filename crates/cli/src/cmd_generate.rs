@@ -80,6 +80,10 @@ pub struct Args {
     /// not, so the default is 1.
     #[arg(long, default_value_t = 1.0)]
     music_guidance: f32,
+    /// Also draw the dance with the song into this file (.mp4, .gif or .png; see `choreo
+    /// render --help`, which draws it the same way from the written dance files).
+    #[arg(long)]
+    preview: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -128,6 +132,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     for path in &outputs {
         println!("{}", path.display());
+    }
+    if let Some(preview) = &args.preview {
+        crate::cmd_render::draw(
+            &outputs,
+            Some(&args.music),
+            preview,
+            &choreo::preview::PreviewOptions::default(),
+        )?;
+        println!("{}", preview.display());
     }
     let feats = &song.features;
     let mut beat_note = if feats.beat_times.is_empty() {

@@ -13,6 +13,7 @@ mod cmd_eval;
 mod cmd_generate;
 mod cmd_model;
 mod cmd_motion;
+mod cmd_render;
 #[cfg(feature = "train")]
 mod cmd_train;
 
@@ -53,6 +54,7 @@ enum Command {
     /// Inspect songs, compute features and beats.
     #[command(subcommand)]
     Audio(cmd_audio::Command),
+    Render(cmd_render::Args),
     /// Build the paired music-dance training corpus.
     #[command(subcommand)]
     Data(cmd_data::Command),
@@ -60,7 +62,7 @@ enum Command {
     Train(cmd_train::Args),
     #[cfg(feature = "train")]
     Eval(cmd_eval::Args),
-    /// Print speed figures (audio front end, model training and sampling).
+    /// Print speed figures (audio front end, model training and sampling, preview rendering).
     #[command(subcommand)]
     Bench(BenchCommand),
 }
@@ -69,6 +71,7 @@ enum Command {
 enum BenchCommand {
     Audio(cmd_audio::BenchArgs),
     Model(cmd_model::BenchArgs),
+    Render(cmd_render::BenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -87,6 +90,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Generate(args) => cmd_generate::run(args),
         Command::Motion(cmd) => cmd_motion::run(cmd),
+        Command::Render(args) => cmd_render::run(args),
         Command::Audio(cmd) => cmd_audio::run(cmd),
         Command::Data(cmd) => cmd_data::run(cmd),
         #[cfg(feature = "train")]
@@ -95,5 +99,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(args) => cmd_eval::run(args),
         Command::Bench(BenchCommand::Audio(args)) => cmd_audio::bench(args),
         Command::Bench(BenchCommand::Model(args)) => cmd_model::bench(args),
+        Command::Bench(BenchCommand::Render(args)) => cmd_render::bench(args),
     }
 }
