@@ -11,12 +11,14 @@ use crate::args::bar;
 ///
 /// Every dancer (one file each, as `choreo generate` writes them: dance_01.bvh, dance_02.bvh,
 /// ...) is drawn as shaded capsules, left limbs blue and right limbs orange, on a floor grid
-/// with soft contact shadows; the camera frames all dancers from the front and follows the
-/// group. The extension of OUT picks what is written:
+/// with soft contact shadows; the camera frames all dancers from the front, a little to their
+/// left, and follows the group. The extension of OUT picks what is written:
 ///
-/// - `.mp4`: H.264 at 24 fps with the song as AAC (cut to the dance's length);
-/// - `.gif`: silent and looping, with a palette taken from the dance's own frames;
-/// - `.png`: a contact sheet of `--sheet-frames` evenly spaced frames, four to a row.
+/// `.mp4`: H.264 at 24 fps with the song as AAC (cut to the dance's length).
+///
+/// `.gif`: silent and looping, with a palette taken from the dance's own frames.
+///
+/// `.png`: a contact sheet of `--sheet-frames` evenly spaced frames, four to a row.
 ///
 /// Videos need `ffmpeg` on PATH. Frames are streamed to it one at a time, and OUT appears
 /// only when it is complete.
