@@ -1,5 +1,6 @@
 //! Previews of dance files: the dancers drawn as a video with their song (MP4, or a silent
-//! GIF) or as a PNG contact sheet, by the output's extension. The song is analysed here for
+//! GIF) or as a PNG contact sheet, by the output's extension ([`preview`]), or a web page
+//! that plays them with the song ([`view`]). The song is analysed here for
 //! its length (the video lasts the song) and, when asked, its beats (a flash on each).
 
 use std::path::{Path, PathBuf};
@@ -50,25 +51,7 @@ pub fn preview(
     opts: &PreviewOptions,
     progress: &mut dyn FnMut(PreviewProgress),
 ) -> Result<(), ChoreoError> {
-    // Writing over an input would lose it (a song in an .mp4, say).
-    let same = |a: &Path| match (a.canonicalize(), out.canonicalize()) {
-        (Ok(a), Ok(b)) => a == b,
-        _ => false,
-    };
-    if let Some(input) = dances
-        .iter()
-        .map(PathBuf::as_path)
-        .chain(song)
-        .find(|p| same(p))
-    {
-        return Err(ChoreoError::Output {
-            path: out.to_path_buf(),
-            message: format!(
-                "is also an input ({}); name another output",
-                input.display()
-            ),
-        });
-    }
+    refuse_input_as_output(dances, song, out)?;
     let sheet = out
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("png"));
@@ -76,20 +59,7 @@ pub fn preview(
         // Refuse a wrong extension before any decoding.
         choreo_render::VideoFormat::from_path(out)?;
     }
-    let dancers = dances
-        .iter()
-        .map(|path| {
-            choreo_motion::io::read(path)
-                .map(|motion| DancerInput {
-                    path: path.clone(),
-                    motion,
-                })
-                .map_err(|source| ChoreoError::Dance {
-                    path: path.clone(),
-                    source,
-                })
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    let dancers = read_dancers(dances)?;
     let soundtrack = match song {
         Some(path) => {
             let analysis = choreo_audio::analyze_file_with(
@@ -162,20 +132,7 @@ pub fn bench(
     let dir = tmp.path();
     let paths = crate::output::dancer_paths(&dir.join("dance.npz"), None, dancers)?;
     dances.write(&paths)?;
-    let inputs = paths
-        .iter()
-        .map(|path| {
-            choreo_motion::io::read(path)
-                .map(|motion| DancerInput {
-                    path: path.clone(),
-                    motion,
-                })
-                .map_err(|source| ChoreoError::Dance {
-                    path: path.clone(),
-                    source,
-                })
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    let inputs = read_dancers(&paths)?;
     let scene = Scene::new(&inputs, None, size)?;
     let mut pixmap = scene.pixmap()?;
     let started = std::time::Instant::now();
@@ -197,4 +154,77 @@ pub fn bench(
         draw_s,
         video_s,
     })
+}
+
+/// Writes the web viewer page of `dances` (one file per dancer) to `out`: one self-contained
+/// HTML file that plays them with `song` in a browser, offline.
+pub fn view(dances: &[PathBuf], song: Option<&Path>, out: &Path) -> Result<(), ChoreoError> {
+    refuse_input_as_output(dances, song, out)?;
+    let dancers = read_dancers(dances)?;
+    let song = match song {
+        Some(path) => {
+            let analysis = choreo_audio::analyze_file_with(
+                path,
+                &FeatureConfig::new(choreo_render::FPS),
+                &NormalizeConfig::default(),
+                &mut |_| {},
+            )
+            .map_err(|source| ChoreoError::Song {
+                path: path.to_path_buf(),
+                source,
+            })?;
+            Some(choreo_render::PageSong {
+                path: path.to_path_buf(),
+                seconds: analysis.duration_s,
+            })
+        }
+        None => None,
+    };
+    choreo_render::write_page(&dancers, song.as_ref(), out)?;
+    Ok(())
+}
+
+/// Writing over an input would lose it (a song in an .mp4, say).
+fn refuse_input_as_output(
+    dances: &[PathBuf],
+    song: Option<&Path>,
+    out: &Path,
+) -> Result<(), ChoreoError> {
+    let same = |a: &Path| match (a.canonicalize(), out.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    };
+    if let Some(input) = dances
+        .iter()
+        .map(PathBuf::as_path)
+        .chain(song)
+        .find(|p| same(p))
+    {
+        return Err(ChoreoError::Output {
+            path: out.to_path_buf(),
+            message: format!(
+                "is also an input ({}); name another output",
+                input.display()
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Reads one dance file per dancer.
+fn read_dancers(dances: &[PathBuf]) -> Result<Vec<DancerInput>, ChoreoError> {
+    dances
+        .iter()
+        .map(|path| {
+            choreo_motion::io::read(path)
+                .map(|motion| DancerInput {
+                    path: path.clone(),
+                    motion,
+                })
+                .map_err(|source| ChoreoError::Dance {
+                    path: path.clone(),
+                    source,
+                })
+        })
+        .collect()
 }

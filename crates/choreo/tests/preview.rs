@@ -274,3 +274,19 @@ fn wrong_inputs_are_refused_by_name_and_leave_the_output_alone() {
         .collect();
     assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
 }
+
+#[test]
+fn a_viewer_page_embeds_the_dance_and_its_song() {
+    let dir = tempfile::tempdir().unwrap();
+    let bvh = dance(dir.path(), 4.0);
+    let page = dir.path().join("dance.html");
+    choreo::preview::view(std::slice::from_ref(&bvh), Some(&song()), &page).unwrap();
+    let html = std::fs::read_to_string(&page).unwrap();
+    assert!(html.contains("data:audio/flac;base64,") && html.contains("\"frames\":96"));
+    let short = choreo_testdata::path("loops/loop_amen.flac");
+    let e =
+        chain(&choreo::preview::view(std::slice::from_ref(&bvh), Some(&short), &page).unwrap_err());
+    assert!(e.contains("shorter than the dance"), "{e}");
+    let e = chain(&choreo::preview::view(std::slice::from_ref(&bvh), None, &bvh).unwrap_err());
+    assert!(e.contains("is also an input"), "{e}");
+}

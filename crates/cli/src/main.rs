@@ -16,6 +16,7 @@ mod cmd_motion;
 mod cmd_render;
 #[cfg(feature = "train")]
 mod cmd_train;
+mod cmd_view;
 
 // Training allocates and frees tensors of up to hundreds of MB every step; glibc hands such
 // blocks back to the kernel and then pays page faults to zero fresh ones (a fifth of a training
@@ -55,6 +56,7 @@ enum Command {
     #[command(subcommand)]
     Audio(cmd_audio::Command),
     Render(cmd_render::Args),
+    View(cmd_view::Args),
     /// Build the paired music-dance training corpus.
     #[command(subcommand)]
     Data(cmd_data::Command),
@@ -91,6 +93,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Generate(args) => cmd_generate::run(args),
         Command::Motion(cmd) => cmd_motion::run(cmd),
         Command::Render(args) => cmd_render::run(args),
+        Command::View(args) => cmd_view::run(args),
         Command::Audio(cmd) => cmd_audio::run(cmd),
         Command::Data(cmd) => cmd_data::run(cmd),
         #[cfg(feature = "train")]

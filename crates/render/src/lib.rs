@@ -4,7 +4,9 @@
 //!
 //! - [`render_video`]: MP4 (H.264, with the song muxed in as AAC) or GIF, frames streamed to
 //!   ffmpeg one at a time, never all in memory;
-//! - [`render_sheet`]: a PNG contact sheet of evenly spaced frames.
+//! - [`render_sheet`]: a PNG contact sheet of evenly spaced frames;
+//! - [`write_page`]: a self-contained HTML page that plays the dancers with the song in a
+//!   browser (three.js inlined, the audio clock driving the animation).
 //!
 //! Outputs are all-or-nothing: they are written to a temporary sibling and renamed.
 
@@ -12,6 +14,7 @@
 
 pub mod camera;
 mod error;
+mod page;
 pub mod painter;
 mod video;
 
@@ -21,6 +24,7 @@ use choreo_motion::Motion;
 use tiny_skia::Pixmap;
 
 pub use error::RenderError;
+pub use page::{PageSong, write_page};
 pub use video::{VideoFormat, ffmpeg_available};
 
 use camera::CameraPath;
@@ -121,37 +125,7 @@ impl Scene {
         size: Size,
     ) -> Result<Scene, RenderError> {
         size.check()?;
-        if dancers.is_empty() {
-            return Err(RenderError::Settings("no dancer to render".into()));
-        }
-        for d in dancers {
-            if d.motion.num_frames() == 0 {
-                return Err(RenderError::Input {
-                    path: d.path.clone(),
-                    message: "the dance has no frames".into(),
-                });
-            }
-            if let Some(bad) = d
-                .motion
-                .positions()
-                .iter()
-                .position(|p| p.iter().any(|v| !v.is_finite()))
-            {
-                let joints = d.motion.num_joints();
-                return Err(RenderError::Input {
-                    path: d.path.clone(),
-                    message: format!(
-                        "joint {} of frame {} is not a finite position",
-                        bad % joints,
-                        bad / joints
-                    ),
-                });
-            }
-        }
-        let longest = dancers
-            .iter()
-            .map(|d| d.motion.duration_seconds())
-            .fold(0.0f64, f64::max);
+        let longest = check_dancers(dancers)?;
         if let Some(song) = soundtrack {
             if !(song.seconds.is_finite() && song.seconds > 0.0) {
                 return Err(RenderError::Input {
@@ -263,8 +237,44 @@ impl Scene {
     }
 }
 
+/// Checks that there are dancers and each has finite frames; returns the longest duration (s).
+pub(crate) fn check_dancers(dancers: &[DancerInput]) -> Result<f64, RenderError> {
+    if dancers.is_empty() {
+        return Err(RenderError::Settings("no dancer to render".into()));
+    }
+    for d in dancers {
+        if d.motion.num_frames() == 0 {
+            return Err(RenderError::Input {
+                path: d.path.clone(),
+                message: "the dance has no frames".into(),
+            });
+        }
+        if let Some(bad) = d
+            .motion
+            .positions()
+            .iter()
+            .position(|p| p.iter().any(|v| !v.is_finite()))
+        {
+            let joints = d.motion.num_joints();
+            return Err(RenderError::Input {
+                path: d.path.clone(),
+                message: format!(
+                    "joint {} of frame {} is not a finite position",
+                    bad % joints,
+                    bad / joints
+                ),
+            });
+        }
+    }
+    let longest = dancers
+        .iter()
+        .map(|d| d.motion.duration_seconds())
+        .fold(0.0f64, f64::max);
+    Ok(longest)
+}
+
 /// Dancer's joints at time `t` (seconds): linear between frames, the last frame past the end.
-fn pose_at(m: &Motion, t: f64) -> Vec<[f32; 3]> {
+pub(crate) fn pose_at(m: &Motion, t: f64) -> Vec<[f32; 3]> {
     let f = t * m.fps().get();
     let last = m.num_frames() - 1;
     let i = (f.floor() as usize).min(last);
@@ -285,7 +295,7 @@ fn pose_at(m: &Motion, t: f64) -> Vec<[f32; 3]> {
 
 /// The floor from every frame's lowest joint: their 2nd percentile, so a stray frame does not
 /// sink it.
-fn floor_height(lows: &mut [f32]) -> f32 {
+pub(crate) fn floor_height(lows: &mut [f32]) -> f32 {
     lows.sort_by(f32::total_cmp);
     lows[lows.len() / 50] - 0.02
 }

@@ -36,7 +36,7 @@ pub mod palette {
 /// Radii (metres) of the drawn body parts.
 const LIMB_RADIUS: f32 = 0.045;
 const TORSO_RADIUS: f32 = 0.075;
-const HEAD_RADIUS: f32 = 0.11;
+pub(crate) const HEAD_RADIUS: f32 = 0.11;
 /// Bones shorter than this (end sites, finger stubs) are not drawn.
 const MIN_BONE_M: f32 = 0.01;
 /// Floor grid spacing and reach around the dance (metres).
@@ -92,6 +92,11 @@ impl Figure {
             })
             .collect();
         Figure { bones, head }
+    }
+
+    /// The drawn bones: (parent, child, side, radius in metres).
+    pub fn bones(&self) -> &[(usize, usize, Side, f32)] {
+        &self.bones
     }
 
     /// The head joint, if the skeleton names one.
