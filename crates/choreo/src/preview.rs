@@ -62,16 +62,7 @@ pub fn preview(
     let dancers = read_dancers(dances)?;
     let soundtrack = match song {
         Some(path) => {
-            let analysis = choreo_audio::analyze_file_with(
-                path,
-                &FeatureConfig::new(choreo_render::FPS),
-                &NormalizeConfig::default(),
-                &mut |f| progress(PreviewProgress::Song(f)),
-            )
-            .map_err(|source| ChoreoError::Song {
-                path: path.to_path_buf(),
-                source,
-            })?;
+            let analysis = analyze(path, &mut |f| progress(PreviewProgress::Song(f)))?;
             Some(Soundtrack {
                 path: path.to_path_buf(),
                 seconds: analysis.duration_s,
@@ -163,16 +154,7 @@ pub fn view(dances: &[PathBuf], song: Option<&Path>, out: &Path) -> Result<(), C
     let dancers = read_dancers(dances)?;
     let song = match song {
         Some(path) => {
-            let analysis = choreo_audio::analyze_file_with(
-                path,
-                &FeatureConfig::new(choreo_render::FPS),
-                &NormalizeConfig::default(),
-                &mut |_| {},
-            )
-            .map_err(|source| ChoreoError::Song {
-                path: path.to_path_buf(),
-                source,
-            })?;
+            let analysis = analyze(path, &mut |_| {})?;
             Some(choreo_render::PageSong {
                 path: path.to_path_buf(),
                 seconds: analysis.duration_s,
@@ -227,4 +209,21 @@ fn read_dancers(dances: &[PathBuf]) -> Result<Vec<DancerInput>, ChoreoError> {
                 })
         })
         .collect()
+}
+
+/// The song's length and beats on the 24 fps grid of the renders.
+fn analyze(
+    path: &Path,
+    progress: &mut dyn FnMut(f64),
+) -> Result<choreo_audio::FileAnalysis, ChoreoError> {
+    choreo_audio::analyze_file_with(
+        path,
+        &FeatureConfig::new(choreo_render::FPS),
+        &NormalizeConfig::default(),
+        progress,
+    )
+    .map_err(|source| ChoreoError::Song {
+        path: path.to_path_buf(),
+        source,
+    })
 }

@@ -127,29 +127,9 @@ impl Scene {
         size.check()?;
         let longest = check_dancers(dancers)?;
         if let Some(song) = soundtrack {
-            if !(song.seconds.is_finite() && song.seconds > 0.0) {
-                return Err(RenderError::Input {
-                    path: song.path.clone(),
-                    message: format!("the song lasts {} s", song.seconds),
-                });
-            }
-            if longest > song.seconds + 1.0 / FPS {
-                return Err(RenderError::Input {
-                    path: song.path.clone(),
-                    message: format!(
-                        "the song ({:.2} s) is shorter than the dance ({longest:.2} s): trim the dance or pick the song it was made for",
-                        song.seconds
-                    ),
-                });
-            }
+            check_song(&song.path, song.seconds, longest)?;
         }
-        let seconds = longest;
-        let frames = ((seconds * FPS).round() as usize).max(1);
-        if frames > MAX_FRAMES {
-            return Err(RenderError::Settings(format!(
-                "{seconds:.0} s is longer than the two hours a render may last"
-            )));
-        }
+        let frames = frames_for(longest)?;
         let motions: Vec<Motion> = dancers.iter().map(|d| d.motion.clone()).collect();
         let poses_at = |t: usize| -> Vec<Vec<[f32; 3]>> {
             motions.iter().map(|m| pose_at(m, t as f64 / FPS)).collect()
@@ -271,6 +251,36 @@ pub(crate) fn check_dancers(dancers: &[DancerInput]) -> Result<f64, RenderError>
         .map(|d| d.motion.duration_seconds())
         .fold(0.0f64, f64::max);
     Ok(longest)
+}
+
+/// Refuses a song (of `seconds`) that ends before a dance of `longest` seconds.
+pub(crate) fn check_song(path: &Path, seconds: f64, longest: f64) -> Result<(), RenderError> {
+    let fail = |message: String| {
+        Err(RenderError::Input {
+            path: path.to_path_buf(),
+            message,
+        })
+    };
+    if !(seconds.is_finite() && seconds > 0.0) {
+        return fail(format!("the song lasts {seconds} s"));
+    }
+    if longest > seconds + 1.0 / FPS {
+        return fail(format!(
+            "the song ({seconds:.2} s) is shorter than the dance ({longest:.2} s): trim the dance or pick the song it was made for"
+        ));
+    }
+    Ok(())
+}
+
+/// Output frames at 24 fps for a dance of `seconds`, at most two hours' worth.
+pub(crate) fn frames_for(seconds: f64) -> Result<usize, RenderError> {
+    let frames = ((seconds * FPS).round() as usize).max(1);
+    if frames > MAX_FRAMES {
+        return Err(RenderError::Settings(format!(
+            "{seconds:.0} s is longer than the two hours a render or page may last"
+        )));
+    }
+    Ok(frames)
 }
 
 /// Dancer's joints at time `t` (seconds): linear between frames, the last frame past the end.

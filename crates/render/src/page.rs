@@ -60,18 +60,10 @@ pub fn write_page(
     out: &Path,
 ) -> Result<(), RenderError> {
     let longest = check_dancers(dancers)?;
-    let frames = ((longest * FPS).round() as usize).max(1);
+    let frames = crate::frames_for(longest)?;
     let audio = match song {
         Some(song) => {
-            if longest > song.seconds + 1.0 / FPS {
-                return Err(RenderError::Input {
-                    path: song.path.clone(),
-                    message: format!(
-                        "the song ({:.2} s) is shorter than the dance ({longest:.2} s)",
-                        song.seconds
-                    ),
-                });
-            }
+            crate::check_song(&song.path, song.seconds, longest)?;
             let mime = mime(&song.path)?;
             let io = |source| RenderError::Input {
                 path: song.path.clone(),
