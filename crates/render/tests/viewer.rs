@@ -38,9 +38,13 @@ fn song() -> PageSong {
     }
 }
 
-fn chromium() -> Command {
+fn chromium(profile: &Path) -> Command {
     let bin = std::env::var("CHOREO_CHROMIUM").unwrap_or_else(|_| "chromium".into());
     let mut c = Command::new(bin);
+    // A fresh profile in the test's folder (no shared state, no need for a writable home), and
+    // /tmp instead of a container's small /dev/shm.
+    c.arg(format!("--user-data-dir={}", profile.display()))
+        .arg("--disable-dev-shm-usage");
     // Software WebGL (no GPU needed), pages on disk may read their siblings, audio may play
     // without a click, and none of it reaches a speaker.
     c.args([
@@ -139,7 +143,7 @@ fn the_page_plays_the_data_in_sync_with_the_song_offline() {
 
     let harness = dir.path().join("harness.html");
     std::fs::write(&harness, HARNESS).unwrap();
-    let mut c = chromium();
+    let mut c = chromium(&dir.path().join("profile"));
     c.arg("--window-size=1400,900")
         .arg("--enable-logging=stderr")
         .arg("--dump-dom")
@@ -204,7 +208,7 @@ fn the_page_plays_the_data_in_sync_with_the_song_offline() {
     // Screenshots of the page itself opened at 0 s and at 5 s differ.
     let shot = |t: u32| {
         let png = dir.path().join(format!("shot{t}.png"));
-        let mut c = chromium();
+        let mut c = chromium(&dir.path().join("profile"));
         c.arg("--window-size=1280,720")
             .arg(format!("--screenshot={}", png.display()))
             .arg(format!("file://{}#t={t}", page.display()));
