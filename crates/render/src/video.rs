@@ -169,7 +169,8 @@ pub(crate) fn encode(
     match format {
         VideoFormat::Mp4 => {
             if let Some(song) = soundtrack {
-                args.extend(["-i".into(), song.path.to_string_lossy().into_owned()]);
+                // `file:` keeps a name like `concat:x` or `http:x` a local file to ffmpeg.
+                args.extend(["-i".into(), format!("file:{}", song.path.to_string_lossy())]);
                 args.extend(
                     [
                         "-map", "0:v:0", "-map", "1:a:0", "-c:a", "aac", "-b:a", "192k",
@@ -202,7 +203,10 @@ pub(crate) fn encode(
             // where a `palettegen` pass over the video would hold every frame.
             let palette = temp_beside(out, ".png")?;
             crate::render_sheet(scene, 16.min(scene.frames()), palette.path())?;
-            args.extend(["-i".into(), palette.path().to_string_lossy().into_owned()]);
+            args.extend([
+                "-i".into(),
+                format!("file:{}", palette.path().to_string_lossy()),
+            ]);
             args.extend(
                 [
                     "-lavfi",
@@ -217,7 +221,7 @@ pub(crate) fn encode(
             _palette = Some(palette);
         }
     }
-    args.push(tmp_path);
+    args.push(format!("file:{tmp_path}"));
     stream_frames(scene, &args, progress)?;
     tmp.persist(out).map_err(|e| RenderError::Output {
         path: out.to_path_buf(),
