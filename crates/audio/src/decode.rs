@@ -73,22 +73,29 @@ const MAX_CONSECUTIVE_BAD_PACKETS: usize = 64;
 impl AudioStream {
     /// Opens `path` and finds its first audio track.
     pub fn open(path: &Path) -> Result<Self, AudioError> {
-        let file = File::open(path).map_err(|source| AudioError::Io {
+        let io = |source| AudioError::Io {
             path: path.to_path_buf(),
             source,
-        })?;
-        let len = file
-            .metadata()
-            .map_err(|source| AudioError::Io {
+        };
+        // Asked before opening: opening a FIFO would wait for a writer forever.
+        let meta = std::fs::metadata(path).map_err(io)?;
+        if !meta.is_file() {
+            let what = if meta.is_dir() {
+                "a folder"
+            } else {
+                "a device, pipe or socket"
+            };
+            return Err(AudioError::NotAFile {
                 path: path.to_path_buf(),
-                source,
-            })?
-            .len();
-        if len == 0 {
+                what,
+            });
+        }
+        if meta.len() == 0 {
             return Err(AudioError::Empty {
                 path: path.to_path_buf(),
             });
         }
+        let file = File::open(path).map_err(io)?;
         let mss = MediaSourceStream::new(Box::new(file), Default::default());
         let mut hint = Hint::new();
         if let Some(ext) = path.extension().and_then(|e| e.to_str()) {
@@ -135,6 +142,24 @@ impl AudioStream {
             return Err(no_track("the audio track states a sample rate of 0 Hz"));
         }
         let channels = params.channels.as_ref().map_or(0, |c| c.count());
+        // Memory after resampling to 44.1 kHz scales with 44 100 / rate: a header's rate and
+        // channel count are checked before a single sample is decoded.
+        let limit = |source| AudioError::Limit {
+            path: path.to_path_buf(),
+            source: Box::new(source),
+        };
+        choreo_limits::within(
+            "the audio track's sample rate (Hz)",
+            sample_rate,
+            &choreo_limits::SAMPLE_RATE_HZ,
+        )
+        .map_err(limit)?;
+        choreo_limits::at_most(
+            "the audio track's channel count",
+            channels,
+            choreo_limits::MAX_CHANNELS,
+        )
+        .map_err(limit)?;
         Ok(Self {
             path: path.to_path_buf(),
             format,

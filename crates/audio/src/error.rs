@@ -13,6 +13,9 @@ pub enum AudioError {
         #[source]
         source: std::io::Error,
     },
+    /// The path names a folder, device or pipe: songs are read from regular files.
+    #[error("{path}: is {what}, not an audio file")]
+    NotAFile { path: PathBuf, what: &'static str },
     /// The file has zero bytes.
     #[error("{path}: file is empty")]
     Empty { path: PathBuf },
@@ -50,6 +53,13 @@ pub enum AudioError {
     /// A MIDI file or soundfont could not be parsed or rendered.
     #[error("{path}: {reason}")]
     Midi { path: PathBuf, reason: String },
+    /// A header declares a value beyond the resource budget (see `choreo-limits`).
+    #[error("{path}: {source}")]
+    Limit {
+        path: PathBuf,
+        #[source]
+        source: Box<choreo_limits::Exceeded>,
+    },
     /// Writing an output file failed.
     #[error("{path}: cannot write: {source}")]
     Write {

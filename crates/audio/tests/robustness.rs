@@ -127,6 +127,21 @@ fn empty_garbage_and_misnamed_files() {
     assert!(matches!(e, AudioError::UnknownFormat { .. }), "{e}");
     assert_names_file(&e, &text);
 
+    // A folder and a FIFO are named for what they are (and the FIFO is not opened: that
+    // would wait for a writer forever).
+    let e = decode::load(dir.path()).unwrap_err();
+    assert!(
+        e.to_string().ends_with("is a folder, not an audio file"),
+        "{e}"
+    );
+    let fifo = dir.path().join("live.wav");
+    let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+    if made.is_ok_and(|s| s.success()) {
+        let e = decode::load(&fifo).unwrap_err();
+        assert!(e.to_string().contains("is a device, pipe or socket"), "{e}");
+        assert_names_file(&e, &fifo);
+    }
+
     let missing = dir.path().join("missing.ogg");
     let e = prepare(&missing).unwrap_err();
     assert!(matches!(e, AudioError::Io { .. }), "{e}");

@@ -110,6 +110,13 @@ impl BoneOptions {
                 ),
             ));
         }
+        let max = choreo_limits::MAX_BONE_REDRAWS;
+        if self.redraws > max {
+            return Err(ChoreoError::option(
+                "bone redraws",
+                format!("must be at most {max} (got {})", self.redraws),
+            ));
+        }
         let r = prep.bone_reference()?;
         Ok(Some(BoneConstraint {
             bin_values: r.bin_values,
@@ -150,6 +157,19 @@ impl DanceOptions {
                 format!("must be positive (got {s})"),
             ));
         }
+        if let Some(s) = self.seconds {
+            let total = s * self.dancers as f64;
+            let max = choreo_limits::MAX_DANCE_SECONDS;
+            if total > max {
+                return Err(ChoreoError::option(
+                    "seconds",
+                    format!(
+                        "x dancers must be at most {max} s of dance (got {s} s x {} = {total} s)",
+                        self.dancers
+                    ),
+                ));
+            }
+        }
         let max = choreo_model::sample::MAX_GUIDANCE;
         if !(self.music_guidance.is_finite() && (0.0..=max).contains(&self.music_guidance)) {
             return Err(ChoreoError::option(
@@ -181,8 +201,9 @@ pub struct Dances {
 }
 
 impl Dances {
-    /// Writes dance `d` to `paths[d]` (format from the extension; each write is atomic, so an
-    /// existing file is never half-written).
+    /// Writes dance `d` to `paths[d]` (format from the extension). All or nothing: every file
+    /// is written to a temporary beside its target first, and only when all are complete are
+    /// they renamed into place, so a full disk at dancer 7 leaves every old file as it was.
     pub fn write(&self, paths: &[PathBuf]) -> Result<(), ChoreoError> {
         if paths.len() != self.motions.len() {
             return Err(ChoreoError::option(
@@ -190,13 +211,21 @@ impl Dances {
                 format!("{} paths for {} dances", paths.len(), self.motions.len()),
             ));
         }
-        for (motion, path) in self.motions.iter().zip(paths) {
-            choreo_motion::io::write(path, motion).map_err(|source| ChoreoError::Write {
-                path: path.clone(),
-                source,
-            })?;
-        }
-        Ok(())
+        let staged = self
+            .motions
+            .iter()
+            .zip(paths)
+            .map(|(motion, path)| {
+                choreo_motion::io::stage(path, motion).map_err(|source| ChoreoError::Write {
+                    path: path.clone(),
+                    source,
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        choreo_atomic::commit_all(staged).map_err(|(path, source)| ChoreoError::Write {
+            path: path.clone(),
+            source: choreo_motion::MotionError::Io { path, source },
+        })
     }
 }
 

@@ -86,7 +86,7 @@ impl TrainRecipe {
                 "the [model] table does not describe a valid TSMT config: {e}"
             ))
         })?;
-        model.validate()?;
+        choreo_model::layout::Layout::checked(&model)?;
         Ok(TrainRecipe { file, model })
     }
 

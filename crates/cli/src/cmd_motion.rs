@@ -91,7 +91,7 @@ fn convert(args: ConvertArgs) -> anyhow::Result<()> {
         .fps
         .map(Fps::new)
         .transpose()
-        .context("--fps must be a positive number")?;
+        .map_err(|e| anyhow::anyhow!("--fps: {e}"))?;
     if let Some(l) = args.hp_lambda {
         anyhow::ensure!(
             l.is_finite() && l >= 0.0,
@@ -134,7 +134,7 @@ mod tests {
         };
         let err = convert(args(Some(-1.0), None)).unwrap_err();
         assert!(
-            format!("{err:#}").starts_with("--fps must be a positive number"),
+            format!("{err:#}").starts_with("--fps: frame rate -1 fps is outside 0.5..=1000"),
             "{err:#}"
         );
         let err = convert(args(None, Some(f64::NAN))).unwrap_err();

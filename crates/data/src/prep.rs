@@ -137,6 +137,8 @@ impl Preprocessing {
         if p.format != FORMAT {
             return Err(bad(format!("format `{}`, expected `{FORMAT}`", p.format)));
         }
+        choreo_limits::within("fps", p.fps, &choreo_limits::MODEL_FPS)
+            .map_err(|e| bad(e.to_string()))?;
         if p.quantizer.dims() != POSE_DIMS || p.mfcc_mean.len() != 26 || p.mfcc_std.len() != 26 {
             return Err(bad(
                 "quantizer or MFCC statistics have the wrong size".into()

@@ -73,8 +73,7 @@ impl Checkpoint {
         preprocessing: serde_json::Value,
         weights: Vec<Vec<f32>>,
     ) -> Result<Self, ModelError> {
-        config.validate()?;
-        let layout = Layout::new(&config);
+        let layout = Layout::checked(&config)?;
         if weights.len() != layout.specs.len()
             || layout
                 .specs
@@ -111,11 +110,10 @@ impl Checkpoint {
         let cpath = dir.join(CONFIG);
         let config: TsmtConfig =
             serde_json::from_str(&read(CONFIG)?).map_err(|e| format_err(&cpath, e))?;
-        config.validate().map_err(|e| format_err(&cpath, e))?;
+        let layout = Layout::checked(&config).map_err(|e| format_err(&cpath, e))?;
         let ppath = dir.join(PREPROCESSING);
         let preprocessing: serde_json::Value =
             serde_json::from_str(&read(PREPROCESSING)?).map_err(|e| format_err(&ppath, e))?;
-        let layout = Layout::new(&config);
         let wfile = TensorFile::read(&dir.join(WEIGHTS))?;
         let weights = layout
             .specs

@@ -215,6 +215,8 @@ impl TsmtConfig {
     /// Checks ranges and consistency; every constructor of a model calls it.
     pub fn validate(&self) -> Result<(), ModelError> {
         let bad = |m: &str| Err(ModelError::Config(m.to_string()));
+        self.within_budget()
+            .map_err(|e| ModelError::Config(e.to_string()))?;
         if self.n_bins < 2 || self.n_bins > u16::MAX as usize {
             return bad("n_bins must be in 2..=65535");
         }
@@ -263,6 +265,36 @@ impl TsmtConfig {
         }
         Ok(())
     }
+
+    /// Every count and width within `choreo-limits`, checked before anything is sized from
+    /// them (a `config.json` saying `n_blocks: 1e9` must not allocate a billion blocks).
+    fn within_budget(&self) -> Result<(), choreo_limits::Exceeded> {
+        use choreo_limits::{
+            MAX_MODEL_BLOCKS, MAX_MODEL_HEADS, MAX_MODEL_WIDTH, MAX_MODEL_WINDOW, at_most,
+        };
+        at_most("n_bins", self.n_bins, MAX_MODEL_WIDTH * 4)?;
+        at_most("pose_dims", self.pose_dims, MAX_MODEL_WIDTH)?;
+        at_most("embed_dim", self.embed_dim, MAX_MODEL_WIDTH)?;
+        at_most("mfcc_dims", self.mfcc_dims, MAX_MODEL_WIDTH)?;
+        at_most("audio_embed", self.audio_embed, MAX_MODEL_WIDTH)?;
+        at_most("window", self.window, MAX_MODEL_WINDOW)?;
+        for (name, s) in [("pose", &self.pose), ("audio", &self.audio)] {
+            at_most(&format!("{name}.n_blocks"), s.n_blocks, MAX_MODEL_BLOCKS)?;
+            at_most(&format!("{name}.n_heads"), s.n_heads, MAX_MODEL_HEADS)?;
+            at_most(&format!("{name}.d_model"), s.d_model, MAX_MODEL_WIDTH)?;
+            at_most(&format!("{name}.d_head"), s.d_head, MAX_MODEL_WIDTH)?;
+            at_most(&format!("{name}.d_inner"), s.d_inner, MAX_MODEL_WIDTH * 4)?;
+            at_most(
+                &format!("{name}.n_heads x d_head"),
+                s.n_heads * s.d_head,
+                MAX_MODEL_WIDTH,
+            )?;
+        }
+        if let HeadKind::Official { rank } = self.head {
+            at_most("head rank", rank, MAX_MODEL_WIDTH)?;
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]
@@ -294,5 +326,17 @@ mod tests {
         let mut c = TsmtConfig::tiny();
         c.window = 1;
         assert!(c.validate().is_err());
+    }
+
+    #[test]
+    fn sizes_beyond_the_budget_are_refused_before_anything_is_built() {
+        let mut c = TsmtConfig::tiny();
+        c.pose.n_blocks = 1_000_000_000;
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("pose.n_blocks is 1000000000"), "{e}");
+        let mut c = TsmtConfig::tiny();
+        c.window = 1_000_000_000_000;
+        assert!(c.validate().unwrap_err().to_string().contains("window"));
+        TsmtConfig::paper().validate().unwrap();
     }
 }

@@ -156,6 +156,25 @@ impl Builder {
 }
 
 impl Layout {
+    /// Validates `cfg`, including its weight count against the resource budget, and returns
+    /// its layout: what loading a model from files uses before allocating a single weight.
+    pub fn checked(cfg: &TsmtConfig) -> Result<Layout, crate::ModelError> {
+        cfg.validate()?;
+        let layout = Layout::new(cfg);
+        let params: u64 = layout
+            .specs
+            .iter()
+            .map(|s| s.shape[0] as u64 * s.shape[1] as u64)
+            .sum();
+        choreo_limits::at_most(
+            "the model's weight count",
+            params,
+            choreo_limits::MAX_MODEL_PARAMS,
+        )
+        .map_err(|e| crate::ModelError::Config(e.to_string()))?;
+        Ok(layout)
+    }
+
     /// The layout of `cfg` (assumed validated).
     pub fn new(cfg: &TsmtConfig) -> Layout {
         let mut b = Builder { specs: Vec::new() };
@@ -281,6 +300,19 @@ pub fn sinusoid_table(len: usize, d: usize) -> Vec<f32> {
 mod tests {
     use super::*;
     use crate::config::{AudioFeatures, Streams};
+
+    #[test]
+    fn a_model_too_big_in_total_is_refused_before_any_weight_exists() {
+        // Each width within its limit, the whole too big: 64 blocks of 16k x 64k weights.
+        let mut c = TsmtConfig::paper();
+        c.pose.n_blocks = 64;
+        c.pose.d_model = 16_384;
+        c.pose.d_inner = 65_536;
+        c.validate().unwrap();
+        let e = Layout::checked(&c).err().unwrap().to_string();
+        assert!(e.contains("weight count"), "{e}");
+        assert!(Layout::checked(&TsmtConfig::paper()).is_ok());
+    }
 
     #[test]
     fn paper_config_has_the_expected_size() {

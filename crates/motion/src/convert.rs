@@ -71,6 +71,12 @@ pub enum ConvertError {
         #[source]
         source: MotionError,
     },
+    #[error("resampling to {fps} fps: {source}")]
+    Resample {
+        fps: f64,
+        #[source]
+        source: choreo_limits::Exceeded,
+    },
     #[error("retargeting")]
     Retarget(#[source] MotionError),
     #[error("writing {}", path.display())]
@@ -160,6 +166,23 @@ pub fn convert(
     }
     if let Some(fps) = opts.fps {
         on_step(ConvertStep::Resample { fps });
+        let frames = resample::resampled_len(m.num_frames(), m.fps(), fps) as u64;
+        let limit = |source| ConvertError::Resample {
+            fps: fps.get(),
+            source,
+        };
+        choreo_limits::at_most(
+            "the resampled frame count",
+            frames,
+            choreo_limits::MAX_FRAMES,
+        )
+        .map_err(limit)?;
+        choreo_limits::product_at_most(
+            "the resampled motion's coordinates",
+            &[frames, m.num_joints() as u64, 3],
+            choreo_limits::MAX_MOTION_VALUES,
+        )
+        .map_err(limit)?;
         m = resample::resample(&m, fps);
     }
     on_step(ConvertStep::Write(output));

@@ -8,7 +8,11 @@ use crate::io::bvh::BvhError;
 pub enum MotionError {
     #[error("invalid skeleton: {0}")]
     InvalidSkeleton(String),
-    #[error("invalid frame rate {0} (must be positive and finite)")]
+    #[error(
+        "frame rate {0} fps is outside {min}..={max} fps",
+        min = choreo_limits::MOTION_FPS.start(),
+        max = choreo_limits::MOTION_FPS.end()
+    )]
     InvalidFps(f64),
     #[error("{values} joint positions do not divide into frames of {joints} joints")]
     ShapeMismatch { values: usize, joints: usize },
@@ -55,6 +59,15 @@ pub enum MotionError {
         root: String,
         reason: String,
     },
+    /// A value beyond the resource budget (see `choreo-limits`).
+    #[error("{0}")]
+    Limit(Box<choreo_limits::Exceeded>),
     #[error("motion has no frames")]
     Empty,
+}
+
+impl From<choreo_limits::Exceeded> for MotionError {
+    fn from(e: choreo_limits::Exceeded) -> Self {
+        MotionError::Limit(Box::new(e))
+    }
 }

@@ -8,7 +8,7 @@ pub struct Fps(f64);
 
 impl Fps {
     pub fn new(fps: f64) -> Result<Self, MotionError> {
-        if fps.is_finite() && fps > 0.0 {
+        if choreo_limits::MOTION_FPS.contains(&fps) {
             Ok(Self(fps))
         } else {
             Err(MotionError::InvalidFps(fps))

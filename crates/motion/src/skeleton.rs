@@ -24,6 +24,7 @@ impl Skeleton {
         if joints.is_empty() {
             return Err(MotionError::InvalidSkeleton("no joints".into()));
         }
+        choreo_limits::at_most("the joint count", joints.len(), choreo_limits::MAX_JOINTS)?;
         for (i, j) in joints.iter().enumerate() {
             match (i, j.parent) {
                 (0, None) => {}

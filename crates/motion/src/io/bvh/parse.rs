@@ -29,6 +29,15 @@ fn tokenize_line<'a>(line_no: usize, line: &'a str, out: &mut Vec<Tok<'a>>) {
     }
 }
 
+/// At most 40 characters of a token for an error message: a 50 MB line must not be echoed.
+fn excerpt(token: &str) -> String {
+    const MAX: usize = 40;
+    match token.char_indices().nth(MAX) {
+        Some((end, _)) => format!("{}... ({} bytes)", &token[..end], token.len()),
+        None => token.to_string(),
+    }
+}
+
 fn strip_comment(line: &str) -> &str {
     let cut = [line.find('#'), line.find("//")]
         .into_iter()
@@ -49,14 +58,14 @@ fn number(tok: Option<Tok<'_>>, last_line: usize, expected: &'static str) -> Res
 fn parse_f64(line: usize, s: &str) -> Result<f64, BvhError> {
     let v: f64 = s.parse().map_err(|_| BvhError::BadNumber {
         line,
-        found: s.to_string(),
+        found: excerpt(s),
     })?;
     if v.is_finite() {
         Ok(v)
     } else {
         Err(BvhError::NonFinite {
             line,
-            found: s.to_string(),
+            found: excerpt(s),
         })
     }
 }
@@ -79,7 +88,7 @@ pub fn parse(text: &str) -> Result<Bvh, BvhError> {
             if start + k + 1 != toks.len() {
                 return Err(BvhError::UnexpectedToken {
                     line: i + 1,
-                    found: toks[start + k + 1].1.to_string(),
+                    found: excerpt(toks[start + k + 1].1),
                     expected: "end of line after MOTION",
                 });
             }
@@ -125,21 +134,30 @@ pub fn parse(text: &str) -> Result<Bvh, BvhError> {
         }
         Err(BvhError::UnexpectedToken {
             line: line_no,
-            found: l.to_string(),
+            found: excerpt(l),
             expected: what,
         })
     };
     let (fl, frames_s) = header("`Frames: N`", &["frames"])?;
     let declared: usize = frames_s.trim().parse().map_err(|_| BvhError::BadNumber {
         line: fl,
-        found: frames_s.clone(),
+        found: excerpt(&frames_s),
     })?;
     let (tl, time_s) = header("`Frame Time: seconds`", &["frame time", "frametime"])?;
     let frame_time = parse_f64(tl, time_s.trim())?;
-    if frame_time <= 0.0 {
+    let fps = &choreo_limits::MOTION_FPS;
+    let allowed = 1.0 / fps.end()..=1.0 / fps.start();
+    if !allowed.contains(&frame_time) {
         return Err(BvhError::Invalid {
             line: tl,
-            message: format!("frame time {frame_time} must be positive"),
+            message: format!(
+                "Frame Time {} s is outside {}..={} s ({}..={} fps)",
+                excerpt(time_s.trim()),
+                allowed.start(),
+                allowed.end(),
+                fps.start(),
+                fps.end()
+            ),
         });
     }
 
@@ -154,8 +172,22 @@ pub fn parse(text: &str) -> Result<Bvh, BvhError> {
             continue;
         }
         if found == declared {
-            // Real files have more frame lines than declared (Boxing_Toes: one extra);
-            // like Assimp, read the declared count and ignore the rest.
+            // Real files have one frame line more than declared (Boxing_Toes); like Assimp,
+            // read the declared count and ignore it. More than that is a wrong header, and
+            // silently keeping a prefix of the dance would hide it.
+            let extra = lines[i..]
+                .iter()
+                .filter(|l| !strip_comment(l).trim().is_empty())
+                .count();
+            if extra > 1 {
+                return Err(BvhError::Invalid {
+                    line: fl,
+                    message: format!(
+                        "`Frames: {declared}` but the file has {} frame lines",
+                        declared + extra
+                    ),
+                });
+            }
             break;
         }
         let before = values.len();
@@ -200,7 +232,7 @@ fn parse_hierarchy(toks: &[Tok<'_>], n_lines: usize) -> Result<Vec<BvhJoint>, Bv
         Some((line, t)) => {
             return Err(BvhError::UnexpectedToken {
                 line,
-                found: t.to_string(),
+                found: excerpt(t),
                 expected: "HIERARCHY",
             });
         }
@@ -220,7 +252,7 @@ fn parse_hierarchy(toks: &[Tok<'_>], n_lines: usize) -> Result<Vec<BvhJoint>, Bv
             Some((_, "{")) => Ok(()),
             Some((line, t)) => Err(BvhError::UnexpectedToken {
                 line,
-                found: String::from(t),
+                found: excerpt(t),
                 expected: "`{`",
             }),
             None => Err(BvhError::UnexpectedEof {
@@ -242,7 +274,7 @@ fn parse_hierarchy(toks: &[Tok<'_>], n_lines: usize) -> Result<Vec<BvhJoint>, Bv
                 if key == "JOINT" && stack.is_empty() {
                     return Err(BvhError::UnexpectedToken {
                         line,
-                        found: tok.to_string(),
+                        found: excerpt(tok),
                         expected: "ROOT",
                     });
                 }
@@ -271,6 +303,15 @@ fn parse_hierarchy(toks: &[Tok<'_>], n_lines: usize) -> Result<Vec<BvhJoint>, Bv
                     });
                 }
                 expect_open(&mut it)?;
+                if joints.len() == choreo_limits::MAX_JOINTS {
+                    return Err(BvhError::Invalid {
+                        line,
+                        message: format!(
+                            "more than {} joints (the limit of one skeleton)",
+                            choreo_limits::MAX_JOINTS
+                        ),
+                    });
+                }
                 joints.push(BvhJoint {
                     name: name_parts.join(" "),
                     parent,
@@ -287,7 +328,7 @@ fn parse_hierarchy(toks: &[Tok<'_>], n_lines: usize) -> Result<Vec<BvhJoint>, Bv
                         Some((l, t)) => {
                             return Err(BvhError::UnexpectedToken {
                                 line: l,
-                                found: t.to_string(),
+                                found: excerpt(t),
                                 expected: "`Site` after `End`",
                             });
                         }
@@ -338,7 +379,7 @@ fn parse_hierarchy(toks: &[Tok<'_>], n_lines: usize) -> Result<Vec<BvhJoint>, Bv
                 })?;
                 let count: usize = cs.parse().map_err(|_| BvhError::BadNumber {
                     line: cl,
-                    found: cs.to_string(),
+                    found: excerpt(cs),
                 })?;
                 if count > 6 {
                     return Err(BvhError::TooManyChannels { line: cl, count });
@@ -351,7 +392,7 @@ fn parse_hierarchy(toks: &[Tok<'_>], n_lines: usize) -> Result<Vec<BvhJoint>, Bv
                     })?;
                     let c = Channel::parse(t).ok_or_else(|| BvhError::BadChannel {
                         line: l,
-                        found: t.to_string(),
+                        found: excerpt(t),
                     })?;
                     if channels.contains(&c) {
                         return Err(BvhError::BadChannel {
@@ -389,7 +430,7 @@ fn parse_hierarchy(toks: &[Tok<'_>], n_lines: usize) -> Result<Vec<BvhJoint>, Bv
             _ => {
                 return Err(BvhError::UnknownKeyword {
                     line,
-                    found: tok.to_string(),
+                    found: excerpt(tok),
                 });
             }
         }
