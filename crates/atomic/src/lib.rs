@@ -16,10 +16,22 @@
 
 use std::fs::File;
 use std::io::{self, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 /// Writes through `fill` into a temporary sibling of `path`, syncs, then renames it over `path`.
 pub fn write_with(path: &Path, fill: impl FnOnce(&mut File) -> io::Result<()>) -> io::Result<()> {
+    let staged = stage(path, fill)?;
+    // On failure `persist` hands the temporary file back; dropping it deletes it.
+    staged.tmp.persist(path).map_err(|e| e.error)?;
+    Ok(())
+}
+
+/// A temporary file in `path`'s folder (so the final rename is atomic), with the mode the
+/// output should end up with. Its name, `.choreo-<pid>-XXXXXX<suffix>`, says which process
+/// made it: temporaries left by a killed run are swept by the next one ([`sweep_stale`]), and
+/// those of this process are removed on SIGINT/SIGTERM ([`remove_temporaries`]).
+pub fn temp_beside(path: &Path, suffix: &str) -> io::Result<tempfile::NamedTempFile> {
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
@@ -30,8 +42,10 @@ pub fn write_with(path: &Path, fill: impl FnOnce(&mut File) -> io::Result<()>) -
             "the output path names no file",
         ));
     }
+    sweep_stale(dir);
+    let prefix = format!("{PREFIX}{}-", std::process::id());
     let mut builder = tempfile::Builder::new();
-    builder.prefix(".choreo-").suffix(".tmp");
+    builder.prefix(&prefix).suffix(suffix);
     // A temporary file is private (0600); the output should get the mode a plain `File::create`
     // gives (0666 less the umask), or keep the mode of the file it replaces.
     #[cfg(unix)]
@@ -39,14 +53,102 @@ pub fn write_with(path: &Path, fill: impl FnOnce(&mut File) -> io::Result<()>) -
         use std::os::unix::fs::PermissionsExt;
         builder.permissions(std::fs::Permissions::from_mode(0o666));
     }
-    let mut tmp = builder.tempfile_in(dir)?;
+    let tmp = builder.tempfile_in(dir)?;
     if let Ok(old) = std::fs::metadata(path) {
         tmp.as_file().set_permissions(old.permissions())?;
     }
+    if let Ok(mut live) = LIVE.lock() {
+        live.push(tmp.path().to_path_buf());
+    }
+    Ok(tmp)
+}
+
+const PREFIX: &str = ".choreo-";
+
+/// Every temporary this process made (persisted or dropped ones are simply gone by now).
+static LIVE: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+/// Removes this process's temporaries: called from a SIGINT/SIGTERM handler just before exit,
+/// when no destructor will run.
+pub fn remove_temporaries() {
+    let live = match LIVE.lock() {
+        Ok(l) => l.clone(),
+        Err(poisoned) => poisoned.into_inner().clone(),
+    };
+    for p in live {
+        let _ = std::fs::remove_file(p);
+    }
+}
+
+/// Removes `.choreo-<pid>-*` files in `dir` whose process no longer runs (a SIGKILL leaves
+/// them). Only our own naming is touched, and only where the process is known to be gone.
+pub fn sweep_stale(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(pid) = name
+            .to_str()
+            .and_then(|n| n.strip_prefix(PREFIX))
+            .and_then(|rest| rest.split_once('-'))
+            .and_then(|(pid, _)| pid.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if pid != std::process::id()
+            && !process_runs(pid)
+            && entry.file_type().is_ok_and(|t| t.is_file())
+        {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
+}
+
+/// Whether process `pid` runs. Where that cannot be told (no `/proc`), assume it does, so
+/// nothing of a live writer is ever removed.
+fn process_runs(pid: u32) -> bool {
+    let proc = Path::new("/proc");
+    !proc.join("self").exists() || proc.join(pid.to_string()).exists()
+}
+
+/// A finished, synced temporary file waiting to be renamed over its target by [`commit_all`].
+/// Dropping it deletes the temporary and leaves the target as it was.
+pub struct Staged {
+    tmp: tempfile::NamedTempFile,
+    path: PathBuf,
+}
+
+impl Staged {
+    /// The file this will replace.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+/// Like [`write_with`], but stops before the rename: the output of a multi-file result is
+/// staged file by file, and only when every file is complete are they all put in place.
+pub fn stage(path: &Path, fill: impl FnOnce(&mut File) -> io::Result<()>) -> io::Result<Staged> {
+    let mut tmp = temp_beside(path, ".tmp")?;
     fill(tmp.as_file_mut())?;
     tmp.as_file_mut().sync_all()?;
-    // On failure `persist` hands the temporary file back; dropping it deletes it.
-    tmp.persist(path).map_err(|e| e.error)?;
+    Ok(Staged {
+        tmp,
+        path: path.to_path_buf(),
+    })
+}
+
+/// Renames every staged file over its target. Writing is where a full disk or a bad path
+/// fails, and that happened before this (every temporary is already complete), so a set of
+/// outputs is replaced together or, when staging failed, not at all.
+/// A failure names the file that could not be put in place.
+pub fn commit_all(staged: Vec<Staged>) -> Result<(), (PathBuf, io::Error)> {
+    for s in staged {
+        let path = s.path;
+        if let Err(e) = s.tmp.persist(&path) {
+            return Err((path, e.error));
+        }
+    }
     Ok(())
 }
 
@@ -73,6 +175,78 @@ mod tests {
         assert_eq!(std::fs::read(&out).unwrap(), b"old");
         let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
         assert_eq!(names.len(), 1, "temporary file left behind");
+    }
+
+    #[test]
+    fn a_set_of_files_is_replaced_only_when_every_one_was_written() {
+        let dir = tempfile::tempdir().unwrap();
+        let paths: Vec<_> = (0..3)
+            .map(|i| dir.path().join(format!("d_{i}.bvh")))
+            .collect();
+        for p in &paths {
+            write(p, b"old").unwrap();
+        }
+        // The third file fails to write (a full disk): the other two stay old.
+        let staged: io::Result<Vec<Staged>> = paths
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                stage(p, |f| {
+                    f.write_all(b"new")?;
+                    if i == 2 {
+                        Err(io::Error::other("disk full"))
+                    } else {
+                        Ok(())
+                    }
+                })
+            })
+            .collect();
+        assert!(staged.is_err());
+        for p in &paths {
+            assert_eq!(std::fs::read(p).unwrap(), b"old");
+        }
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            3,
+            "temporaries left"
+        );
+        let staged: Vec<Staged> = paths
+            .iter()
+            .map(|p| stage(p, |f| f.write_all(b"new")).unwrap())
+            .collect();
+        assert_eq!(
+            std::fs::read(&paths[0]).unwrap(),
+            b"old",
+            "nothing moves before commit"
+        );
+        commit_all(staged).unwrap();
+        for p in &paths {
+            assert_eq!(std::fs::read(p).unwrap(), b"new");
+        }
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 3);
+    }
+
+    #[test]
+    fn temporaries_of_dead_processes_are_swept_and_live_ones_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        // PID 4194304 is above Linux's largest (2^22), so no process has it.
+        let dead = dir.path().join(".choreo-4194304-abc123.tmp");
+        let mine = dir
+            .path()
+            .join(format!(".choreo-{}-abc123.tmp", std::process::id()));
+        let users = dir.path().join(".choreo-notes.tmp");
+        for p in [&dead, &mine, &users] {
+            std::fs::write(p, b"x").unwrap();
+        }
+        write(&dir.path().join("out.bvh"), b"new").unwrap();
+        assert_eq!(dead.exists(), !Path::new("/proc/self").exists());
+        assert!(mine.exists() && users.exists());
+        // This process's own temporaries go when it is interrupted.
+        let tmp = temp_beside(&dir.path().join("song.mp4"), ".mp4").unwrap();
+        let path = tmp.path().to_path_buf();
+        std::mem::forget(tmp);
+        remove_temporaries();
+        assert!(!path.exists());
     }
 
     #[test]

@@ -44,3 +44,11 @@ pub use dancer::{BoneOptions, DanceOptions, Dancer, Dances};
 pub use default_model::ModelSource;
 pub use error::ChoreoError;
 pub use sequences::sequences;
+
+/// What a SIGINT/SIGTERM handler calls before exiting: stops running video encoders, then
+/// removes every temporary output of this process (no destructor runs on such an exit, and an
+/// orphaned encoder would go on writing its file).
+pub fn clean_up_after_interrupt() {
+    choreo_render::stop_encoders();
+    choreo_atomic::remove_temporaries();
+}

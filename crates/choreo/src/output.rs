@@ -63,7 +63,21 @@ pub fn dancer_paths(
             ))
         })?,
     };
-    let ext = format.ext();
+    // The user's own spelling of a matching extension is kept (`X.NPZ` stays `X.NPZ`).
+    let ext = match out.extension().and_then(|e| e.to_str()) {
+        Some(e) if e.eq_ignore_ascii_case(format.ext()) => e.to_string(),
+        _ => format.ext().to_string(),
+    };
+    if let Ok(meta) = std::fs::metadata(out)
+        && !meta.is_file()
+    {
+        let what = if meta.is_dir() {
+            "is a folder: name a file in it, e.g. dance.bvh"
+        } else {
+            "is a device or pipe, not a file choreo can replace"
+        };
+        return Err(fail(what.into()));
+    }
     let stem = out
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
@@ -79,8 +93,10 @@ pub fn dancer_paths(
     Ok(if dancers == 1 {
         vec![dir.join(format!("{stem}.{ext}"))]
     } else {
+        // Numbers padded to the count's width, so the files sort in dancer order.
+        let width = dancers.to_string().len().max(2);
         (1..=dancers)
-            .map(|d| dir.join(format!("{stem}_{d:02}.{ext}")))
+            .map(|d| dir.join(format!("{stem}_{d:0width$}.{ext}")))
             .collect()
     })
 }
@@ -96,7 +112,19 @@ mod tests {
         let many = dancer_paths(Path::new("dance"), Some(Format::Npz), 3).unwrap();
         assert_eq!(many[2], PathBuf::from("dance_03.npz"));
         let upper = dancer_paths(Path::new("dance.JSON"), None, 1).unwrap();
-        assert_eq!(upper, vec![PathBuf::from("dance.json")]);
+        assert_eq!(upper, vec![PathBuf::from("dance.JSON")]);
+        let crowd = dancer_paths(Path::new("d.npz"), None, 1000).unwrap();
+        assert_eq!(crowd[0], PathBuf::from("d_0001.npz"));
+        assert_eq!(crowd[999], PathBuf::from("d_1000.npz"));
+        let folder = tempfile::tempdir().unwrap();
+        let e = dancer_paths(folder.path(), None, 1)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("is a folder"), "{e}");
+        let e = dancer_paths(Path::new("/dev/null"), None, 1)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("/dev/null") && e.contains("device"), "{e}");
         assert!(dancer_paths(Path::new("dance.bvh"), Some(Format::Json), 1).is_err());
         let mp4 = dancer_paths(Path::new("dance.mp4"), None, 1).unwrap_err();
         assert!(mp4.to_string().contains(".mp4"), "{mp4}");

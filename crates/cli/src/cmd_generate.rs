@@ -116,6 +116,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     bar.set_message("analysing");
     let song = dancer.analyze(&args.music, &mut |f| bar.set_position((f * 1000.0) as u64))?;
     let analysed_s = started.elapsed().as_secs_f64();
+    if song.truncated {
+        bar.suspend(|| {
+            eprintln!(
+                "warning: {} ends mid-stream (truncated?); dancing to the {:.1} s that decoded",
+                args.music.display(),
+                song.duration_s
+            )
+        });
+    }
     bar.set_message("dancing");
     bar.set_position(0);
     let sampling = Instant::now();

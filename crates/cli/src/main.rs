@@ -78,14 +78,37 @@ enum BenchCommand {
 
 fn main() -> ExitCode {
     keep_freed_memory();
+    // Ctrl-C or a SIGTERM mid-write would leave the half-written temporaries behind (no
+    // destructor runs): remove them, then exit as an interrupted program does.
+    let _ = ctrlc::set_handler(|| {
+        choreo::clean_up_after_interrupt();
+        std::process::exit(130);
+    });
     // Print the error chain ourselves: users need "what and where", not a backtrace.
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
-            eprintln!("error: {error:#}");
+            eprintln!("error: {}", report(&error));
             ExitCode::FAILURE
         }
     }
+}
+
+/// The error and its causes on one line, each cause once: many errors already quote their
+/// source in their own message ("x.bvh: line 3: ..."), and repeating it would say it twice.
+fn report(error: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in error.chain() {
+        let text = cause.to_string();
+        if line.contains(&text) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {

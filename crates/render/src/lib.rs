@@ -25,7 +25,7 @@ use tiny_skia::Pixmap;
 
 pub use error::RenderError;
 pub use page::{PageSong, write_page};
-pub use video::{VideoFormat, ffmpeg_available};
+pub use video::{VideoFormat, ffmpeg_available, stop_encoders};
 
 use camera::CameraPath;
 use painter::{Figure, Painter};

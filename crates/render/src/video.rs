@@ -3,7 +3,7 @@
 //! over it only when ffmpeg succeeds.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 
 use crate::{RenderError, Scene, Soundtrack};
@@ -65,24 +65,27 @@ fn spawn_err(e: std::io::Error) -> RenderError {
 
 /// A temporary file next to `out` with `out`'s kind of extension (ffmpeg picks by name too).
 fn temp_beside(out: &Path, suffix: &str) -> Result<tempfile::NamedTempFile, RenderError> {
-    let dir = match out.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
+    choreo_atomic::temp_beside(out, suffix).map_err(|source| RenderError::Output {
+        path: out.to_path_buf(),
+        source,
+    })
+}
+
+/// The ffmpeg processes encoding right now, so an interrupt can stop them before their
+/// temporary outputs are removed (an orphaned ffmpeg would finish writing one).
+static ENCODERS: std::sync::Mutex<Vec<std::process::Child>> = std::sync::Mutex::new(Vec::new());
+
+/// Kills every running encoder: for a SIGINT/SIGTERM handler, before
+/// `choreo_atomic::remove_temporaries`.
+pub fn stop_encoders() {
+    let mut running = match ENCODERS.lock() {
+        Ok(r) => r,
+        Err(poisoned) => poisoned.into_inner(),
     };
-    let mut builder = tempfile::Builder::new();
-    builder.prefix(".choreo-").suffix(suffix);
-    // The output gets a plain file's mode (0666 less the umask), not a temporary file's 0600.
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        builder.permissions(std::fs::Permissions::from_mode(0o666));
+    for mut child in running.drain(..) {
+        let _ = child.kill();
+        let _ = child.wait();
     }
-    builder
-        .tempfile_in(&dir)
-        .map_err(|source| RenderError::Output {
-            path: out.to_path_buf(),
-            source,
-        })
 }
 
 /// Runs ffmpeg with `args`, feeding it every frame of `scene` as raw RGBA.
@@ -98,9 +101,22 @@ fn stream_frames(
         .stderr(Stdio::piped())
         .spawn()
         .map_err(spawn_err)?;
+    let (stdin, stderr) = (child.stdin.take(), child.stderr.take());
+    // Read ffmpeg's log on the side, so a chatty ffmpeg never blocks on a full pipe.
+    let log = std::thread::spawn(move || {
+        let mut log = String::new();
+        if let Some(mut e) = stderr {
+            let _ = std::io::Read::read_to_string(&mut e, &mut log);
+        }
+        log
+    });
+    let id = child.id();
+    if let Ok(mut running) = ENCODERS.lock() {
+        running.push(child);
+    }
     let mut pixmap = scene.pixmap()?;
     let mut write_error = None;
-    if let Some(mut stdin) = child.stdin.take() {
+    if let Some(mut stdin) = stdin {
         for t in 0..scene.frames() {
             scene.draw(t, &mut pixmap);
             // Every pixel is opaque, so tiny-skia's premultiplied RGBA is plain RGBA.
@@ -111,16 +127,22 @@ fn stream_frames(
             progress(t + 1, scene.frames());
         }
     }
-    let output = child
-        .wait_with_output()
+    let child = ENCODERS.lock().ok().and_then(|mut running| {
+        let at = running.iter().position(|c| c.id() == id)?;
+        Some(running.swap_remove(at))
+    });
+    let Some(mut child) = child else {
+        return Err(RenderError::Ffmpeg("stopped by an interrupt".into()));
+    };
+    let status = child
+        .wait()
         .map_err(|e| RenderError::Ffmpeg(format!("waiting for it: {e}")))?;
-    if !output.status.success() {
-        let log = String::from_utf8_lossy(&output.stderr);
+    let log = log.join().unwrap_or_default();
+    if !status.success() {
         let tail: Vec<&str> = log.lines().rev().take(6).collect();
         let tail: Vec<&str> = tail.into_iter().rev().collect();
         return Err(RenderError::Ffmpeg(format!(
-            "exited with {}: {}",
-            output.status,
+            "exited with {status}: {}",
             tail.join(" | ")
         )));
     }

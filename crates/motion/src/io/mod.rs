@@ -95,32 +95,34 @@ pub fn read(path: &Path) -> Result<Motion, MotionError> {
 /// Writes a motion file atomically; the format comes from the extension (`.bvh`, `.json`,
 /// `.npy`, `.npz`).
 pub fn write(path: &Path, motion: &Motion) -> Result<(), MotionError> {
+    choreo_atomic::commit_all(vec![stage(path, motion)?]).map_err(|(_, e)| io_err(path)(e))
+}
+
+/// Writes `motion` to a finished temporary file beside `path` without replacing `path` yet:
+/// a set of outputs is staged one by one and put in place with [`choreo_atomic::commit_all`],
+/// so a failure half-way leaves every old file as it was.
+pub fn stage(path: &Path, motion: &Motion) -> Result<choreo_atomic::Staged, MotionError> {
+    let staged = |fill: &mut dyn FnMut(&mut std::fs::File) -> std::io::Result<()>| {
+        choreo_atomic::stage(path, fill).map_err(io_err(path))
+    };
     match extension(path).as_str() {
         "bvh" => {
             let text = bvh_write::to_string(motion)?;
-            atomic_write(path, |f| f.write_all(text.as_bytes()))
+            staged(&mut |f| f.write_all(text.as_bytes()))
         }
         "json" => {
             let text = json::to_string(motion).map_err(|message| MotionError::Format {
                 path: path.to_path_buf(),
                 message,
             })?;
-            atomic_write(path, |f| f.write_all(text.as_bytes()))
+            staged(&mut |f| f.write_all(text.as_bytes()))
         }
-        "npy" => atomic_write(path, |f| npy::write_npy(f, motion)),
-        "npz" => atomic_write(path, |f| npy::write_npz(f, motion)),
+        "npy" => staged(&mut |f| npy::write_npy(f, motion)),
+        "npz" => staged(&mut |f| npy::write_npz(f, motion)),
         _ => Err(MotionError::UnsupportedFormat {
             path: path.to_path_buf(),
         }),
     }
-}
-
-/// Runs `fill` on a temporary file beside `path`, then renames it over `path`.
-pub(crate) fn atomic_write(
-    path: &Path,
-    fill: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>,
-) -> Result<(), MotionError> {
-    choreo_atomic::write_with(path, fill).map_err(io_err(path))
 }
 
 #[cfg(test)]
