@@ -15,6 +15,7 @@
 
 use std::path::PathBuf;
 
+pub mod mutate;
 pub mod oracle;
 
 /// The data folder: `$CHOREO_DATA_DIR`, else `.data` at the workspace root.
