@@ -8,6 +8,8 @@ committed: generated at test time; all content is synthetic, so no licence quest
   clicks_120bpm_96k.flac     96 kHz, 2 ch, 8 s
   clicks_120bpm.aiff         22.05 kHz, mono, 8 s
   clicks_120bpm.ogg          44.1 kHz, 2 ch, 8 s Vorbis
+  clicks_120bpm.opus         48 kHz, 2 ch, 8 s Ogg Opus (libsndfile's libopus encoder)
+  clicks_120bpm_opus.f32     librosa.load of that Opus file (48 kHz mono float32): the decoder oracle
   silence.wav                44.1 kHz, mono, 10 s of zeros
 """
 import os
@@ -37,6 +39,11 @@ def main():
     sf.write(os.path.join(out, "clicks_120bpm_96k.flac"), np.stack([c96, c96], 1), 96000, subtype="PCM_24")
     sf.write(os.path.join(out, "clicks_120bpm.aiff"), clicks(22050), 22050, subtype="PCM_16")
     sf.write(os.path.join(out, "clicks_120bpm.ogg"), np.stack([c44, c44], 1), 44100, format="OGG", subtype="VORBIS")
+    opus = os.path.join(out, "clicks_120bpm.opus")
+    sf.write(opus, np.stack([c48, c48], 1), 48000, format="OGG", subtype="OPUS")
+    import librosa
+    y, _ = librosa.load(opus, sr=None, mono=True)
+    y.astype(np.float32).tofile(os.path.join(out, "clicks_120bpm_opus.f32"))
     sf.write(os.path.join(out, "silence.wav"), np.zeros(441000, np.float32), 44100, subtype="PCM_16")
 
 

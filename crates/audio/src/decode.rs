@@ -131,7 +131,7 @@ impl AudioStream {
             (Some(tb), Some(d)) => tb.calc_duration(d).map(|t| t.as_secs_f64()),
             _ => None,
         };
-        let decoder = symphonia::default::get_codecs()
+        let decoder = crate::opus::codecs()
             .make_audio_decoder(&params, &AudioDecoderOptions::default())
             .map_err(|e| no_track(&format!("unsupported codec: {e}")))?;
         let codec = decoder.codec_info().short_name.to_string();

@@ -30,6 +30,7 @@ pub mod mel;
 pub mod mfcc;
 pub mod midi;
 pub mod onset;
+mod opus;
 pub mod power_fft;
 mod report;
 pub mod resample;

@@ -57,6 +57,7 @@ fn formats_channels_and_rates() {
         ("clicks_120bpm_96k.flac", "flac", 96_000, 2),
         ("clicks_120bpm.aiff", "pcm_s16be", 22_050, 1),
         ("clicks_120bpm.ogg", "vorbis", 44_100, 2),
+        ("clicks_120bpm.opus", "opus", 48_000, 2),
     ];
     for (name, codec, rate, channels) in cases {
         let p = dir.join(name);
@@ -82,6 +83,60 @@ fn formats_channels_and_rates() {
         assert!((prepared.duration_s() - a.duration_s()).abs() < 1e-3);
         assert_120_bpm(&p);
     }
+}
+
+#[test]
+fn opus_in_ogg_and_webm_decodes_like_libopus_through_librosa() {
+    // librosa (libsndfile over libopus) decodes the same Ogg Opus file: the samples must agree,
+    // which checks the pre-skip (a misaligned start would differ by whole clicks) and the gain.
+    let (_d, dir) = fixtures();
+    let ours = decode::load(&dir.join("clicks_120bpm.opus")).unwrap();
+    assert_eq!(ours.sample_rate, 48_000);
+    let bytes = std::fs::read(dir.join("clicks_120bpm_opus.f32")).unwrap();
+    let theirs: Vec<f32> = bytes
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
+    // libsndfile also drops the end padding (under 20 ms); we keep it, as silence.
+    assert!(
+        ours.samples.len() >= theirs.len() && ours.samples.len() - theirs.len() < 960,
+        "{} vs {} samples",
+        ours.samples.len(),
+        theirs.len()
+    );
+    let n = theirs.len();
+    let diff = ours.samples[..n]
+        .iter()
+        .zip(&theirs)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
+    eprintln!("Opus vs libopus (librosa): max sample difference {diff:.1e} over {n} samples");
+    assert!(diff < 1e-5, "max sample difference {diff}");
+    // The same Opus stream in WebM (Matroska), as browsers and downloaders save it.
+    let webm = dir.join("clicks_120bpm.webm");
+    let made = std::process::Command::new("ffmpeg")
+        .args(["-hide_banner", "-loglevel", "error", "-y", "-i"])
+        .arg(dir.join("clicks_120bpm.opus"))
+        .args(["-c:a", "copy"])
+        .arg(&webm)
+        .status()
+        .expect("ffmpeg (installed by scripts/test) remuxes the fixture");
+    assert!(made.success());
+    let info = decode::probe(&webm).unwrap();
+    assert_eq!(
+        (info.container.as_str(), info.codec.as_str()),
+        ("matroska", "opus")
+    );
+    let from_webm = decode::load(&webm).unwrap();
+    let m = from_webm.samples.len().min(n);
+    assert!(from_webm.samples.len().abs_diff(ours.samples.len()) < 960);
+    let diff = from_webm.samples[..m]
+        .iter()
+        .zip(&theirs)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
+    assert!(diff < 1e-5, "WebM: max sample difference {diff}");
+    assert_120_bpm(&webm);
 }
 
 #[test]

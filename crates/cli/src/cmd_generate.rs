@@ -11,8 +11,9 @@ use crate::args::{BoneArgs, FormatArg, PrecisionArg, bar, non_negative, positive
 
 /// Generate a dance for a song.
 ///
-/// Reads any audio format (MP3, OGG, FLAC, WAV, ...), detects its beats and tempo, and samples
-/// a 24 fps dance on the 17-joint H36M skeleton with the Two-Stream Motion Transformer. Without
+/// Reads any common audio format (MP3, AAC/M4A, Ogg Vorbis, Opus, WebM, FLAC, WAV, ...),
+/// detects its beats and tempo, and samples a 24 fps dance on the 17-joint H36M skeleton with
+/// the Two-Stream Motion Transformer. Without
 /// `--model` it uses the default model shipped with choreo (trained on beat-retimed real
 /// mocap; see models/default/README.md). Several dancers are sampled together, each with its
 /// own random stream, and written as OUT with `_01`, `_02`, ... before the extension.
