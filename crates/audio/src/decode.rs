@@ -95,7 +95,19 @@ impl AudioStream {
                 path: path.to_path_buf(),
             });
         }
-        let file = File::open(path).map_err(io)?;
+        let mut file = File::open(path).map_err(io)?;
+        if let Some(channels) = wav_channel_count(&mut file).map_err(io)? {
+            // symphonia's WAV reader multiplies this u16 unchecked.
+            choreo_limits::at_most(
+                "the WAV header's channel count",
+                usize::from(channels),
+                choreo_limits::MAX_CHANNELS,
+            )
+            .map_err(|source| AudioError::Limit {
+                path: path.to_path_buf(),
+                source: Box::new(source),
+            })?;
+        }
         let mss = MediaSourceStream::new(Box::new(file), Default::default());
         let mut hint = Hint::new();
         if let Some(ext) = path.extension().and_then(|e| e.to_str()) {
@@ -290,6 +302,34 @@ impl AudioStream {
         }
         Ok(false)
     }
+}
+
+/// The channel count of a RIFF/WAVE file's `fmt ` chunk (found among the chunks of the first
+/// 64 KiB), read before symphonia sees the header; `None` for other files. Leaves the file at
+/// its start.
+fn wav_channel_count(file: &mut File) -> std::io::Result<Option<u16>> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut head = Vec::new();
+    file.by_ref().take(64 << 10).read_to_end(&mut head)?;
+    file.seek(SeekFrom::Start(0))?;
+    if head.len() < 12 || &head[..4] != b"RIFF" || &head[8..12] != b"WAVE" {
+        return Ok(None);
+    }
+    let mut at = 12;
+    while let Some(chunk) = head.get(at..at + 8) {
+        let size = u32::from_le_bytes([chunk[4], chunk[5], chunk[6], chunk[7]]) as usize;
+        if &chunk[..4] == b"fmt " {
+            return Ok(head
+                .get(at + 10..at + 12)
+                .map(|c| u16::from_le_bytes([c[0], c[1]])));
+        }
+        // Chunks are padded to an even size.
+        at = at
+            .saturating_add(8)
+            .saturating_add(size)
+            .saturating_add(size & 1);
+    }
+    Ok(None)
 }
 
 /// Reads the container and codec headers of `path` without decoding the audio.

@@ -197,6 +197,15 @@ fn empty_garbage_and_misnamed_files() {
         assert_names_file(&e, &fifo);
     }
 
+    // A WAV header claiming 40 000 channels is refused before symphonia multiplies it.
+    let mut many = std::fs::read(fixtures().1.join("clicks_120bpm_8k.wav")).unwrap();
+    let fmt = many.windows(4).position(|w| w == b"fmt ").unwrap();
+    many[fmt + 10..fmt + 12].copy_from_slice(&40_000u16.to_le_bytes());
+    let crowd = dir.path().join("crowd.wav");
+    std::fs::write(&crowd, many).unwrap();
+    let e = decode::load(&crowd).unwrap_err().to_string();
+    assert!(e.contains("channel count is 40000"), "{e}");
+
     let missing = dir.path().join("missing.ogg");
     let e = prepare(&missing).unwrap_err();
     assert!(matches!(e, AudioError::Io { .. }), "{e}");
