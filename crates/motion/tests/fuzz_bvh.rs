@@ -7,23 +7,10 @@
 //! (fast enough for CI); `CHOREO_FUZZ_SECS=N` runs for N seconds instead and prints the count.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use choreo_motion::io::bvh::fuzz_one;
-
-/// xorshift64*: small, deterministic, good enough to pick mutations.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-}
+use choreo_testdata::mutate::{Rng, budget};
 
 const TOKENS: &[&str] = &[
     "{",
@@ -135,11 +122,7 @@ fn mutate(rng: &mut Rng, seed: &[u8]) -> Vec<u8> {
 #[test]
 fn bvh_reader_never_panics_on_mutated_real_files() {
     let seeds = seeds();
-    let budget = std::env::var("CHOREO_FUZZ_SECS")
-        .ok()
-        .and_then(|s| s.parse::<u64>().ok())
-        .map(Duration::from_secs);
-    let max_inputs = if budget.is_some() { usize::MAX } else { 3000 };
+    let (max_inputs, budget) = budget(3000);
     let start = Instant::now();
     let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
     let (mut runs, mut parsed) = (0usize, 0usize);
