@@ -21,10 +21,7 @@ use std::sync::Mutex;
 
 /// Writes through `fill` into a temporary sibling of `path`, syncs, then renames it over `path`.
 pub fn write_with(path: &Path, fill: impl FnOnce(&mut File) -> io::Result<()>) -> io::Result<()> {
-    let staged = stage(path, fill)?;
-    // On failure `persist` hands the temporary file back; dropping it deletes it.
-    staged.tmp.persist(path).map_err(|e| e.error)?;
-    Ok(())
+    commit_all(vec![stage(path, fill)?]).map_err(|(_, e)| e)
 }
 
 /// A temporary file in `path`'s folder (so the final rename is atomic), with the mode the
@@ -42,7 +39,7 @@ pub fn temp_beside(path: &Path, suffix: &str) -> io::Result<tempfile::NamedTempF
             "the output path names no file",
         ));
     }
-    sweep_stale(dir);
+    sweep_stale_once(dir);
     let prefix = format!("{PREFIX}{}-", std::process::id());
     let mut builder = tempfile::Builder::new();
     builder.prefix(&prefix).suffix(suffix);
@@ -77,6 +74,25 @@ pub fn remove_temporaries() {
     };
     for p in live {
         let _ = std::fs::remove_file(p);
+    }
+}
+
+/// Folders already swept by this process: a run that writes many files into one folder (a
+/// corpus, a music cache) lists it once, not once per file.
+static SWEPT: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+/// [`sweep_stale`] the first time this process writes into `dir`.
+fn sweep_stale_once(dir: &Path) {
+    let first = match SWEPT.lock() {
+        Ok(mut swept) if !swept.iter().any(|d| d == dir) => {
+            swept.push(dir.to_path_buf());
+            true
+        }
+        Ok(_) => false,
+        Err(_) => true,
+    };
+    if first {
+        sweep_stale(dir);
     }
 }
 
@@ -119,13 +135,6 @@ pub struct Staged {
     path: PathBuf,
 }
 
-impl Staged {
-    /// The file this will replace.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-}
-
 /// Like [`write_with`], but stops before the rename: the output of a multi-file result is
 /// staged file by file, and only when every file is complete are they all put in place.
 pub fn stage(path: &Path, fill: impl FnOnce(&mut File) -> io::Result<()>) -> io::Result<Staged> {
@@ -145,6 +154,7 @@ pub fn stage(path: &Path, fill: impl FnOnce(&mut File) -> io::Result<()>) -> io:
 pub fn commit_all(staged: Vec<Staged>) -> Result<(), (PathBuf, io::Error)> {
     for s in staged {
         let path = s.path;
+        // On failure `persist` hands the temporary back, and dropping it deletes it.
         if let Err(e) = s.tmp.persist(&path) {
             return Err((path, e.error));
         }
