@@ -42,6 +42,9 @@ pub struct BenchReport {
     pub duration_s: f64,
     /// Features and beats of the prepared signal, in memory (s).
     pub features_s: f64,
+    /// Features and beats by the learned tracker (network and DBN) of the prepared signal, in
+    /// memory (s).
+    pub learned_beats_s: f64,
     /// Decode, resample, R128, features and beats from the file (s).
     pub end_to_end_s: f64,
     /// Feature frames produced.
@@ -59,6 +62,12 @@ impl fmt::Display for BenchReport {
             "choreo features+beats (in memory): {:>8.3} s  ({:.0}x real time)",
             self.features_s,
             secs / self.features_s
+        )?;
+        writeln!(
+            f,
+            "choreo features+learned beats (in memory): {:>8.3} s  ({:.0}x real time)",
+            self.learned_beats_s,
+            secs / self.learned_beats_s
         )?;
         write!(
             f,
@@ -100,10 +109,20 @@ pub fn time_song(song: &Path, cfg: &BenchConfig) -> Result<BenchReport, AudioErr
         fx.push(&audio.samples)?;
         fx.finish(1.0)
     })?;
+    let learned = FeatureConfig {
+        tracker: crate::features::BeatTracker::Learned,
+        ..features
+    };
+    let (learned_beats_s, _) = best_of(cfg.repeat, || {
+        let mut fx = FeatureExtractor::new(learned, audio.sample_rate)?;
+        fx.push(&audio.samples)?;
+        fx.finish(1.0)
+    })?;
     Ok(BenchReport {
         song: song.to_path_buf(),
         duration_s: audio.duration_s(),
         features_s,
+        learned_beats_s,
         end_to_end_s,
         num_frames: res.features.num_frames,
         tempo_bpm: res.features.tempo_bpm,
@@ -194,7 +213,10 @@ mod tests {
         };
         let r = time_song(&path, &cfg).unwrap();
         assert!((r.duration_s - 8.0).abs() < 1e-3, "{r:?}");
-        assert!(r.features_s > 0.0 && r.end_to_end_s > 0.0, "{r:?}");
+        assert!(
+            r.features_s > 0.0 && r.end_to_end_s > 0.0 && r.learned_beats_s > 0.0,
+            "{r:?}"
+        );
         assert_eq!(r.num_frames, 8 * 24 + 1);
         let text = r.to_string();
         assert!(

@@ -55,8 +55,22 @@ pub struct FeatureConfig {
     /// FFT arithmetic on the beat grid (default f32: 2.5x faster, onsets unaffected; see
     /// [`SpectrumPrecision`]). The feature grid always uses f64.
     pub beat_precision: SpectrumPrecision,
-    /// Tracker settings.
+    /// Tracker settings (of the librosa tracker).
     pub beat: BeatConfig,
+    /// Which beat tracker decides [`SongFeatures::beat_times`].
+    pub tracker: BeatTracker,
+}
+
+/// The beat trackers of [`FeatureExtractor`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BeatTracker {
+    /// librosa's `beat_track` reproduced exactly: onset envelope, global tempo with a
+    /// log-normal prior around 120 BPM, dynamic programming.
+    #[default]
+    Librosa,
+    /// choreo's beat network over the beat grid's mel spectrogram, decoded by a tempo/phase
+    /// DBN ([`crate::beat_net`]); needs the beat grid at 100 fps.
+    Learned,
 }
 
 impl FeatureConfig {
@@ -71,6 +85,7 @@ impl FeatureConfig {
             beat_fps: 100.0,
             beat_precision: SpectrumPrecision::F32,
             beat: BeatConfig::default(),
+            tracker: BeatTracker::Librosa,
         }
     }
 }
@@ -341,20 +356,24 @@ impl FeatureExtractor {
         let (feat, beat) = (&mut self.feat, self.beat.as_mut());
         // The feature grid (MFCC, delta, onset) and the beat grid (onset, tempo, DP) finish in
         // parallel, each parallel inside too.
-        let beat_work = move |mel_db: Option<&[f32]>| -> (Vec<f32>, crate::beat::Beats) {
-            let env = match (beat, mel_db) {
-                (Some(b), _) => {
-                    let beat_db = b.take_db(gain, cfg.top_db);
-                    onset_strength(&beat_db, n_mels, cfg.n_fft, beat_hop, Aggregate::Median)
-                }
-                (None, Some(db)) => {
-                    onset_strength(db, n_mels, cfg.n_fft, beat_hop, Aggregate::Median)
-                }
-                (None, None) => Vec::new(),
+        let beat_work =
+            move |mel_db: Option<&[f32]>| -> Result<(Vec<f32>, crate::beat::Beats), AudioError> {
+                let owned;
+                let db: &[f32] = match (beat, mel_db) {
+                    (Some(b), _) => {
+                        owned = b.take_db(gain, cfg.top_db);
+                        &owned
+                    }
+                    (None, Some(db)) => db,
+                    (None, None) => &[],
+                };
+                let env = onset_strength(db, n_mels, cfg.n_fft, beat_hop, Aggregate::Median);
+                let beats = match cfg.tracker {
+                    BeatTracker::Librosa => beat_track(&env, sample_rate, beat_hop, &cfg.beat),
+                    BeatTracker::Learned => learned_beats(db, &cfg)?,
+                };
+                Ok((env, beats))
             };
-            let beats = beat_track(&env, sample_rate, beat_hop, &cfg.beat);
-            (env, beats)
-        };
         let mut feat_work = move || {
             let mel_db = feat.take_db(gain, cfg.top_db);
             let dct = Dct::new(n_mels, N_MFCC);
@@ -369,13 +388,14 @@ impl FeatureExtractor {
             let onset = onset_strength(&mel_db, n_mels, cfg.n_fft, feat_hop, Aggregate::Mean);
             (mel_db, mfcc, onset)
         };
-        let ((mel_db, mfcc, onset), (beat_onset, beats)) = if cfg.beat_fps != cfg.fps {
+        let ((mel_db, mfcc, onset), beat_result) = if cfg.beat_fps != cfg.fps {
             rayon::join(feat_work, move || beat_work(None))
         } else {
             let f = feat_work();
             let b = beat_work(Some(&f.0));
             (f, b)
         };
+        let (beat_onset, beats) = beat_result?;
         let mfcc_delta = delta(&mfcc, cfg.delta_width)?;
         // librosa.frames_to_time: frame * hop / sr.
         let beat_times: Vec<f64> = beats
@@ -406,6 +426,66 @@ impl FeatureExtractor {
             },
         ))
     }
+}
+
+/// Beats of the learned tracker from the beat grid's dB mel spectrogram.
+fn learned_beats(db: &[f32], cfg: &FeatureConfig) -> Result<crate::beat::Beats, AudioError> {
+    if cfg.beat_fps != crate::beat_input::BEAT_FPS {
+        return Err(AudioError::InvalidParameter(format!(
+            "the learned beat tracker needs a {} fps beat grid, not {}",
+            crate::beat_input::BEAT_FPS,
+            cfg.beat_fps
+        )));
+    }
+    let input = crate::beat_input::from_mel_db(db, cfg.n_mels)?;
+    let tracked = crate::beat_net::shipped()?.track(&input, &crate::beat_net::dbn_config())?;
+    let frames = tracked
+        .beats
+        .iter()
+        .map(|t| (t * cfg.beat_fps).round() as usize)
+        .collect();
+    Ok(crate::beat::Beats {
+        bpm: tracked.tempo_bpm,
+        frames,
+    })
+}
+
+/// The beat grid's dB mel spectrogram of `audio` (frame-major, `cfg.n_mels` per frame, top
+/// `cfg.top_db` dB kept): what both beat trackers read, computed as [`FeatureExtractor`]
+/// computes it.
+pub fn beat_grid_db(audio: &Audio, cfg: &FeatureConfig) -> Result<Vec<f32>, AudioError> {
+    let grid = FrameGrid::new(audio.sample_rate, cfg.beat_fps)?;
+    if cfg.n_mels == 0 {
+        return Err(AudioError::InvalidParameter("n_mels must be > 0".into()));
+    }
+    let fb = MelFilterbank::slaney(
+        audio.sample_rate,
+        cfg.n_fft,
+        cfg.n_mels,
+        0.0,
+        f64::from(audio.sample_rate) / 2.0,
+    );
+    let mut state = GridState::new(grid, cfg.n_fft, cfg.beat_precision)?;
+    for chunk in audio.samples.chunks(FeatureExtractor::BATCH_SAMPLES) {
+        state.push(&fb, chunk)?;
+    }
+    let mut tmp = vec![0.0; cfg.n_mels];
+    state.finish(&fb, &mut tmp)?;
+    Ok(state.take_db(1.0, cfg.top_db))
+}
+
+/// The learned beat tracker's input for `audio`, which must be at 44.1 kHz (what
+/// [`crate::prepare`] and the MIDI renderer give): [`crate::beat_input::from_mel_db`] of
+/// [`beat_grid_db`].
+pub fn beat_input(audio: &Audio) -> Result<crate::beat_input::BeatInput, AudioError> {
+    if audio.sample_rate != TARGET_RATE {
+        return Err(AudioError::InvalidParameter(format!(
+            "the beat tracker needs {TARGET_RATE} Hz audio, got {} Hz",
+            audio.sample_rate
+        )));
+    }
+    let cfg = FeatureConfig::new(24.0);
+    crate::beat_input::from_mel_db(&beat_grid_db(audio, &cfg)?, cfg.n_mels)
 }
 
 /// Features of `audio` at `fps` frames per second with the default settings.

@@ -19,7 +19,11 @@
 //! frame (see [`features`]), so a 2-hour file stays within a few hundred MB.
 
 pub mod beat;
+pub mod beat_continuity;
+pub mod beat_dbn;
 pub mod beat_eval;
+pub mod beat_input;
+pub mod beat_net;
 pub mod bench;
 pub mod decode;
 mod error;
@@ -45,7 +49,7 @@ use std::path::Path;
 
 pub use decode::{Audio, StreamInfo};
 pub use error::AudioError;
-pub use features::{FeatureConfig, SongFeatures};
+pub use features::{BeatTracker, FeatureConfig, SongFeatures};
 pub use loudness::{Loudness, NormalizeConfig};
 pub use report::{BeatTable, SongSummary};
 
@@ -68,6 +72,14 @@ pub fn prepare_with(path: &Path, cfg: &NormalizeConfig) -> Result<(Audio, Loudne
     let loud = loudness::measure(&audio.samples, audio.sample_rate)?;
     loudness::apply_gain(&mut audio.samples, loud.gain(cfg));
     Ok((audio, loud))
+}
+
+/// Beats and downbeats of the song at `path` by the shipped beat network ([`beat_net`]):
+/// decoded, resampled and normalised as [`prepare`] does, then tracked.
+pub fn track_beats_file(path: &Path) -> Result<beat_net::LearnedBeats, AudioError> {
+    let audio = prepare(path)?;
+    let input = features::beat_input(&audio)?;
+    beat_net::shipped()?.track(&input, &beat_net::dbn_config())
 }
 
 /// Summary of a streamed analysis.

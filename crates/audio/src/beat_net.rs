@@ -1,0 +1,425 @@
+//! The learned beat tracker: a small temporal convolutional network turns the beat input
+//! ([`crate::beat_input`]) into beat and downbeat probabilities per frame, and the dynamic
+//! Bayesian network ([`crate::beat_dbn`]) turns those into beat times.
+//!
+//! The network is trained by `choreo-train` (`beat_net`, with burn); this module runs the
+//! exported weights with plain loops, no burn. Weight file (safetensors, f32, every tensor
+//! 2-D): `norm.mean`, `norm.std` `[1, inputs]`; `conv0.weight` `[C, inputs * 3]` (the
+//! `[out, in, k]` kernel flattened), `conv0.bias` `[1, C]`; for each block `i`
+//! `block{i}.dilated.weight` `[C, C * K]`, `block{i}.dilated.bias`, `block{i}.mix.weight`
+//! `[C, C]`, `block{i}.mix.bias`; `out.weight` `[2, C]`, `out.bias` `[1, 2]`. Metadata `kernel`
+//! gives `K`; the number of blocks is read from the names; block `i` has dilation `2^i`.
+
+use std::collections::HashMap;
+
+use safetensors::{Dtype, SafeTensors};
+
+use crate::AudioError;
+use crate::beat_dbn::{self, DbnConfig};
+use crate::beat_input::{BEAT_FPS, BeatInput, N_INPUTS};
+use crate::simd::avx2_dispatch;
+
+/// Beat probability below which a frame at the start or end of a song counts as no music.
+const ACTIVE: f32 = 0.1;
+
+/// Largest network accepted from a file (weights are in memory anyway; this bounds the work
+/// per frame a file can ask for).
+const MAX_CHANNELS: usize = 256;
+const MAX_BLOCKS: usize = 12;
+const MAX_KERNEL: usize = 15;
+
+/// One "same"-padded 1-D convolution, weights stored tap-major for the inner loop:
+/// `w[(tap * inputs + i) * outputs + o]`.
+#[derive(Debug, Clone)]
+struct Conv {
+    w: Vec<f32>,
+    bias: Vec<f32>,
+    inputs: usize,
+    outputs: usize,
+    kernel: usize,
+    dilation: usize,
+}
+
+impl Conv {
+    /// From `[out, in * k]` (PyTorch order) weights.
+    fn new(weight: &[f32], bias: Vec<f32>, inputs: usize, kernel: usize, dilation: usize) -> Self {
+        let outputs = bias.len();
+        let mut w = vec![0f32; kernel * inputs * outputs];
+        for o in 0..outputs {
+            for i in 0..inputs {
+                for k in 0..kernel {
+                    w[(k * inputs + i) * outputs + o] = weight[(o * inputs + i) * kernel + k];
+                }
+            }
+        }
+        Self {
+            w,
+            bias,
+            inputs,
+            outputs,
+            kernel,
+            dilation,
+        }
+    }
+
+    /// `y = conv(x)` for frame-major `x` (`frames * inputs`) into `y` (`frames * outputs`),
+    /// in blocks of frames across threads (each output frame reads only `x`).
+    fn apply(&self, x: &[f32], frames: usize, y: &mut Vec<f32>) {
+        use rayon::prelude::*;
+        y.clear();
+        y.resize(frames * self.outputs, 0.0);
+        y.par_chunks_mut(PARALLEL_FRAMES * self.outputs)
+            .enumerate()
+            .for_each(|(b, block)| conv_kernel(self, x, frames, b * PARALLEL_FRAMES, block));
+    }
+}
+
+/// Frames per parallel block of a convolution.
+const PARALLEL_FRAMES: usize = 2048;
+
+avx2_dispatch! {
+    /// Output frames `first..` of the convolution into `y`.
+    fn conv_kernel(c: &Conv, x: &[f32], frames: usize, first: usize, y: &mut [f32]) {
+        let (ni, no) = (c.inputs, c.outputs);
+        let half = (c.kernel / 2) as i64;
+        for (t, out) in y.chunks_exact_mut(no).enumerate() {
+            let t = first + t;
+            out.copy_from_slice(&c.bias);
+            for k in 0..c.kernel {
+                let src = t as i64 + (k as i64 - half) * c.dilation as i64;
+                if src < 0 || src >= frames as i64 {
+                    continue;
+                }
+                let row = &x[src as usize * ni..(src as usize + 1) * ni];
+                let taps = &c.w[k * ni * no..(k + 1) * ni * no];
+                for (&v, w) in row.iter().zip(taps.chunks_exact(no)) {
+                    for (o, w) in out.iter_mut().zip(w) {
+                        *o += v * w;
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn elu(v: &mut [f32]) {
+    for x in v {
+        if *x < 0.0 {
+            *x = x.exp_m1();
+        }
+    }
+}
+
+/// A loaded beat network.
+#[derive(Debug, Clone)]
+pub struct BeatNet {
+    mean: Vec<f32>,
+    std: Vec<f32>,
+    conv0: Conv,
+    blocks: Vec<(Conv, Conv)>,
+    out: Conv,
+}
+
+/// Beat and downbeat probabilities per frame at [`BEAT_FPS`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct BeatActivation {
+    pub beat: Vec<f32>,
+    pub downbeat: Vec<f32>,
+}
+
+/// Beats found by the learned tracker.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearnedBeats {
+    /// Beat times (s).
+    pub beats: Vec<f64>,
+    /// The beats that start a bar (s): those with the highest mean downbeat probability
+    /// among the bar's possible phases.
+    pub downbeats: Vec<f64>,
+    /// Median tempo of the beats (BPM); 0 with fewer than two beats.
+    pub tempo_bpm: f64,
+}
+
+impl BeatNet {
+    /// Parses a weight file (`name` labels errors).
+    pub fn from_safetensors(name: &str, bytes: &[u8]) -> Result<Self, AudioError> {
+        let err = |reason: String| AudioError::InvalidParameter(format!("{name}: {reason}"));
+        let st =
+            SafeTensors::deserialize(bytes).map_err(|e| err(format!("not safetensors: {e}")))?;
+        let (_, meta) =
+            SafeTensors::read_metadata(bytes).map_err(|e| err(format!("not safetensors: {e}")))?;
+        let meta: HashMap<String, String> = meta.metadata().clone().unwrap_or_default();
+        let kernel: usize = meta
+            .get("kernel")
+            .and_then(|k| k.parse().ok())
+            .ok_or_else(|| err("metadata `kernel` missing or not a number".into()))?;
+        if kernel.is_multiple_of(2) || kernel > MAX_KERNEL {
+            return Err(err(format!(
+                "kernel {kernel}: expected odd, at most {MAX_KERNEL}"
+            )));
+        }
+        let get = |tensor: &str, rows: usize, cols: usize| -> Result<Vec<f32>, AudioError> {
+            let t = st
+                .tensor(tensor)
+                .map_err(|_| err(format!("tensor {tensor} missing")))?;
+            if t.dtype() != Dtype::F32 || t.shape() != [rows, cols] {
+                return Err(err(format!(
+                    "tensor {tensor}: {:?} {:?}, expected F32 [{rows}, {cols}]",
+                    t.dtype(),
+                    t.shape()
+                )));
+            }
+            let v: Vec<f32> = t
+                .data()
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect();
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(err(format!("tensor {tensor}: NaN or infinity")));
+            }
+            Ok(v)
+        };
+        let channels = st
+            .tensor("conv0.bias")
+            .map_err(|_| err("tensor conv0.bias missing".into()))?
+            .shape()
+            .last()
+            .copied()
+            .unwrap_or(0);
+        if channels == 0 || channels > MAX_CHANNELS {
+            return Err(err(format!(
+                "{channels} channels: expected 1-{MAX_CHANNELS}"
+            )));
+        }
+        let c = channels;
+        let mean = get("norm.mean", 1, N_INPUTS)?;
+        let std = get("norm.std", 1, N_INPUTS)?;
+        if std.iter().any(|&s| s <= 0.0) {
+            return Err(err("tensor norm.std: not all positive".into()));
+        }
+        let conv0 = Conv::new(
+            &get("conv0.weight", c, N_INPUTS * 3)?,
+            get("conv0.bias", 1, c)?,
+            N_INPUTS,
+            3,
+            1,
+        );
+        let mut blocks = Vec::new();
+        while st
+            .tensor(&format!("block{}.dilated.weight", blocks.len()))
+            .is_ok()
+        {
+            let i = blocks.len();
+            if i >= MAX_BLOCKS {
+                return Err(err(format!("more than {MAX_BLOCKS} blocks")));
+            }
+            let dilated = Conv::new(
+                &get(&format!("block{i}.dilated.weight"), c, c * kernel)?,
+                get(&format!("block{i}.dilated.bias"), 1, c)?,
+                c,
+                kernel,
+                1 << i,
+            );
+            let mix = Conv::new(
+                &get(&format!("block{i}.mix.weight"), c, c)?,
+                get(&format!("block{i}.mix.bias"), 1, c)?,
+                c,
+                1,
+                1,
+            );
+            blocks.push((dilated, mix));
+        }
+        let out = Conv::new(&get("out.weight", 2, c)?, get("out.bias", 1, 2)?, c, 1, 1);
+        Ok(Self {
+            mean,
+            std,
+            conv0,
+            blocks,
+            out,
+        })
+    }
+
+    /// Trained parameters.
+    pub fn parameters(&self) -> usize {
+        let n = |c: &Conv| c.w.len() + c.bias.len();
+        n(&self.conv0) + n(&self.out) + self.blocks.iter().map(|(a, b)| n(a) + n(b)).sum::<usize>()
+    }
+
+    /// Beat and downbeat probabilities of every frame of `input`.
+    pub fn activation(&self, input: &BeatInput) -> BeatActivation {
+        let frames = input.num_frames;
+        let x: Vec<f32> = input
+            .values
+            .chunks_exact(N_INPUTS)
+            .flat_map(|row| {
+                row.iter()
+                    .zip(&self.mean)
+                    .zip(&self.std)
+                    .map(|((v, m), s)| (v - m) / s)
+            })
+            .collect();
+        let mut h = Vec::new();
+        self.conv0.apply(&x, frames, &mut h);
+        elu(&mut h);
+        let (mut y, mut z) = (Vec::new(), Vec::new());
+        for (dilated, mix) in &self.blocks {
+            dilated.apply(&h, frames, &mut y);
+            elu(&mut y);
+            mix.apply(&y, frames, &mut z);
+            for (a, b) in h.iter_mut().zip(&z) {
+                *a += b;
+            }
+        }
+        self.out.apply(&h, frames, &mut y);
+        let sigmoid = |v: f32| 1.0 / (1.0 + (-v).exp());
+        BeatActivation {
+            beat: y.chunks_exact(2).map(|p| sigmoid(p[0])).collect(),
+            downbeat: y.chunks_exact(2).map(|p| sigmoid(p[1])).collect(),
+        }
+    }
+
+    /// Beats, downbeats and tempo of `input`: the activation decoded by the DBN in
+    /// `min_bpm`-`max_bpm`.
+    pub fn track(&self, input: &BeatInput, cfg: &DbnConfig) -> Result<LearnedBeats, AudioError> {
+        let act = self.activation(input);
+        // Only the stretch between the first and the last confident frame is decoded, so
+        // silence before, after or instead of the music gets no beats (madmom does the same).
+        let confident = |a: &f32| *a >= ACTIVE;
+        let frames = match (
+            act.beat.iter().position(confident),
+            act.beat.iter().rposition(confident),
+        ) {
+            (Some(first), Some(last)) => beat_dbn::decode(&act.beat[first..=last], cfg)?
+                .into_iter()
+                .map(|k| k + first)
+                .collect(),
+            _ => Vec::new(),
+        };
+        let beats: Vec<f64> = frames.iter().map(|&k| BeatInput::time(k)).collect();
+        let downbeats = pick_downbeats(&frames, &act.downbeat)
+            .into_iter()
+            .map(BeatInput::time)
+            .collect();
+        Ok(LearnedBeats {
+            tempo_bpm: median_tempo(&beats),
+            beats,
+            downbeats,
+        })
+    }
+}
+
+/// The weights shipped with choreo (`models/beats/`, trained by `choreo audio beat-train`).
+const SHIPPED: &[u8] = include_bytes!("../../../models/beats/weights.safetensors");
+
+/// The shipped network, parsed on first use.
+pub fn shipped() -> Result<&'static BeatNet, AudioError> {
+    static NET: std::sync::OnceLock<Result<BeatNet, String>> = std::sync::OnceLock::new();
+    NET.get_or_init(|| {
+        BeatNet::from_safetensors("the shipped beat network", SHIPPED).map_err(|e| e.to_string())
+    })
+    .as_ref()
+    .map_err(|e| AudioError::InvalidParameter(e.clone()))
+}
+
+impl LearnedBeats {
+    /// A table for people: tempo, then one line per beat (time, frame at `fps`, and whether
+    /// it starts a bar).
+    pub fn table(&self, fps: f64) -> String {
+        use std::fmt::Write;
+        let mut out = format!(
+            "# tempo {:.2} BPM, {} beats, {} downbeats (learned tracker)\n# time_s\tframe@{fps}fps\tdownbeat\n",
+            self.tempo_bpm,
+            self.beats.len(),
+            self.downbeats.len()
+        );
+        let mut downs = self.downbeats.iter().peekable();
+        for &t in &self.beats {
+            let down = downs.peek().is_some_and(|&&d| d == t);
+            if down {
+                downs.next();
+            }
+            let _ = writeln!(
+                out,
+                "{t:.3}\t{}\t{}",
+                (t * fps).round() as i64,
+                u8::from(down)
+            );
+        }
+        out
+    }
+}
+
+/// The default decoder settings for the learned activation.
+///
+/// madmom's settings plus a log-normal tempo prior of librosa's width (centre 120 BPM, one
+/// octave), paid per beat: on the held-out MIDI songs it changes nothing (F 0.810 either
+/// way), on the 97 BPM sonic-pi loops it turns one double-tempo answer into the right one.
+pub fn dbn_config() -> DbnConfig {
+    DbnConfig {
+        tempo_prior: Some((120.0, 1.0)),
+        ..DbnConfig::new(BEAT_FPS)
+    }
+}
+
+/// Downbeats among `beats` (frames): the meter (3 or 4 beats a bar) and phase whose beats have
+/// the highest mean downbeat probability.
+fn pick_downbeats(beats: &[usize], downbeat: &[f32]) -> Vec<usize> {
+    let p = |k: usize| f64::from(downbeat.get(k).copied().unwrap_or(0.0));
+    let mut best = (f64::NEG_INFINITY, 4usize, 0usize);
+    for meter in [3usize, 4] {
+        for phase in 0..meter {
+            let picked: Vec<f64> = beats
+                .iter()
+                .skip(phase)
+                .step_by(meter)
+                .map(|&k| p(k))
+                .collect();
+            if picked.is_empty() {
+                continue;
+            }
+            let mean = picked.iter().sum::<f64>() / picked.len() as f64;
+            // A 3/4 reading must clearly win: 4/4 is far more common.
+            let score = if meter == 3 { mean - 0.05 } else { mean };
+            if score > best.0 {
+                best = (score, meter, phase);
+            }
+        }
+    }
+    beats.iter().copied().skip(best.2).step_by(best.1).collect()
+}
+
+/// Median inter-beat tempo (BPM); 0 with fewer than two beats.
+pub fn median_tempo(beats: &[f64]) -> f64 {
+    let mut gaps: Vec<f64> = beats
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|g| *g > 0.0)
+        .collect();
+    if gaps.is_empty() {
+        return 0.0;
+    }
+    gaps.sort_by(f64::total_cmp);
+    60.0 / gaps[gaps.len() / 2]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn downbeats_follow_the_strongest_phase() {
+        let beats: Vec<usize> = (0..16).map(|k| 10 + 50 * k).collect();
+        let mut down = vec![0.1f32; 900];
+        for &b in beats.iter().skip(1).step_by(4) {
+            down[b] = 0.9;
+        }
+        assert_eq!(pick_downbeats(&beats, &down), vec![60, 260, 460, 660]);
+        assert_eq!(median_tempo(&[0.0, 0.5, 1.0, 1.6]), 120.0);
+        assert_eq!(median_tempo(&[1.0]), 0.0);
+    }
+
+    #[test]
+    fn corrupt_weight_files_are_refused_by_name() {
+        let e = BeatNet::from_safetensors("beats.safetensors", b"nonsense").unwrap_err();
+        assert!(e.to_string().contains("beats.safetensors"), "{e}");
+    }
+}
