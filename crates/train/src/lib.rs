@@ -27,6 +27,7 @@
 #![forbid(unsafe_code)]
 
 mod adam;
+pub mod beat_net;
 pub mod bench;
 pub mod classifier;
 #[cfg(test)]
