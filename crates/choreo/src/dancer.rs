@@ -9,7 +9,7 @@
 
 use std::path::{Path, PathBuf};
 
-use choreo_audio::{FeatureConfig, FileAnalysis, NormalizeConfig, SongFeatures};
+use choreo_audio::{BeatTracker, FeatureConfig, FileAnalysis, NormalizeConfig, SongFeatures};
 use choreo_data::prep::Preprocessing;
 use choreo_data::retime::{RetimeParams, beat_sync};
 use choreo_model::{BoneConstraint, Checkpoint, GenerateRequest, Precision, Sampler};
@@ -286,15 +286,29 @@ impl Dancer {
     }
 
     /// Decodes and analyses a song on the model's frame grid (44.1 kHz, -23 LUFS, MFCC + delta
-    /// and beats); `progress(fraction)` follows the decoding.
+    /// and beats by the librosa tracker, as the shipped model was trained); `progress(fraction)`
+    /// follows the decoding.
     pub fn analyze(
         &self,
         song: &Path,
         progress: &mut dyn FnMut(f64),
     ) -> Result<FileAnalysis, ChoreoError> {
+        self.analyze_with(song, BeatTracker::Librosa, progress)
+    }
+
+    /// [`Dancer::analyze`] with the beats of `tracker`.
+    pub fn analyze_with(
+        &self,
+        song: &Path,
+        tracker: BeatTracker,
+        progress: &mut dyn FnMut(f64),
+    ) -> Result<FileAnalysis, ChoreoError> {
         choreo_audio::analyze_file_with(
             song,
-            &FeatureConfig::new(self.fps()),
+            &FeatureConfig {
+                tracker,
+                ..FeatureConfig::new(self.fps())
+            },
             &NormalizeConfig::default(),
             progress,
         )

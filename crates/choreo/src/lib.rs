@@ -26,6 +26,8 @@
 
 #![forbid(unsafe_code)]
 
+#[cfg(feature = "train")]
+pub mod beat_training;
 pub mod dancer;
 mod default_model;
 mod error;

@@ -46,14 +46,50 @@ pub enum Command {
         /// Frame rate of the printed beat frames.
         #[arg(long, default_value_t = 24.0)]
         fps: f64,
+        /// Which tracker: `librosa` (librosa's dynamic programming, reproduced exactly; what
+        /// `generate` and the corpus use today) or `learned` (choreo's beat network and a
+        /// tempo/phase DBN; also prints downbeats).
+        #[arg(long, value_enum, default_value_t = Tracker::Librosa)]
+        tracker: Tracker,
     },
+    /// Train the learned beat tracker on MIDI songs (see `beat-train --help`).
+    #[cfg(feature = "train")]
+    BeatTrain(crate::cmd_beats::TrainArgs),
+    /// Score the learned beat tracker on MIDI songs, leave-songs-out.
+    #[cfg(feature = "train")]
+    BeatEval(crate::cmd_beats::EvalArgs),
+}
+
+/// Beat trackers `choreo audio beats` can run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Tracker {
+    Librosa,
+    Learned,
+}
+
+impl From<Tracker> for choreo_audio::BeatTracker {
+    fn from(t: Tracker) -> Self {
+        match t {
+            Tracker::Librosa => Self::Librosa,
+            Tracker::Learned => Self::Learned,
+        }
+    }
 }
 
 pub fn run(cmd: Command) -> anyhow::Result<()> {
     match cmd {
         Command::Info { file } => info(&file),
         Command::Features { file, output, fps } => features(&file, &output, fps),
-        Command::Beats { file, click, fps } => beats(&file, click.as_deref(), fps),
+        Command::Beats {
+            file,
+            click,
+            fps,
+            tracker,
+        } => beats(&file, click.as_deref(), fps, tracker),
+        #[cfg(feature = "train")]
+        Command::BeatTrain(args) => crate::cmd_beats::train_cmd(args),
+        #[cfg(feature = "train")]
+        Command::BeatEval(args) => crate::cmd_beats::eval_cmd(args),
     }
 }
 
@@ -106,11 +142,24 @@ fn features(file: &Path, output: &Path, fps: f64) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn beats(file: &Path, click: Option<&Path>, fps: f64) -> anyhow::Result<()> {
-    let a = analyze(file, fps)?;
-    print!("{}", a.features.beat_table());
+fn beats(file: &Path, click: Option<&Path>, fps: f64, tracker: Tracker) -> anyhow::Result<()> {
+    let times = match tracker {
+        Tracker::Librosa => {
+            let a = analyze(file, fps)?;
+            print!("{}", a.features.beat_table());
+            a.features.beat_times
+        }
+        Tracker::Learned => {
+            let pb = bar("tracking beats");
+            let tracked = choreo_audio::track_beats_file(file);
+            pb.finish_and_clear();
+            let tracked = tracked?;
+            print!("{}", tracked.table(fps));
+            tracked.beats
+        }
+    };
     if let Some(out) = click {
-        wav::write_click_track(file, &a.features.beat_times, out)?;
+        wav::write_click_track(file, &times, out)?;
         eprintln!("click track written to {}", out.display());
     }
     Ok(())

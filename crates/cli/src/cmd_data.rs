@@ -67,6 +67,10 @@ pub struct BuildArgs {
     /// pelvis bounce on the beat (the moves are still chosen by --intensity-weight).
     #[arg(long)]
     no_expression: bool,
+    /// Beat tracker of every song: `librosa` (the shipped corpus) or `learned` (choreo's beat
+    /// network; see `choreo audio beats --help`). Its beats place every move.
+    #[arg(long, value_enum, default_value_t = crate::cmd_audio::Tracker::Librosa)]
+    beats: crate::cmd_audio::Tracker,
 }
 
 pub fn run(cmd: Command) -> anyhow::Result<()> {
@@ -93,6 +97,7 @@ fn build_cmd(args: BuildArgs) -> anyhow::Result<()> {
     let mut cfg = BuildConfig {
         seed: args.seed,
         max_song_seconds: args.max_seconds,
+        beats: args.beats.into(),
         cache_dir: Some(args.cache.unwrap_or_else(|| args.out.join("cache"))),
         ..BuildConfig::default()
     };

@@ -81,6 +81,11 @@ pub struct Args {
     /// not, so the default is 1.
     #[arg(long, default_value_t = 1.0)]
     music_guidance: f32,
+    /// Beat tracker: `librosa` (what the shipped model was trained with) or `learned` (choreo's
+    /// beat network; fewer tempo-octave and off-beat errors, see `choreo audio beats --help`).
+    /// The beats feed the model and the retiming onto the music.
+    #[arg(long, value_enum, default_value_t = crate::cmd_audio::Tracker::Librosa)]
+    beats: crate::cmd_audio::Tracker,
     /// Also draw the dance with the song into this file (.mp4, .gif or .png; see `choreo
     /// render --help`, which draws it the same way from the written dance files).
     #[arg(long)]
@@ -115,7 +120,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None,
     );
     bar.set_message("analysing");
-    let song = dancer.analyze(&args.music, &mut |f| bar.set_position((f * 1000.0) as u64))?;
+    let song = dancer.analyze_with(&args.music, args.beats.into(), &mut |f| {
+        bar.set_position((f * 1000.0) as u64)
+    })?;
     let analysed_s = started.elapsed().as_secs_f64();
     if song.truncated {
         bar.suspend(|| {

@@ -7,6 +7,8 @@ use clap::{Parser, Subcommand};
 
 mod args;
 mod cmd_audio;
+#[cfg(feature = "train")]
+mod cmd_beats;
 mod cmd_data;
 #[cfg(feature = "train")]
 mod cmd_eval;

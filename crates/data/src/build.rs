@@ -93,6 +93,8 @@ pub struct BuildConfig {
     pub cache_dir: Option<PathBuf>,
     /// Songs with fewer detected beats are skipped (default 8).
     pub min_beats: usize,
+    /// The beat tracker every song's beats come from (default: librosa's).
+    pub beats: choreo_audio::BeatTracker,
 }
 
 impl Default for BuildConfig {
@@ -107,6 +109,7 @@ impl Default for BuildConfig {
             max_song_seconds: None,
             cache_dir: None,
             min_beats: 8,
+            beats: choreo_audio::BeatTracker::Librosa,
         }
     }
 }
@@ -327,7 +330,7 @@ pub fn build(
             });
             event
         };
-        let analysed = match analyze(&song.source, cfg.cache_dir.as_deref()) {
+        let analysed = match analyze(&song.source, cfg.cache_dir.as_deref(), cfg.beats) {
             Ok(a) => a,
             Err(e) => {
                 // One undecodable song must not sink a corpus of fifty.

@@ -8,7 +8,9 @@
 
 use crate::DataError;
 use crate::corpus::{FPS, Music, atomic_write};
-use choreo_audio::{Audio, NormalizeConfig, decode, features, loudness, midi, resample};
+use choreo_audio::{
+    Audio, BeatTracker, FeatureConfig, NormalizeConfig, decode, features, loudness, midi, resample,
+};
 use npyz::WriterBuilder;
 use std::path::{Path, PathBuf};
 
@@ -54,10 +56,23 @@ pub struct AnalysedSong {
     pub cached: bool,
 }
 
-/// Features of `source`, from `cache_dir` when present there, else computed and cached.
-pub fn analyze(source: &MusicSource, cache_dir: Option<&Path>) -> Result<AnalysedSong, DataError> {
+/// Features of `source` with the beats of `tracker`, from `cache_dir` when present there,
+/// else computed and cached.
+pub fn analyze(
+    source: &MusicSource,
+    cache_dir: Option<&Path>,
+    tracker: BeatTracker,
+) -> Result<AnalysedSong, DataError> {
     let cache_path = match cache_dir {
-        Some(dir) => Some(dir.join(format!("{}-{}.npz", source.name(), cache_key(source)?))),
+        Some(dir) => Some(dir.join(format!(
+            "{}-{}{}.npz",
+            source.name(),
+            cache_key(source)?,
+            match tracker {
+                BeatTracker::Librosa => "",
+                BeatTracker::Learned => "-learned",
+            }
+        ))),
         None => None,
     };
     if let Some(path) = cache_path.as_deref().filter(|p| p.exists()) {
@@ -84,7 +99,13 @@ pub fn analyze(source: &MusicSource, cache_dir: Option<&Path>) -> Result<Analyse
             )
         }
     };
-    let f = features::analyze(&audio, FPS)?;
+    let f = features::analyze_with(
+        &audio,
+        &FeatureConfig {
+            tracker,
+            ..FeatureConfig::new(FPS)
+        },
+    )?;
     let music = Music {
         mfcc: (0..f.num_frames).map(|k| f.mfcc26(k)).collect(),
         beat_times: f.beat_times.clone(),

@@ -66,6 +66,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         lf / ours.features_s
     );
     println!(
+        "  with choreo's learned beats:        {:>8.3} s  -> choreo is {:.1}x faster",
+        ours.learned_beats_s,
+        lf / ours.learned_beats_s
+    );
+    println!(
         "librosa load(sr=44100) + features:   {lt:>8.3} s  -> choreo end to end is {:.1}x faster",
         lt / ours.end_to_end_s
     );
