@@ -103,19 +103,24 @@ pub fn decode(activation: &[f32], cfg: &DbnConfig) -> Result<Vec<usize>, AudioEr
     let mut offset = vec![0usize; n_tau];
     let mut back = vec![0u8; frames * n_tau];
     let mut starts = vec![0f64; n_tau];
+    let mut last = vec![0f64; n_tau];
     let obs_lambda = cfg.observation_lambda;
     for (t, &a) in activation.iter().enumerate() {
         let a = if a.is_finite() { f64::from(a) } else { 0.0 }.clamp(EPS, 1.0 - EPS);
         // Only the difference between beat and non-beat positions matters for the argmax.
         let boost = a.ln() - ((1.0 - a) / (obs_lambda - 1.0)).ln();
         if t > 0 {
+            // Each interval's last position, read once per frame.
+            for (i, (ring_t, l)) in ring.iter().zip(last.iter_mut()).enumerate() {
+                let tau = lo + i;
+                *l = ring_t[(offset[i] + tau - 1) % tau];
+            }
             for (to, sources) in incoming.iter().enumerate() {
                 let mut best = (f64::NEG_INFINITY, 0usize);
                 for &(from, l) in sources {
-                    let tau = lo + from;
-                    let last = ring[from][(offset[from] + tau - 1) % tau];
-                    if last + l > best.0 {
-                        best = (last + l, from);
+                    let v = last[from] + l;
+                    if v > best.0 {
+                        best = (v, from);
                     }
                 }
                 starts[to] = best.0;

@@ -22,6 +22,9 @@ use crate::simd::avx2_dispatch;
 /// Beat probability below which a frame at the start or end of a song counts as no music.
 const ACTIVE: f32 = 0.1;
 
+/// How far above the song's quietest frame (in bels) a frame must reach to count as sound.
+const SOUND_BELS: f32 = 2.0;
+
 /// Largest network accepted from a file (weights are in memory anyway; this bounds the work
 /// per frame a file can ask for).
 const MAX_CHANNELS: usize = 256;
@@ -281,12 +284,24 @@ impl BeatNet {
     /// `min_bpm`-`max_bpm`.
     pub fn track(&self, input: &BeatInput, cfg: &DbnConfig) -> Result<LearnedBeats, AudioError> {
         let act = self.activation(input);
-        // Only the stretch between the first and the last confident frame is decoded, so
-        // silence before, after or instead of the music gets no beats (madmom does the same).
-        let confident = |a: &f32| *a >= ACTIVE;
+        // Only the stretch between the first and the last frame that both sounds (some band
+        // 20 dB above the spectrogram's floor, where digital silence sits) and is confident is
+        // decoded, so silence before, after
+        // or instead of the music gets no beats (madmom trims by confidence alone).
+        let loudest: Vec<f32> = input
+            .values
+            .chunks_exact(N_INPUTS)
+            .map(|row| row[..N_INPUTS / 2].iter().copied().fold(f32::MIN, f32::max))
+            .collect();
+        let floor = input
+            .values
+            .chunks_exact(N_INPUTS)
+            .flat_map(|row| row[..N_INPUTS / 2].iter().copied())
+            .fold(f32::MAX, f32::min);
+        let confident = |k: &usize| act.beat[*k] >= ACTIVE && loudest[*k] > floor + SOUND_BELS;
         let frames = match (
-            act.beat.iter().position(confident),
-            act.beat.iter().rposition(confident),
+            (0..input.num_frames).find(confident),
+            (0..input.num_frames).rev().find(confident),
         ) {
             (Some(first), Some(last)) => beat_dbn::decode(&act.beat[first..=last], cfg)?
                 .into_iter()

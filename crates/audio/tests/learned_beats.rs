@@ -86,6 +86,10 @@ fn loops_of_known_tempo_get_fewer_octave_errors_than_librosa() {
         ));
     }
     let report = report.join("\n");
+    eprintln!(
+        "{right} of {} loops right (librosa: {right_librosa})\n{report}",
+        LOOPS.len()
+    );
     assert!(
         right >= 10 && right > right_librosa,
         "{right} vs {right_librosa}\n{report}"
