@@ -95,7 +95,10 @@ pub fn decode(activation: &[f32], cfg: &DbnConfig) -> Result<Vec<usize>, AudioEr
             incoming[to].push((from, l));
         }
     }
-    let beat_len = |tau: usize| ((tau as f64 / cfg.observation_lambda).ceil() as usize).max(1);
+    // Positions of each interval that are "the beat".
+    let beat_len: Vec<usize> = (lo..=hi)
+        .map(|tau| ((tau as f64 / cfg.observation_lambda).ceil() as usize).max(1))
+        .collect();
     // Ring buffers: delta[t][pos] lives at ring[t][(offset[t] + pos) % tau].
     let n_states: usize = (lo..=hi).sum();
     let init = -(n_states as f64).ln();
@@ -135,7 +138,7 @@ pub fn decode(activation: &[f32], cfg: &DbnConfig) -> Result<Vec<usize>, AudioEr
         }
         for (i, ring_t) in ring.iter_mut().enumerate() {
             let tau = lo + i;
-            for pos in 0..beat_len(tau) {
+            for pos in 0..beat_len[i] {
                 ring_t[(offset[i] + pos) % tau] += boost;
             }
         }
@@ -154,7 +157,7 @@ pub fn decode(activation: &[f32], cfg: &DbnConfig) -> Result<Vec<usize>, AudioEr
     }
     let mut in_beat = vec![false; frames];
     for t in (0..frames).rev() {
-        in_beat[t] = pos < beat_len(lo + i);
+        in_beat[t] = pos < beat_len[i];
         if t == 0 {
             break;
         }

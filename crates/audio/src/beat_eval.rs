@@ -43,10 +43,7 @@ pub fn score_midi(
     soundfont: &Path,
     window_s: f64,
 ) -> Result<MidiBeatScore, AudioError> {
-    let name = midi
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    let name = song_name(midi);
     let (mut audio, truth) = midi::render(midi, soundfont, RENDER_RATE)?;
     let loud = loudness::measure(&audio.samples, audio.sample_rate)?;
     loudness::apply_gain(&mut audio.samples, loud.gain(&NormalizeConfig::default()));
@@ -57,21 +54,36 @@ pub fn score_midi(
         &trim_beats(&feats.beat_times, MIN_BEAT_TIME_S),
         window_s,
     );
-    let truth_bpm = match (truth.first(), truth.last()) {
-        (Some(first), Some(last)) if truth.len() > 1 => {
-            60.0 * (truth.len() - 1) as f64 / (last - first)
-        }
-        _ => 0.0,
-    };
     Ok(MidiBeatScore {
         name,
-        truth_bpm,
+        truth_bpm: mean_bpm(&truth),
         tempo_bpm: feats.tempo_bpm,
         f_measure: f,
         audio,
         truth,
         estimated: feats.beat_times,
     })
+}
+
+/// mir_eval's default F-measure window (s).
+pub const WINDOW_S: f64 = 0.07;
+
+/// A song's name in score tables: its file stem.
+pub fn song_name(path: &Path) -> String {
+    path.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// Mean tempo (BPM) of increasing beat times, from the first to the last; 0 with fewer than
+/// two beats.
+pub fn mean_bpm(beats: &[f64]) -> f64 {
+    match (beats.first(), beats.last()) {
+        (Some(first), Some(last)) if beats.len() > 1 => {
+            60.0 * (beats.len() - 1) as f64 / (last - first)
+        }
+        _ => 0.0,
+    }
 }
 
 /// The MIDI files among `inputs`: files as given, folders expanded to their `.mid` files

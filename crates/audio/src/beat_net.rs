@@ -22,7 +22,8 @@ use crate::simd::avx2_dispatch;
 /// Beat probability below which a frame at the start or end of a song counts as no music.
 const ACTIVE: f32 = 0.1;
 
-/// How far above the song's quietest frame (in bels) a frame must reach to count as sound.
+/// How far above the spectrogram's floor (in bels) some band of a frame must reach for the
+/// frame to count as sound.
 const SOUND_BELS: f32 = 2.0;
 
 /// Largest network accepted from a file (weights are in memory anyway; this bounds the work
@@ -286,8 +287,8 @@ impl BeatNet {
         let act = self.activation(input);
         // Only the stretch between the first and the last frame that both sounds (some band
         // 20 dB above the spectrogram's floor, where digital silence sits) and is confident is
-        // decoded, so silence before, after
-        // or instead of the music gets no beats (madmom trims by confidence alone).
+        // decoded, so silence before, after or instead of the music gets no beats (madmom
+        // trims by confidence alone).
         let loudest: Vec<f32> = input
             .values
             .chunks_exact(N_INPUTS)
@@ -366,8 +367,9 @@ impl LearnedBeats {
 /// The default decoder settings for the learned activation.
 ///
 /// madmom's settings plus a log-normal tempo prior of librosa's width (centre 120 BPM, one
-/// octave), paid per beat: on the held-out MIDI songs it changes nothing (F 0.810 either
-/// way), on the 97 BPM sonic-pi loops it turns one double-tempo answer into the right one.
+/// octave), paid per beat. Measured with the first recipe's fold networks
+/// (`models/beats/README.md`): held-out MIDI F 0.810 with and without it; on the 97 BPM
+/// sonic-pi loops it turned one double-tempo answer into the right one.
 pub fn dbn_config() -> DbnConfig {
     DbnConfig {
         tempo_prior: Some((120.0, 1.0)),

@@ -139,7 +139,8 @@ impl SongFeatures {
 pub struct FeatureDetail {
     /// dB mel spectrogram on the feature grid, frame-major (`num_frames x n_mels`).
     pub mel_db: Vec<f32>,
-    /// Median onset envelope on the beat grid (what the tracker saw).
+    /// Median onset envelope on the beat grid (what the librosa tracker saw; empty with the
+    /// learned tracker, which reads the spectrogram itself).
     pub beat_onset: Vec<f32>,
     /// Beats as frames of the beat grid.
     pub beat_grid_frames: Vec<usize>,
@@ -205,6 +206,20 @@ impl GridState {
     }
 }
 
+/// The Slaney mel filterbank of both grids: `cfg.n_mels` bands from 0 Hz to Nyquist.
+fn filterbank(cfg: &FeatureConfig, sample_rate: u32) -> Result<MelFilterbank, AudioError> {
+    if cfg.n_mels == 0 {
+        return Err(AudioError::InvalidParameter("n_mels must be > 0".into()));
+    }
+    Ok(MelFilterbank::slaney(
+        sample_rate,
+        cfg.n_fft,
+        cfg.n_mels,
+        0.0,
+        f64::from(sample_rate) / 2.0,
+    ))
+}
+
 /// Streaming feature extractor: push 44.1 kHz mono samples, then [`Self::finish`].
 pub struct FeatureExtractor {
     cfg: FeatureConfig,
@@ -224,16 +239,7 @@ impl FeatureExtractor {
     pub fn new(cfg: FeatureConfig, sample_rate: u32) -> Result<Self, AudioError> {
         let feat_grid = FrameGrid::new(sample_rate, cfg.fps)?;
         let beat_grid = FrameGrid::new(sample_rate, cfg.beat_fps)?;
-        if cfg.n_mels == 0 {
-            return Err(AudioError::InvalidParameter("n_mels must be > 0".into()));
-        }
-        let fb = MelFilterbank::slaney(
-            sample_rate,
-            cfg.n_fft,
-            cfg.n_mels,
-            0.0,
-            f64::from(sample_rate) / 2.0,
-        );
+        let fb = filterbank(&cfg, sample_rate)?;
         let beat = if cfg.beat_fps == cfg.fps {
             None
         } else {
@@ -367,12 +373,17 @@ impl FeatureExtractor {
                     (None, Some(db)) => db,
                     (None, None) => &[],
                 };
-                let env = onset_strength(db, n_mels, cfg.n_fft, beat_hop, Aggregate::Median);
-                let beats = match cfg.tracker {
-                    BeatTracker::Librosa => beat_track(&env, sample_rate, beat_hop, &cfg.beat),
-                    BeatTracker::Learned => learned_beats(db, &cfg)?,
-                };
-                Ok((env, beats))
+                // Each tracker reads its own view of the spectrogram; only librosa's needs the
+                // onset envelope.
+                Ok(match cfg.tracker {
+                    BeatTracker::Librosa => {
+                        let env =
+                            onset_strength(db, n_mels, cfg.n_fft, beat_hop, Aggregate::Median);
+                        let beats = beat_track(&env, sample_rate, beat_hop, &cfg.beat);
+                        (env, beats)
+                    }
+                    BeatTracker::Learned => (Vec::new(), learned_beats(db, &cfg)?),
+                })
             };
         let mut feat_work = move || {
             let mel_db = feat.take_db(gain, cfg.top_db);
@@ -455,16 +466,7 @@ fn learned_beats(db: &[f32], cfg: &FeatureConfig) -> Result<crate::beat::Beats, 
 /// computes it.
 pub fn beat_grid_db(audio: &Audio, cfg: &FeatureConfig) -> Result<Vec<f32>, AudioError> {
     let grid = FrameGrid::new(audio.sample_rate, cfg.beat_fps)?;
-    if cfg.n_mels == 0 {
-        return Err(AudioError::InvalidParameter("n_mels must be > 0".into()));
-    }
-    let fb = MelFilterbank::slaney(
-        audio.sample_rate,
-        cfg.n_fft,
-        cfg.n_mels,
-        0.0,
-        f64::from(audio.sample_rate) / 2.0,
-    );
+    let fb = filterbank(cfg, audio.sample_rate)?;
     let mut state = GridState::new(grid, cfg.n_fft, cfg.beat_precision)?;
     for chunk in audio.samples.chunks(FeatureExtractor::BATCH_SAMPLES) {
         state.push(&fb, chunk)?;

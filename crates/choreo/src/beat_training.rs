@@ -10,23 +10,24 @@
 use std::path::{Path, PathBuf};
 
 use choreo_audio::beat_continuity::continuity_default;
-use choreo_audio::beat_eval::{MIN_BEAT_TIME_S, RENDER_RATE, SCORE_FPS, f_measure, trim_beats};
+use choreo_audio::beat_eval::{
+    MIN_BEAT_TIME_S, RENDER_RATE, SCORE_FPS, WINDOW_S, f_measure, mean_bpm, song_name, trim_beats,
+};
 use choreo_audio::beat_input::{BEAT_FPS, BeatInput, N_INPUTS};
 use choreo_audio::beat_net::{BeatNet, dbn_config};
 use choreo_audio::features::beat_input;
-use choreo_audio::midi::{MidiRenderer, Variation, read_midi, vary};
-use choreo_audio::{NormalizeConfig, loudness};
+use choreo_audio::midi::{BeatGrid, MidiRenderer, Variation, read_midi, vary};
+use choreo_audio::{Audio, NormalizeConfig, loudness};
 use choreo_train::beat_net::{BeatExample, BeatNetConfig, BeatNetProgress, BeatNetWeights, widen};
 
 use crate::ChoreoError;
 
-/// One rendered version of a MIDI song with its ground truth.
+/// The original rendering of a MIDI song, for scoring: the tracker's input, the ground truth
+/// and the baseline tracker's beats on the same audio.
 #[derive(Debug, Clone)]
 pub struct RenderedSong {
     /// The MIDI file.
     pub midi: PathBuf,
-    /// What was changed.
-    pub variation: Variation,
     /// The tracker's input frames.
     pub input: BeatInput,
     /// Beat times (s).
@@ -62,12 +63,13 @@ fn song_err(path: &Path, source: choreo_audio::AudioError) -> ChoreoError {
     }
 }
 
-/// Renders `midi` as `variation` with `renderer`, normalised to -23 LUFS like every song.
-pub fn render_song(
+/// `midi` as `variation`, rendered with `renderer` and normalised to -23 LUFS like every
+/// song, with its beat grid and the tracker's input.
+fn render(
     renderer: &MidiRenderer,
     midi: &Path,
     variation: Variation,
-) -> Result<RenderedSong, ChoreoError> {
+) -> Result<(Audio, BeatGrid, BeatInput), ChoreoError> {
     let bytes = read_midi(midi).map_err(|e| song_err(midi, e))?;
     let bytes = vary(midi, &bytes, &variation).map_err(|e| song_err(midi, e))?;
     let (mut audio, grid) = renderer
@@ -77,12 +79,34 @@ pub fn render_song(
         loudness::measure(&audio.samples, audio.sample_rate).map_err(|e| song_err(midi, e))?;
     loudness::apply_gain(&mut audio.samples, loud.gain(&NormalizeConfig::default()));
     let input = beat_input(&audio).map_err(|e| song_err(midi, e))?;
+    Ok((audio, grid, input))
+}
+
+/// A training example: `midi` rendered as `variation`, its beats and downbeats as widened
+/// per-frame targets.
+pub fn render_example(
+    renderer: &MidiRenderer,
+    midi: &Path,
+    variation: Variation,
+) -> Result<BeatExample, ChoreoError> {
+    let (_, grid, input) = render(renderer, midi, variation)?;
+    let n = input.num_frames;
+    Ok(BeatExample {
+        input: input.values,
+        beats: widen(&to_frames(&grid.beats, n), n),
+        downbeats: widen(&to_frames(&grid.downbeats, n), n),
+    })
+}
+
+/// `midi` as written, for [`score`]: with the librosa-equivalent tracker's beats on the same
+/// audio.
+pub fn render_song(renderer: &MidiRenderer, midi: &Path) -> Result<RenderedSong, ChoreoError> {
+    let (audio, grid, input) = render(renderer, midi, Variation::ORIGINAL)?;
     let librosa_beats = choreo_audio::features::analyze(&audio, SCORE_FPS)
         .map_err(|e| song_err(midi, e))?
         .beat_times;
     Ok(RenderedSong {
         midi: midi.to_path_buf(),
-        variation,
         input,
         beats: grid.beats,
         downbeats: grid.downbeats,
@@ -90,26 +114,31 @@ pub fn render_song(
     })
 }
 
-/// Renders every `(song, variation)` job with `renderer`, in parallel, in job order;
-/// `done` is called after each.
-pub fn render_songs(
-    renderer: &MidiRenderer,
+/// `render(song, variation)` for every job, in parallel, in job order; `done` is called
+/// after each.
+pub fn render_jobs<T: Send>(
     jobs: &[(PathBuf, Variation)],
+    render: &(dyn Fn(&Path, Variation) -> Result<T, ChoreoError> + Sync),
     done: &(dyn Fn() + Sync),
-) -> Result<Vec<RenderedSong>, ChoreoError> {
+) -> Result<Vec<T>, ChoreoError> {
     use rayon::prelude::*;
     jobs.par_iter()
         .map(|(midi, v)| {
-            let song = render_song(renderer, midi, *v);
+            let out = render(midi, *v);
             done();
-            song
+            out
         })
         .collect()
 }
 
+/// The fold of song `index` (in sorted order) among `folds` (which must be positive).
+pub fn fold_of(index: usize, folds: usize) -> usize {
+    index % folds.max(1)
+}
+
 /// Whether song `index` (in sorted order) is in `fold` of `folds`.
 pub fn in_fold(index: usize, fold: usize, folds: usize) -> bool {
-    folds > 0 && index % folds == fold
+    folds > 0 && fold_of(index, folds) == fold
 }
 
 /// Frames of `times` on the beat grid, inside `frames`.
@@ -122,25 +151,14 @@ fn to_frames(times: &[f64], frames: usize) -> Vec<usize> {
         .collect()
 }
 
-/// Trains the beat network on `songs`.
+/// Trains the beat network on `songs` (borrowed: folds pick subsets without copies).
 pub fn train(
     cfg: &BeatNetConfig,
-    songs: &[RenderedSong],
+    songs: &[&BeatExample],
     progress: &mut dyn FnMut(&BeatNetProgress),
 ) -> Result<BeatNetWeights, ChoreoError> {
-    let examples: Vec<BeatExample> = songs
-        .iter()
-        .map(|s| {
-            let n = s.input.num_frames;
-            BeatExample {
-                input: s.input.values.clone(),
-                beats: widen(&to_frames(&s.beats, n), n),
-                downbeats: widen(&to_frames(&s.downbeats, n), n),
-            }
-        })
-        .collect();
     Ok(choreo_train::beat_net::train_beat_net(
-        cfg, N_INPUTS, &examples, progress,
+        cfg, N_INPUTS, songs, progress,
     )?)
 }
 
@@ -174,30 +192,20 @@ pub fn score(net: &BeatNet, song: &RenderedSong) -> Result<SongBeatScore, Choreo
     let cont = continuity_default(&truth, &est);
     let base = trim_beats(&song.librosa_beats, MIN_BEAT_TIME_S);
     let base_cont = continuity_default(&truth, &base);
-    let truth_bpm = match (song.beats.first(), song.beats.last()) {
-        (Some(a), Some(b)) if song.beats.len() > 1 => {
-            60.0 * (song.beats.len() - 1) as f64 / (b - a)
-        }
-        _ => 0.0,
-    };
     Ok(SongBeatScore {
-        name: song
-            .midi
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default(),
-        truth_bpm,
+        name: song_name(&song.midi),
+        truth_bpm: mean_bpm(&song.beats),
         tempo_bpm: tracked.tempo_bpm,
-        f_measure: f_measure(&truth, &est, 0.07),
+        f_measure: f_measure(&truth, &est, WINDOW_S),
         cmlt: cont.cmlt,
         amlt: cont.amlt,
-        librosa_f: f_measure(&truth, &base, 0.07),
+        librosa_f: f_measure(&truth, &base, WINDOW_S),
         librosa_cmlt: base_cont.cmlt,
         librosa_amlt: base_cont.amlt,
         downbeat_f: f_measure(
             &trim_beats(&song.downbeats, MIN_BEAT_TIME_S),
             &trim_beats(&tracked.downbeats, MIN_BEAT_TIME_S),
-            0.07,
+            WINDOW_S,
         ),
     })
 }

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use choreo::beat_training::{
-    RenderedSong, in_fold, render_songs, score, train, training_variations,
+    fold_of, in_fold, render_example, render_jobs, render_song, score, train, training_variations,
 };
 use choreo_audio::beat_eval::midi_files;
 use choreo_audio::beat_net::BeatNet;
@@ -81,26 +81,28 @@ fn progress(len: usize, msg: &str) -> ProgressBar {
     pb
 }
 
-fn render_all(
+/// Every song of `files` rendered with each of `soundfonts`, each variation of
+/// `variations(song index)`, by `render`: `(song index, rendering)` pairs.
+fn render_all<T: Send>(
     files: &[PathBuf],
     soundfonts: &[PathBuf],
     variations: &dyn Fn(usize) -> Vec<Variation>,
-) -> anyhow::Result<Vec<(usize, RenderedSong)>> {
-    let total: usize = files.len() * soundfonts.len() * variations(0).len();
-    let pb = progress(total, "rendering");
+    render: &(dyn Fn(&MidiRenderer, &Path, Variation) -> Result<T, choreo::ChoreoError> + Sync),
+) -> anyhow::Result<Vec<(usize, T)>> {
+    let mut index = Vec::new();
+    let mut jobs = Vec::new();
+    for (i, f) in files.iter().enumerate() {
+        for v in variations(i) {
+            index.push(i);
+            jobs.push((f.clone(), v));
+        }
+    }
+    let pb = progress(jobs.len() * soundfonts.len(), "rendering");
     let mut out = Vec::new();
     for sf in soundfonts {
         let renderer = MidiRenderer::new(sf)?;
-        let mut index = Vec::new();
-        let mut jobs = Vec::new();
-        for (i, f) in files.iter().enumerate() {
-            for v in variations(i) {
-                index.push(i);
-                jobs.push((f.clone(), v));
-            }
-        }
-        let songs = render_songs(&renderer, &jobs, &|| pb.inc(1))?;
-        out.extend(index.into_iter().zip(songs));
+        let songs = render_jobs(&jobs, &|midi, v| render(&renderer, midi, v), &|| pb.inc(1))?;
+        out.extend(index.iter().copied().zip(songs));
     }
     pb.finish_and_clear();
     Ok(out)
@@ -108,7 +110,12 @@ fn render_all(
 
 pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
     let files = midi_files(&args.midi)?;
-    let songs = render_all(&files, &args.soundfont, &training_variations)?;
+    let songs = render_all(
+        &files,
+        &args.soundfont,
+        &training_variations,
+        &render_example,
+    )?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let cfg = BeatNetConfig {
@@ -119,10 +126,10 @@ pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
     };
     let runs: Vec<Option<usize>> = (0..args.folds).map(Some).chain([None]).collect();
     for run in runs {
-        let subset: Vec<RenderedSong> = songs
+        let subset: Vec<_> = songs
             .iter()
             .filter(|(i, _)| run.is_none_or(|k| !in_fold(*i, k, args.folds)))
-            .map(|(_, s)| s.clone())
+            .map(|(_, s)| s)
             .collect();
         let name = run.map_or("all".to_string(), |k| format!("fold{k}"));
         let pb = progress(
@@ -186,9 +193,12 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
     if files.is_empty() {
         anyhow::bail!("no song is in fold {:?} of {}", args.fold, args.folds);
     }
-    let songs = render_all(&files, std::slice::from_ref(&args.soundfont), &|_| {
-        vec![Variation::ORIGINAL]
-    })?;
+    let songs = render_all(
+        &files,
+        std::slice::from_ref(&args.soundfont),
+        &|_| vec![Variation::ORIGINAL],
+        &|renderer, midi, _| render_song(renderer, midi),
+    )?;
     println!(
         "| {:<24} | {:>8} | {:>8} | {:>6} | {:>6} | {:>6} | {:>6} | {:>6} | {:>6} | {:>6} |",
         "song", "MIDI bpm", "bpm", "F", "CMLt", "AMLt", "F down", "lib F", "lib CMLt", "lib AMLt"
@@ -196,7 +206,7 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
     println!("|{}|", ["---"; 10].join("|"));
     let mut sums = [0f64; 7];
     for (i, song) in &songs {
-        let net = &nets[i % nets.len()];
+        let net = &nets[fold_of(*i, nets.len())];
         let s = score(net, song)?;
         let values = [
             s.f_measure,

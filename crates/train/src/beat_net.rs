@@ -196,7 +196,7 @@ fn forward(cfg: &BeatNetConfig, params: &[Tensor<2>], x: Tensor<3>) -> Tensor<3>
 }
 
 /// Per-channel mean and std (floored at 1e-3) of every frame of `songs`.
-fn input_stats(songs: &[BeatExample], inputs: usize) -> (Vec<f32>, Vec<f32>) {
+fn input_stats(songs: &[&BeatExample], inputs: usize) -> (Vec<f32>, Vec<f32>) {
     let (mut sum, mut sq, mut n) = (vec![0f64; inputs], vec![0f64; inputs], 0usize);
     for s in songs {
         for row in s.input.chunks_exact(inputs) {
@@ -217,18 +217,23 @@ fn input_stats(songs: &[BeatExample], inputs: usize) -> (Vec<f32>, Vec<f32>) {
     (mean, std)
 }
 
-/// Trains the network on `songs` (each with `inputs` values per frame).
+/// Trains the network on `songs` (each with `inputs` values per frame). The songs are
+/// borrowed, so leave-songs-out folds pick their subsets without copying any song.
 pub fn train_beat_net(
     cfg: &BeatNetConfig,
     inputs: usize,
-    songs: &[BeatExample],
+    songs: &[&BeatExample],
     progress: &mut dyn FnMut(&BeatNetProgress),
 ) -> Result<BeatNetWeights, ModelError> {
     cfg.validate()?;
     if inputs == 0 {
         return Err(ModelError::Input("beat network: 0 inputs per frame".into()));
     }
-    let usable: Vec<&BeatExample> = songs.iter().filter(|s| s.frames() >= cfg.crop).collect();
+    let usable: Vec<&BeatExample> = songs
+        .iter()
+        .copied()
+        .filter(|s| s.frames() >= cfg.crop)
+        .collect();
     if usable.is_empty() {
         return Err(ModelError::Input(format!(
             "beat network: no training song has {} frames",
@@ -430,7 +435,7 @@ mod tests {
             lr: 1e-2,
             ..BeatNetConfig::default()
         };
-        let w = train_beat_net(&cfg, 1, std::slice::from_ref(&song), &mut |_| {}).unwrap();
+        let w = train_beat_net(&cfg, 1, &[&song], &mut |_| {}).unwrap();
         let (beat, _) = w.forward_reference(&song.input).unwrap();
         let on: f32 = beats.iter().map(|&k| beat[k]).sum::<f32>() / beats.len() as f32;
         let off: f32 = beats

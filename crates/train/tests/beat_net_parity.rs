@@ -31,7 +31,7 @@ fn exported_weights_run_the_same_without_burn() {
         crop: 400,
         ..BeatNetConfig::default()
     };
-    let weights = train_beat_net(&cfg, N_INPUTS, &[song], &mut |_| {}).unwrap();
+    let weights = train_beat_net(&cfg, N_INPUTS, &[&song], &mut |_| {}).unwrap();
     let path = std::path::Path::new("beats.safetensors");
     let bytes = weights.to_safetensors(path).unwrap();
     let net = BeatNet::from_safetensors("beats.safetensors", &bytes).unwrap();

@@ -27,7 +27,7 @@ pub struct Args {
     #[arg(long)]
     librosa: bool,
     /// Beat tolerance in seconds.
-    #[arg(long, default_value_t = 0.07)]
+    #[arg(long, default_value_t = choreo_audio::beat_eval::WINDOW_S)]
     window: f64,
 }
 
