@@ -16,7 +16,7 @@ use symphonia::core::codecs::audio::{AudioDecoder, AudioDecoderOptions};
 use symphonia::core::errors::Error as SymError;
 use symphonia::core::formats::probe::Hint;
 use symphonia::core::formats::{FormatOptions, FormatReader, TrackType};
-use symphonia::core::io::MediaSourceStream;
+use symphonia::core::io::{MediaSource, MediaSourceStream, ReadOnlySource};
 use symphonia::core::meta::MetadataOptions;
 
 use crate::AudioError;
@@ -108,22 +108,32 @@ impl AudioStream {
                 source: Box::new(source),
             })?;
         }
-        let mss = MediaSourceStream::new(Box::new(file), Default::default());
         let mut hint = Hint::new();
         if let Some(ext) = path.extension().and_then(|e| e.to_str()) {
             hint.with_extension(ext);
         }
-        let format = symphonia::default::get_probe()
-            .probe(
+        let probe = |source: Box<dyn MediaSource>| {
+            symphonia::default::get_probe().probe(
                 &hint,
-                mss,
+                MediaSourceStream::new(source, Default::default()),
                 FormatOptions::default(),
                 MetadataOptions::default(),
             )
-            .map_err(|e| AudioError::UnknownFormat {
-                path: path.to_path_buf(),
-                reason: e.to_string(),
-            })?;
+        };
+        let format = match probe(Box::new(file)) {
+            // A cut AIFF: its reader skips the sound chunk's declared length to look for
+            // chunks after it and finds the end of the file. Read without seeking, it stops at
+            // the sound chunk and decodes what is there, like a cut WAV or FLAC.
+            Err(SymError::IoError(e)) if e.kind() == std::io::ErrorKind::UnexpectedEof => {
+                let file = File::open(path).map_err(io)?;
+                probe(Box::new(ReadOnlySource::new(file)))
+            }
+            other => other,
+        }
+        .map_err(|e| AudioError::UnknownFormat {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
         let container = format.format_info().short_name.to_string();
         let no_track = |reason: &str| AudioError::NoAudioTrack {
             path: path.to_path_buf(),

@@ -59,6 +59,9 @@ pub struct FeatureConfig {
     pub beat: BeatConfig,
     /// Which beat tracker decides [`SongFeatures::beat_times`].
     pub tracker: BeatTracker,
+    /// Analyse only the first this many seconds of the song (None: all of it). Loudness,
+    /// tempo and beats then come from that part alone.
+    pub max_seconds: Option<f64>,
 }
 
 /// The beat trackers of [`FeatureExtractor`].
@@ -86,7 +89,14 @@ impl FeatureConfig {
             beat_precision: SpectrumPrecision::F32,
             beat: BeatConfig::default(),
             tracker: BeatTracker::Librosa,
+            max_seconds: None,
         }
+    }
+
+    /// How many samples at `rate` Hz [`FeatureConfig::max_seconds`] allows (None: no limit).
+    pub fn max_samples(&self, rate: u32) -> Option<u64> {
+        self.max_seconds
+            .map(|s| (s.max(0.0) * f64::from(rate)).ceil().min(u64::MAX as f64) as u64)
     }
 }
 
@@ -516,8 +526,16 @@ pub fn analyze_detailed(
         &resampled
     };
     let mut fx = FeatureExtractor::new(*cfg, audio.sample_rate)?;
+    let kept = cfg
+        .max_samples(audio.sample_rate)
+        .map_or(audio.samples.len(), |n| {
+            audio
+                .samples
+                .len()
+                .min(usize::try_from(n).unwrap_or(usize::MAX))
+        });
     // Push in blocks so the STFT buffer stays small even for a huge in-memory song.
-    for block in audio.samples.chunks(1 << 16) {
+    for block in audio.samples[..kept].chunks(1 << 16) {
         fx.push(block)?;
     }
     fx.finish_detailed(1.0)

@@ -93,7 +93,8 @@ pub struct FileAnalysis {
     pub loudness: Loudness,
     /// The gain that was applied (linear).
     pub gain: f64,
-    /// Duration decoded (s, at the native rate).
+    /// Duration decoded and analysed (s, at the native rate); at most
+    /// [`FeatureConfig::max_seconds`].
     pub duration_s: f64,
     /// The file ended mid-stream (truncated); features cover what was there.
     pub truncated: bool,
@@ -130,8 +131,22 @@ pub fn analyze_file_with(
         out.clear();
         Ok(())
     };
-    let total = info.duration_s.map(|d| d * f64::from(info.sample_rate));
-    while stream.next_chunk(&mut chunk)? {
+    // Decoding stops at the analysed part's end, so `--seconds 10` on a 3-hour file reads
+    // only its start; the cut is at an exact sample, whatever the packet size.
+    let limit = cfg.max_samples(info.sample_rate);
+    let total = info
+        .duration_s
+        .map(|d| d * f64::from(info.sample_rate))
+        .map(|t| limit.map_or(t, |l| t.min(l as f64)));
+    let mut cut = false;
+    while !cut && stream.next_chunk(&mut chunk)? {
+        if let Some(l) = limit
+            && stream.decoded_frames() >= l
+        {
+            let over = usize::try_from(stream.decoded_frames() - l).unwrap_or(usize::MAX);
+            chunk.truncate(chunk.len().saturating_sub(over));
+            cut = true;
+        }
         rs.push(&chunk, &mut out)?;
         chunk.clear();
         // Keep batches modest: the meter and STFT prefer a few thousand samples at a time.
@@ -161,7 +176,9 @@ pub fn analyze_file_with(
     progress(1.0);
     Ok(FileAnalysis {
         features,
-        duration_s: stream.decoded_frames() as f64 / f64::from(info.sample_rate),
+        duration_s: limit.map_or(stream.decoded_frames(), |l| stream.decoded_frames().min(l))
+            as f64
+            / f64::from(info.sample_rate),
         truncated: stream.truncated(),
         info,
         loudness,

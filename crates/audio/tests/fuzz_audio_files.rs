@@ -18,8 +18,7 @@ fn audio_decoding_never_panics_on_mutated_files() {
     let dir = tempfile::tempdir().unwrap();
     let fx = dir.path().join("fixtures");
     run_oracle("audio_fixtures.py", &[fx.display().to_string()]);
-    // The first 24 KB of each file (headers and the first packets, quick to decode); AIFF
-    // whole, since symphonia refuses a cut one at its header.
+    // The first 24 KB of each file (headers and the first packets, quick to decode).
     let seeds: Vec<(String, Vec<u8>)> = [
         "clicks_120bpm_8k.wav",
         "clicks_120bpm_6ch.wav",
@@ -32,9 +31,7 @@ fn audio_decoding_never_panics_on_mutated_files() {
     .iter()
     .map(|name| {
         let mut bytes = std::fs::read(fx.join(name)).unwrap();
-        if !name.ends_with(".aiff") {
-            bytes.truncate(24 << 10);
-        }
+        bytes.truncate(24 << 10);
         let ext = name.rsplit('.').next().unwrap().to_string();
         (ext, bytes)
     })

@@ -245,6 +245,27 @@ fn truncated_mp3_decodes_what_is_there_or_errors_clearly() {
     }
 }
 
+/// A cut AIFF decodes what is there and says it was cut, as a cut WAV does (its reader
+/// would otherwise look for chunks past the sound data and fail at the header).
+#[test]
+fn truncated_aiff_decodes_what_is_there() {
+    let (_d, fx) = fixtures();
+    let bytes = std::fs::read(fx.join("clicks_120bpm.aiff")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let half = dir.path().join("half.aiff");
+    std::fs::write(&half, &bytes[..bytes.len() / 2 + 1]).unwrap();
+    let mut s = AudioStream::open(&half).unwrap();
+    let mut out = Vec::new();
+    while s.next_chunk(&mut out).unwrap() {}
+    assert!(s.truncated());
+    // 22.05 kHz, 16-bit mono: half of the 8 s file, less the header.
+    let secs = out.len() as f64 / 22_050.0;
+    assert!((secs - 4.0).abs() < 0.01, "{secs} s decoded");
+    let whole = decode::load(&fx.join("clicks_120bpm.aiff")).unwrap();
+    assert_eq!(out[..], whole.samples[..out.len()]);
+    assert!(analyze_file(&half, 24.0).unwrap().beat_times.len() >= 6);
+}
+
 #[test]
 fn too_short_and_non_finite_input_are_errors() {
     let audio = choreo_audio::Audio {
@@ -300,4 +321,59 @@ fn long_stream_memory_is_per_frame_not_per_sample() {
     let f = fx.finish(1.0).unwrap();
     assert_eq!(f.num_frames, frames);
     assert!((f.tempo_bpm - 120.0).abs() < 1.5, "{}", f.tempo_bpm);
+}
+
+/// An analysis limit stops the decoder at an exact sample: the result is the analysis of
+/// the file's start alone, and a damaged tail past the limit is never read.
+#[test]
+fn an_analysis_limit_decodes_only_the_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let song = synthetic_song(120.0, 60.0);
+    let long = dir.path().join("long.wav");
+    choreo_audio::wav::write_wav(&long, &song).unwrap();
+    // Cut the file at 50 s while its header still says 60 s: reading it all finds the cut.
+    let bytes = std::fs::read(&long).unwrap();
+    std::fs::write(&long, &bytes[..44 + 50 * 44_100 * 2]).unwrap();
+    let start = dir.path().join("start.wav");
+    let first = choreo_audio::Audio {
+        samples: song.samples[..20 * 44_100].to_vec(),
+        sample_rate: 44_100,
+    };
+    choreo_audio::wav::write_wav(&start, &first).unwrap();
+
+    let norm = choreo_audio::NormalizeConfig::default();
+    let analyse = |path: &Path, max_seconds| {
+        let cfg = FeatureConfig {
+            max_seconds,
+            ..FeatureConfig::new(24.0)
+        };
+        choreo_audio::analyze_file_with(path, &cfg, &norm, &mut |_| {}).unwrap()
+    };
+    let whole = analyse(&long, None);
+    assert!(whole.truncated);
+    assert!(
+        (whole.duration_s - 50.0).abs() < 1e-9,
+        "{}",
+        whole.duration_s
+    );
+
+    let limited = analyse(&long, Some(20.0));
+    assert!(!limited.truncated, "the cut at 50 s must not be reached");
+    assert_eq!(limited.duration_s, 20.0);
+    let excerpt = analyse(&start, None);
+    assert_eq!(limited.features, excerpt.features);
+    assert_eq!(limited.gain, excerpt.gain);
+    assert_eq!(limited.features.num_frames, 20 * 24 + 1);
+
+    // The same limit on audio already in memory gives the same features.
+    let in_memory = choreo_audio::features::analyze_with(
+        &song,
+        &FeatureConfig {
+            max_seconds: Some(20.0),
+            ..FeatureConfig::new(24.0)
+        },
+    )
+    .unwrap();
+    let first_only = choreo_audio::features::analyze(&first, 24.0).unwrap();
+    assert_eq!(in_memory, first_only);
 }

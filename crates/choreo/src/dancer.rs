@@ -20,6 +20,11 @@ use crate::{ChoreoError, ModelSource};
 /// Most dancers one call samples together (memory grows with the batch).
 pub const MAX_DANCERS: usize = 1024;
 
+/// Seconds of music past a short dance's end that are still analysed: the tempo and beats of
+/// the danced part are estimated with some context after it, as they would be for the whole
+/// song, while `--seconds 10` on a 3-hour file decodes 40 s instead of 3 hours.
+pub const ANALYSIS_MARGIN_S: f64 = 30.0;
+
 /// How to dance; [`Default`] gives `choreo generate`'s defaults.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DanceOptions {
@@ -293,20 +298,24 @@ impl Dancer {
         song: &Path,
         progress: &mut dyn FnMut(f64),
     ) -> Result<FileAnalysis, ChoreoError> {
-        self.analyze_with(song, BeatTracker::Librosa, progress)
+        self.analyze_with(song, BeatTracker::Librosa, None, progress)
     }
 
-    /// [`Dancer::analyze`] with the beats of `tracker`.
+    /// [`Dancer::analyze`] with the beats of `tracker`. With `dance_seconds`, only that much
+    /// of the song plus [`ANALYSIS_MARGIN_S`] is decoded and analysed (loudness, tempo and
+    /// beats come from that part), so a short dance to a long file stays quick and small.
     pub fn analyze_with(
         &self,
         song: &Path,
         tracker: BeatTracker,
+        dance_seconds: Option<f64>,
         progress: &mut dyn FnMut(f64),
     ) -> Result<FileAnalysis, ChoreoError> {
         choreo_audio::analyze_file_with(
             song,
             &FeatureConfig {
                 tracker,
+                max_seconds: dance_seconds.map(|s| s + ANALYSIS_MARGIN_S),
                 ..FeatureConfig::new(self.fps())
             },
             &NormalizeConfig::default(),

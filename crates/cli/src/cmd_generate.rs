@@ -30,7 +30,9 @@ pub struct Args {
     /// `choreo train` or a run folder.
     #[arg(long)]
     model: Option<PathBuf>,
-    /// Dance only the first S seconds of the song.
+    /// Dance only the first S seconds of the song. Only those seconds and 30 s after them are
+    /// decoded and analysed (loudness, tempo and beats come from that part), so a short dance
+    /// to a long file is quick.
     #[arg(long, value_parser = positive)]
     seconds: Option<f64>,
     /// Number of dancers sampled together.
@@ -120,7 +122,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None,
     );
     bar.set_message("analysing");
-    let song = dancer.analyze_with(&args.music, args.beats.into(), &mut |f| {
+    let song = dancer.analyze_with(&args.music, args.beats.into(), args.seconds, &mut |f| {
         bar.set_position((f * 1000.0) as u64)
     })?;
     let analysed_s = started.elapsed().as_secs_f64();
@@ -160,14 +162,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!("{}", preview.display());
     }
     let feats = &song.features;
-    let mut beat_note = if feats.beat_times.is_empty() {
+    // The beats of the danced part (the analysis may reach past it).
+    let danced_s = dances.frames as f64 / dancer.fps();
+    let beats = feats.beat_times.iter().filter(|&&t| t < danced_s).count();
+    let mut beat_note = if beats == 0 {
         "no beats detected (silent or beatless music)".to_string()
     } else {
-        format!(
-            "{:.1} BPM, {} beats",
-            feats.tempo_bpm,
-            feats.beat_times.len()
-        )
+        format!("{:.1} BPM, {beats} beats", feats.tempo_bpm)
     };
     if opts.beat_sync {
         beat_note += &format!(

@@ -359,6 +359,144 @@ fn flags_that_would_run_forever_are_refused() {
     );
 }
 
+/// `--seconds` decodes only what it dances plus a margin: a 1 MB file whose header claims
+/// 3 hours (cut after 60 s) dances 5 s without reaching the cut, and warns about it only when
+/// the whole song is asked for.
+#[test]
+fn a_short_dance_reads_only_the_start_of_a_long_song() {
+    let dir = tempfile::tempdir().unwrap();
+    let rate = 8000u32;
+    let claimed = 3 * 3600 * rate * 2;
+    let mut b = Vec::new();
+    b.extend_from_slice(b"RIFF");
+    b.extend_from_slice(&(36 + claimed).to_le_bytes());
+    b.extend_from_slice(b"WAVEfmt ");
+    b.extend_from_slice(&16u32.to_le_bytes());
+    b.extend_from_slice(&1u16.to_le_bytes());
+    b.extend_from_slice(&1u16.to_le_bytes());
+    b.extend_from_slice(&rate.to_le_bytes());
+    b.extend_from_slice(&(rate * 2).to_le_bytes());
+    b.extend_from_slice(&2u16.to_le_bytes());
+    b.extend_from_slice(&16u16.to_le_bytes());
+    b.extend_from_slice(b"data");
+    b.extend_from_slice(&claimed.to_le_bytes());
+    // 60 s of a 120 BPM kick over a quiet tone.
+    for i in 0..60 * rate {
+        let t = f64::from(i) / f64::from(rate);
+        let ph = t % 0.5;
+        let kick = (-ph * 30.0).exp() * (2.0 * std::f64::consts::PI * 60.0 * ph).sin();
+        let tone = 0.1 * (2.0 * std::f64::consts::PI * 440.0 * t).sin();
+        b.extend_from_slice(&(((0.6 * kick + tone) * 32767.0) as i16).to_le_bytes());
+    }
+    std::fs::write(dir.path().join("long.wav"), b).unwrap();
+    let short = choreo(
+        &["generate", "long.wav", "-o", "short.bvh", "--seconds", "5"],
+        dir.path(),
+    );
+    let said = text(&short);
+    assert!(short.status.success(), "{said}");
+    assert!(!said.contains("truncated"), "{said}");
+    let whole = choreo(&["generate", "long.wav", "-o", "whole.bvh"], dir.path());
+    let said = text(&whole);
+    assert!(whole.status.success(), "{said}");
+    assert!(
+        said.contains("long.wav ends mid-stream (truncated?)"),
+        "{said}"
+    );
+}
+
+/// A multi-dancer write onto a disk that fills part-way (a 4 KB-page tmpfs with room for
+/// the old files, the first new dancer and one page more) fails with a clear error, leaves
+/// every old file as it was and no temporary. The tmpfs lives in a private mount namespace
+/// (`unshare -rm`), so the checks run inside it and their results are copied out.
+#[test]
+fn a_disk_that_fills_mid_way_keeps_the_old_dancers() {
+    if !std::process::Command::new("unshare")
+        .args(["-rm", "true"])
+        .status()
+        .is_ok_and(|s| s.success())
+    {
+        eprintln!("skipped: this machine gives no mount namespace (unshare -rm) for a small disk");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let song = sample_song();
+    let song = song.to_str().unwrap();
+    let names: Vec<String> = (1..=4).map(|k| format!("d_{k:02}.npz")).collect();
+    let run = |seed: &str| {
+        let args = [
+            "generate",
+            song,
+            "-o",
+            "d.npz",
+            "--dancers",
+            "4",
+            "--seconds",
+            "4",
+        ];
+        let o = choreo(&[&args[..], &["--seed", seed]].concat(), d);
+        assert!(o.status.success(), "{}", text(&o));
+        names
+            .iter()
+            .map(|n| std::fs::read(d.join(n)).unwrap())
+            .collect::<Vec<_>>()
+    };
+    let new = run("2");
+    let old = run("1");
+    assert_ne!(old, new);
+    let pages = |b: &Vec<u8>| b.len().div_ceil(4096);
+    let room = old.iter().map(pages).sum::<usize>() + pages(&new[0]) + 1;
+    assert!(
+        pages(&new[1]) > 1,
+        "the second dancer must not fit in one page"
+    );
+    std::fs::create_dir(d.join("disk")).unwrap();
+    std::fs::create_dir(d.join("after")).unwrap();
+    let script = format!(
+        r#"set -e
+mount -t tmpfs -o size={bytes} tmpfs disk
+cp d_0*.npz disk/
+cd disk
+set +e
+"$0" generate "$1" -o d.npz --dancers 4 --seconds 4 --seed 2 >../said 2>&1
+echo $? >../status
+cp -a . ../after/"#,
+        bytes = room * 4096
+    );
+    let o = std::process::Command::new("unshare")
+        .args(["-rm", "sh", "-c", &script])
+        .arg(env!("CARGO_BIN_EXE_choreo"))
+        .arg(song)
+        .current_dir(d)
+        .env_remove("CHOREO_MODEL")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let said = std::fs::read_to_string(d.join("said")).unwrap();
+    let status = std::fs::read_to_string(d.join("status")).unwrap();
+    assert_eq!(status.trim(), "1", "{said}");
+    assert!(
+        !said.contains("panicked") && !said.contains("drop failed"),
+        "{said}"
+    );
+    // It ran out at the second dancer, after the first one's temporary was written.
+    assert!(
+        said.contains("d_02.npz") && said.contains("No space left on device"),
+        "{said}"
+    );
+    let after = d.join("after");
+    for (name, bytes) in names.iter().zip(&old) {
+        assert_eq!(
+            &std::fs::read(after.join(name)).unwrap(),
+            bytes,
+            "{name} changed"
+        );
+    }
+    assert_eq!(temporaries(&after), Vec::<PathBuf>::new());
+    assert_eq!(std::fs::read_dir(&after).unwrap().count(), 4);
+}
+
 /// The `.choreo-*` temporaries in `dir`.
 fn temporaries(dir: &Path) -> Vec<PathBuf> {
     std::fs::read_dir(dir)
