@@ -13,6 +13,7 @@
 //! frame: memory is `frames * intervals` bytes.
 
 use crate::AudioError;
+use crate::simd::avx2_dispatch;
 
 /// How the decoder reads an activation.
 #[derive(Debug, Clone, PartialEq)]
@@ -88,11 +89,18 @@ pub fn decode(activation: &[f32], cfg: &DbnConfig) -> Result<Vec<usize>, AudioEr
                 .collect()
         })
         .collect();
-    // Incoming edges per tau, so each new beat start takes one max over its sources.
-    let mut incoming: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n_tau];
+    // Incoming edges per tau, so each new beat start takes one max over its sources: the
+    // sources of one tau are a contiguous range of previous taus (those within
+    // MAX_RELATIVE_CHANGE), stored as its first index and the costs in order.
+    let mut incoming: Vec<(usize, Vec<f64>)> = vec![(usize::MAX, Vec::new()); n_tau];
     for (from, row) in transitions.iter().enumerate() {
         for &(to, l) in row {
-            incoming[to].push((from, l));
+            let (first, costs) = &mut incoming[to];
+            if costs.is_empty() {
+                *first = from;
+            }
+            debug_assert_eq!(*first + costs.len(), from, "sources are contiguous");
+            costs.push(l);
         }
     }
     // Positions of each interval that are "the beat".
@@ -114,32 +122,28 @@ pub fn decode(activation: &[f32], cfg: &DbnConfig) -> Result<Vec<usize>, AudioEr
         let boost = a.ln() - ((1.0 - a) / (obs_lambda - 1.0)).ln();
         if t > 0 {
             // Each interval's last position, read once per frame.
-            for (i, (ring_t, l)) in ring.iter().zip(last.iter_mut()).enumerate() {
-                let tau = lo + i;
-                *l = ring_t[(offset[i] + tau - 1) % tau];
+            for ((ring_t, l), &off) in ring.iter().zip(last.iter_mut()).zip(&offset) {
+                *l = ring_t[wrap(off + ring_t.len() - 1, ring_t.len())];
             }
-            for (to, sources) in incoming.iter().enumerate() {
-                let mut best = (f64::NEG_INFINITY, 0usize);
-                for &(from, l) in sources {
-                    let v = last[from] + l;
-                    if v > best.0 {
-                        best = (v, from);
-                    }
-                }
-                starts[to] = best.0;
-                back[t * n_tau + to] = best.1 as u8;
+            for (to, (first, costs)) in incoming.iter().enumerate() {
+                let (best, from) = best_source(&last[*first..*first + costs.len()], costs);
+                starts[to] = best;
+                back[t * n_tau + to] = (first + from) as u8;
             }
             // Advance every position by one: position 0 moves to the slot of the old last.
-            for (i, ring_t) in ring.iter_mut().enumerate() {
-                let tau = lo + i;
-                offset[i] = (offset[i] + tau - 1) % tau;
-                ring_t[offset[i]] = starts[i];
+            for ((ring_t, off), &start) in ring.iter_mut().zip(&mut offset).zip(&starts) {
+                *off = wrap(*off + ring_t.len() - 1, ring_t.len());
+                ring_t[*off] = start;
             }
         }
-        for (i, ring_t) in ring.iter_mut().enumerate() {
-            let tau = lo + i;
-            for pos in 0..beat_len[i] {
-                ring_t[(offset[i] + pos) % tau] += boost;
+        for ((ring_t, &off), &len) in ring.iter_mut().zip(&offset).zip(&beat_len) {
+            // Positions 0..len, which wrap around the ring's end at most once.
+            let head = len.min(ring_t.len() - off);
+            for v in &mut ring_t[off..off + head] {
+                *v += boost;
+            }
+            for v in &mut ring_t[..len - head] {
+                *v += boost;
             }
         }
     }
@@ -188,6 +192,42 @@ pub fn decode(activation: &[f32], cfg: &DbnConfig) -> Result<Vec<usize>, AudioEr
         }
     }
     Ok(beats)
+}
+
+/// `i % n` for `i < 2n`, without a division.
+#[inline(always)]
+fn wrap(i: usize, n: usize) -> usize {
+    if i >= n { i - n } else { i }
+}
+
+avx2_dispatch! {
+    /// The largest `last[j] + costs[j]` and the first `j` that reaches it (as a plain scan
+    /// would pick), vectorised: the maximum first, in lanes, then its first position.
+    fn best_source(last: &[f64], costs: &[f64]) -> (f64, usize) {
+        let mut lanes = [f64::NEG_INFINITY; 4];
+        let (lc, cc) = (last.chunks_exact(4), costs.chunks_exact(4));
+        let mut best = lc
+            .remainder()
+            .iter()
+            .zip(cc.remainder())
+            .map(|(l, c)| l + c)
+            .fold(f64::NEG_INFINITY, |m, v| if v > m { v } else { m });
+        for (l, c) in lc.zip(cc) {
+            for ((m, l), c) in lanes.iter_mut().zip(l).zip(c) {
+                let v = l + c;
+                *m = if v > *m { v } else { *m };
+            }
+        }
+        for m in lanes {
+            best = if m > best { m } else { best };
+        }
+        let from = last
+            .iter()
+            .zip(costs)
+            .position(|(l, c)| l + c == best)
+            .unwrap_or(0);
+        (best, from)
+    }
 }
 
 /// The beat intervals (frames) of the tempo range, checked.

@@ -81,37 +81,131 @@ impl Conv {
 /// Frames per parallel block of a convolution.
 const PARALLEL_FRAMES: usize = 2048;
 
+/// Output channels of the register-blocked kernel (the shipped network's width).
+const BLOCKED_OUTPUTS: usize = 16;
+
+/// Frames the blocked kernel computes at once: 4 x 16 sums fill 8 AVX registers.
+const BLOCKED_FRAMES: usize = 4;
+
 avx2_dispatch! {
-    /// Output frames `first..` of the convolution into `y`.
+    /// Output frames `first..` of the convolution into `y`. Every output is summed in the
+    /// same order (bias, then taps, then inputs) on every path, so the blocked kernel agrees
+    /// bit for bit with the frame-by-frame one.
     fn conv_kernel(c: &Conv, x: &[f32], frames: usize, first: usize, y: &mut [f32]) {
-        let (ni, no) = (c.inputs, c.outputs);
-        let half = (c.kernel / 2) as i64;
-        for (t, out) in y.chunks_exact_mut(no).enumerate() {
-            let t = first + t;
-            out.copy_from_slice(&c.bias);
-            for k in 0..c.kernel {
-                let src = t as i64 + (k as i64 - half) * c.dilation as i64;
-                if src < 0 || src >= frames as i64 {
-                    continue;
-                }
-                let row = &x[src as usize * ni..(src as usize + 1) * ni];
-                let taps = &c.w[k * ni * no..(k + 1) * ni * no];
-                for (&v, w) in row.iter().zip(taps.chunks_exact(no)) {
-                    for (o, w) in out.iter_mut().zip(w) {
-                        *o += v * w;
-                    }
-                }
+        let no = c.outputs;
+        let reach = (c.kernel / 2) * c.dilation;
+        let count = y.len() / no;
+        let mut t = 0;
+        while t < count {
+            let at = first + t;
+            // A block whose every tap reads inside the song: no bounds to check per frame.
+            if no == BLOCKED_OUTPUTS
+                && t + BLOCKED_FRAMES <= count
+                && at >= reach
+                && at + BLOCKED_FRAMES + reach <= frames
+            {
+                conv_block(c, x, at, &mut y[t * no..(t + BLOCKED_FRAMES) * no]);
+                t += BLOCKED_FRAMES;
+            } else {
+                conv_frame(c, x, frames, at, &mut y[t * no..(t + 1) * no]);
+                t += 1;
             }
         }
     }
 }
 
-fn elu(v: &mut [f32]) {
-    for x in v {
-        if *x < 0.0 {
-            *x = x.exp_m1();
+/// One output frame `t`, taps outside the song skipped ("same" zero padding).
+#[inline(always)]
+fn conv_frame(c: &Conv, x: &[f32], frames: usize, t: usize, out: &mut [f32]) {
+    let (ni, no) = (c.inputs, c.outputs);
+    let half = (c.kernel / 2) as i64;
+    out.copy_from_slice(&c.bias);
+    for k in 0..c.kernel {
+        let src = t as i64 + (k as i64 - half) * c.dilation as i64;
+        if src < 0 || src >= frames as i64 {
+            continue;
+        }
+        let row = &x[src as usize * ni..(src as usize + 1) * ni];
+        let taps = &c.w[k * ni * no..(k + 1) * ni * no];
+        for (&v, w) in row.iter().zip(taps.chunks_exact(no)) {
+            for (o, w) in out.iter_mut().zip(w) {
+                *o += v * w;
+            }
         }
     }
+}
+
+/// [`BLOCKED_FRAMES`] consecutive output frames from `t` of a 16-output convolution, all of
+/// whose taps lie inside the song; the sums stay in registers across the inputs.
+#[inline(always)]
+fn conv_block(c: &Conv, x: &[f32], t: usize, out: &mut [f32]) {
+    const NO: usize = BLOCKED_OUTPUTS;
+    let ni = c.inputs;
+    let mut acc = [[0f32; NO]; BLOCKED_FRAMES];
+    for a in &mut acc {
+        a.copy_from_slice(&c.bias);
+    }
+    for k in 0..c.kernel {
+        // The block's frames read consecutive rows, starting at this tap's offset.
+        let src = t + k * c.dilation - (c.kernel / 2) * c.dilation;
+        let rows = &x[src * ni..(src + BLOCKED_FRAMES) * ni];
+        let taps = &c.w[k * ni * NO..(k + 1) * ni * NO];
+        for (i, w) in taps.chunks_exact(NO).enumerate() {
+            let w: &[f32; NO] = w.try_into().expect("chunks of NO");
+            for (b, a) in acc.iter_mut().enumerate() {
+                let v = rows[b * ni + i];
+                for (o, w) in a.iter_mut().zip(w) {
+                    *o += v * w;
+                }
+            }
+        }
+    }
+    for (dst, a) in out.chunks_exact_mut(NO).zip(&acc) {
+        dst.copy_from_slice(a);
+    }
+}
+
+avx2_dispatch! {
+    /// ELU in place: `exp(x) - 1` below zero, by [`expm1_neg`] (vectorised; the same
+    /// arithmetic on every CPU).
+    fn elu(v: &mut [f32]) {
+        for x in v {
+            let e = expm1_neg(x.min(0.0));
+            *x = if *x < 0.0 { e } else { *x };
+        }
+    }
+}
+
+/// `exp(x) - 1` for `x <= 0` in branch-free f32 arithmetic that vectorises (libm's `expm1f`
+/// is a call per value): a degree-7 Taylor series near zero, where `exp(x) - 1` would lose
+/// digits, and `2^n exp(r) - 1` with a degree-6 series for `exp(r)`, `|r| <= ln 2 / 2`,
+/// further out. Within 4e-7 (relative) of `expm1f` everywhere.
+#[inline(always)]
+fn expm1_neg(x: f32) -> f32 {
+    // Below -87 exp(x) is under f32's normal range: the answer is -1 to the last bit.
+    let x = x.max(-87.0);
+    // Near zero: x + x^2/2! + ... + x^7/7! (the next term is below 2e-9 for |x| <= 0.35).
+    let near = x
+        * (1.0
+            + x * (1.0 / 2.0
+                + x * (1.0 / 6.0
+                    + x * (1.0 / 24.0
+                        + x * (1.0 / 120.0 + x * (1.0 / 720.0 + x * (1.0 / 5040.0)))))));
+    // Further out: x = n ln 2 + r; the round-to-nearest by adding and removing 1.5 * 2^23
+    // stays exact and vectorises without SSE4.1's round instruction.
+    const MAGIC: f32 = 12_582_912.0;
+    let n = (x * std::f32::consts::LOG2_E + MAGIC) - MAGIC;
+    // ln 2 in two parts, so n * LN2_HI is exact.
+    const LN2_HI: f32 = 0.693_145_75;
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    let r = (x - n * LN2_HI) - n * LN2_LO;
+    let exp_r = 1.0
+        + r * (1.0
+            + r * (1.0 / 2.0
+                + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
+    let scale = f32::from_bits(((n as i32 + 127) as u32) << 23);
+    let far = exp_r * scale - 1.0;
+    if x > -0.35 { near } else { far }
 }
 
 /// A loaded beat network.
@@ -432,6 +526,55 @@ mod tests {
         assert_eq!(pick_downbeats(&beats, &down), vec![60, 260, 460, 660]);
         assert_eq!(median_tempo(&[0.0, 0.5, 1.0, 1.6]), 120.0);
         assert_eq!(median_tempo(&[1.0]), 0.0);
+    }
+
+    #[test]
+    fn fast_expm1_agrees_with_libm() {
+        let mut worst = 0f32;
+        for k in 0..=200_000 {
+            let x = -100.0 * (k as f32 / 200_000.0).powi(3);
+            let (ours, libm) = (expm1_neg(x), x.exp_m1());
+            worst = worst.max((ours - libm).abs() / libm.abs().clamp(1e-30, 1.0));
+        }
+        assert!(worst < 4e-7, "worst error {worst}");
+        let mut v = vec![-3.0, -0.1, 0.0, 2.5, -1e-30, -200.0, f32::MIN];
+        elu(&mut v);
+        assert_eq!(v[2..4], [0.0, 2.5]);
+        assert_eq!(v[5..], [-1.0, -1.0]);
+        assert!((v[0] - (-3f32).exp_m1()).abs() < 1e-7 && (v[4] + 1e-30).abs() < 1e-36);
+    }
+
+    /// The register-blocked kernel gives the frame-by-frame kernel's bits, at the edges (zero
+    /// padding) and in the middle, for every width and dilation the network uses.
+    #[test]
+    fn blocked_convolution_matches_frame_by_frame_exactly() {
+        let mut seed = 0x9E37_79B9u32;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed as f32 / u32::MAX as f32 - 0.5
+        };
+        for (inputs, kernel, dilation) in [(128, 3, 1), (16, 5, 1), (16, 5, 32), (16, 1, 1)] {
+            let weight: Vec<f32> = (0..16 * inputs * kernel).map(|_| next()).collect();
+            let bias: Vec<f32> = (0..16).map(|_| next()).collect();
+            let conv = Conv::new(&weight, bias, inputs, kernel, dilation);
+            for frames in [1, 7, 203, 2 * PARALLEL_FRAMES + 5] {
+                let x: Vec<f32> = (0..frames * inputs).map(|_| next()).collect();
+                let mut fast = Vec::new();
+                conv.apply(&x, frames, &mut fast);
+                let mut slow = vec![0f32; frames * 16];
+                for (t, out) in slow.chunks_exact_mut(16).enumerate() {
+                    conv_frame(&conv, &x, frames, t, out);
+                }
+                assert!(
+                    fast.iter()
+                        .zip(&slow)
+                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "inputs {inputs}, kernel {kernel}, dilation {dilation}, {frames} frames"
+                );
+            }
+        }
     }
 
     #[test]
