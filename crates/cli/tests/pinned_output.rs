@@ -1,7 +1,8 @@
 //! Same seed, same bytes: `choreo generate assets/sample-song.flac --seed 1` in every output
 //! format is pinned to the SHA-256 of what the code wrote before the pipeline moved from the
-//! binary into the `choreo` library. A refactor that changes a single sample, a float's last
-//! bit or the file layout fails here.
+//! binary into the `choreo` library (the BVH pins were retaken when the root bone began to
+//! carry the pelvis's rotation). A refactor that changes a single sample, a float's last bit
+//! or the file layout fails here.
 //!
 //! Floating-point sums differ in their last bits between instruction sets (FMA or not, 8 or 16
 //! lanes), so the pins hold for the x86-64 AVX2 + FMA tier (without AVX-512) they were taken
@@ -16,7 +17,7 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "dance.bvh",
         &[],
-        &["077a1ab218fddca5942aff928babf8b8a5276c7c5bd3343fff7809a196f10fac"],
+        &["78f61dab61a38ddfca15068b9eb0710fb3ec4a84d3c51d4d213ae900974cc27b"],
     ),
     (
         "dance.npz",
@@ -32,8 +33,8 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
         "crowd.bvh",
         &["--dancers", "2", "--seconds", "10"],
         &[
-            "c0f005a0583667b510e6e0eddc67f89d4b5cbaeb10d28b2a0c2873c26ddfa1f4",
-            "c76993e8f163cee515adbd3c1d453453d9475cff8034fc8f95c8074badda23e3",
+            "2606c3b20f065e140e515cacc59c81033d5c43fb0aba59e91adc6ae17dc17b4f",
+            "9a9b20792bb8d9401e0fd6d4316de259ae94883a81a51448fd1253ca74e29528",
         ],
     ),
 ];

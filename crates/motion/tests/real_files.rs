@@ -165,6 +165,76 @@ fn bvh_write_read_round_trip_is_below_1_mm() {
     );
 }
 
+/// The BVH root carries the pelvis: on clips that turn (a spin, a cartwheel, a spin kick) and
+/// on CMU's captured walk and boxing, the root bone's rotation channels face the way the hips
+/// and spine face, frame by frame, within 5 degrees of heading.
+#[test]
+fn the_bvh_root_turns_with_the_pelvis() {
+    use glam::{DQuat, DVec3};
+    use std::f64::consts::PI;
+    let v = |p: [f32; 3]| DVec3::from_array(p.map(f64::from));
+    // Forward is across the hip line and the spine.
+    let forward = |right_hip: DVec3, left_hip: DVec3, spine: DVec3| {
+        (left_hip - right_hip).cross(spine).normalize()
+    };
+    let heading = |d: DVec3| d.x.atan2(d.z);
+    let sk = choreo_motion::Skeleton::h36m();
+    let rest = |j: usize| v(sk.joints()[j].offset);
+    let rest_forward = forward(rest(h36m::RHIP), rest(h36m::LHIP), rest(h36m::SPINE));
+    let clips = [
+        ("deepmimic/humanoid3d_spin.txt", 90.0),
+        ("deepmimic/humanoid3d_cartwheel.txt", 45.0),
+        ("deepmimic/humanoid3d_spinkick.txt", 90.0),
+        ("bvh/01_01.bvh", 90.0),
+        ("bvh/Boxing_Toes.bvh", 90.0),
+    ];
+    for (name, must_turn) in clips {
+        let clip = to_h36m(&io::read(&choreo_testdata::path(name)).unwrap()).unwrap();
+        let text = io::bvh_write::to_string(&clip).unwrap();
+        let rows = text
+            .lines()
+            .skip_while(|l| !l.starts_with("Frame Time"))
+            .skip(1);
+        let (mut worst, mut turned) = (0.0f64, 0.0f64);
+        for (t, row) in rows.enumerate() {
+            let c: Vec<f64> = row
+                .split_whitespace()
+                .take(6)
+                .map(|x| x.parse().unwrap())
+                .collect();
+            let [z, y, x] = [c[3], c[4], c[5]].map(f64::to_radians);
+            let root =
+                DQuat::from_rotation_z(z) * DQuat::from_rotation_y(y) * DQuat::from_rotation_x(x);
+            let f = clip.frame(t);
+            let pelvis = forward(
+                v(f[h36m::RHIP]) - v(f[h36m::HIP]),
+                v(f[h36m::LHIP]) - v(f[h36m::HIP]),
+                v(f[h36m::SPINE]) - v(f[h36m::HIP]),
+            );
+            // Heading only where the body is upright enough for it to mean something.
+            if pelvis.y.abs() < 0.7 {
+                let e = heading(root * rest_forward) - heading(pelvis);
+                worst = worst.max(((e + PI).rem_euclid(2.0 * PI) - PI).abs());
+            }
+            turned = turned.max((root * rest_forward).angle_between(rest_forward));
+        }
+        eprintln!(
+            "{name}: root heading within {:.2} deg of the pelvis; root turned up to {:.0} deg",
+            worst.to_degrees(),
+            turned.to_degrees()
+        );
+        assert!(
+            worst.to_degrees() < 5.0,
+            "{name}: {:.1} deg",
+            worst.to_degrees()
+        );
+        assert!(
+            turned.to_degrees() >= must_turn,
+            "{name}: the root never turned"
+        );
+    }
+}
+
 #[test]
 fn malformed_real_bvh_names_the_line() {
     let text = std::fs::read_to_string(bvh_path("01_01.bvh")).unwrap();

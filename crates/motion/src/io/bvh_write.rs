@@ -10,8 +10,9 @@
 //!   takes the rest direction to the observed one; the twist about the bone, which positions do
 //!   not determine, is carried over from the previous frame (the minimal rotation from the last
 //!   frame's pose), so rotations and Euler angles stay continuous across frames. A joint with
-//!   several children (hip, thorax) is oriented by the TRIAD method from its first two
-//!   children, and each child hangs from a zero-offset helper joint named
+//!   several children (hip, thorax) gets the rotation that best turns all its children's rest
+//!   directions onto the observed ones (Kabsch), so the root carries the pelvis orientation
+//!   (from both hips and the spine); each child hangs from a zero-offset helper joint named
 //!   `<child>`[`HELPER_SUFFIX`] whose swing places it exactly; [`super::bvh`] folds those helpers
 //!   away on reading, so positions survive a write-read round trip up to bone-length changes
 //!   within the clip (FK-derived motion has none: < 1 mm MPJPE).
@@ -122,16 +123,30 @@ fn hierarchy(motion: &Motion) -> Vec<OutJoint> {
     out
 }
 
-/// Rotation taking the frame built from (a, b) at rest to the one built from (a, b) now.
-fn triad(rest_a: DVec3, rest_b: DVec3, a: DVec3, b: DVec3) -> Option<DQuat> {
-    let frame = |a: DVec3, b: DVec3| -> Option<DMat3> {
-        let x = a.try_normalize()?;
-        let z = x.cross(b).try_normalize()?;
-        Some(DMat3::from_cols(x, z.cross(x), z))
-    };
-    let r = frame(rest_a, rest_b)?;
-    let c = frame(a, b)?;
-    Some(DQuat::from_mat3(&(c * r.transpose())).normalize())
+/// The rotation that best turns each rest direction `rest[i]` onto `now[i]` (Wahba's problem,
+/// solved by SVD as in Kabsch's method; every direction weighs the same), or `None` when the
+/// directions do not fix a rotation (fewer than two that are not parallel).
+fn best_rotation(rest: &[DVec3], now: &[DVec3]) -> Option<DQuat> {
+    use nalgebra::{Matrix3, Vector3};
+    let v = |d: DVec3| Vector3::new(d.x, d.y, d.z);
+    let mut b = Matrix3::<f64>::zeros();
+    for (r, n) in rest.iter().zip(now) {
+        b += v(n.try_normalize()?) * v(r.try_normalize()?).transpose();
+    }
+    let svd = b.svd(true, true);
+    let mut sv: Vec<f64> = svd.singular_values.iter().copied().collect();
+    sv.sort_by(|a, b| b.total_cmp(a));
+    if sv[1] < 1e-9 {
+        return None;
+    }
+    let (u, v_t) = (svd.u?, svd.v_t?);
+    // A reflection is not a rotation: flip the axis of the smallest singular value.
+    let d = (u * v_t).determinant().signum();
+    let smallest = svd.singular_values.imin();
+    let mut sign = Vector3::new(1.0, 1.0, 1.0);
+    sign[smallest] = d;
+    let r = u * Matrix3::from_diagonal(&sign) * v_t;
+    Some(DQuat::from_mat3(&DMat3::from_cols_slice(r.as_slice())).normalize())
 }
 
 /// Minimal rotation update: `prev` turned so that `prev * rest` points along `target`.
@@ -214,19 +229,19 @@ pub fn to_string(motion: &Motion) -> Result<String, MotionError> {
                         swing_from(start, c.offset, parent_rot.inverse() * target)
                     }
                 }
-                [a, b, ..] => {
-                    // Branching joint: children hang from helpers; orient by the first two.
-                    // Helpers always have exactly their one real child.
-                    let first = |h: usize| joints[h].children.first().map_or(h, |&c| c);
-                    let (ja, jb) = (&joints[first(*a)], &joints[first(*b)]);
-                    let now_a = p(motion, t, ja.source) - p(motion, t, j.source);
-                    let now_b = p(motion, t, jb.source) - p(motion, t, j.source);
-                    match triad(
-                        ja.offset,
-                        jb.offset,
-                        parent_rot.inverse() * now_a,
-                        parent_rot.inverse() * now_b,
-                    ) {
+                helpers => {
+                    // Branching joint: children hang from helpers (each has exactly its one
+                    // real child). Oriented by all its children at once, so a pelvis whose
+                    // two hips point exactly apart still turns with the spine.
+                    let (rest, now): (Vec<DVec3>, Vec<DVec3>) = helpers
+                        .iter()
+                        .map(|&h| {
+                            let c = &joints[joints[h].children.first().map_or(h, |&c| c)];
+                            let now = p(motion, t, c.source) - p(motion, t, j.source);
+                            (c.offset, parent_rot.inverse() * now)
+                        })
+                        .unzip();
+                    match best_rotation(&rest, &now) {
                         Some(q) => q,
                         None if t > 0 => local[i],
                         None => DQuat::IDENTITY,
@@ -326,11 +341,16 @@ mod tests {
     }
 
     #[test]
-    fn triad_recovers_a_rotation() {
+    fn best_rotation_recovers_a_rotation() {
         let r = DQuat::from_rotation_y(0.8) * DQuat::from_rotation_x(0.3);
         let (a, b) = (DVec3::new(0.0, 1.0, 0.0), DVec3::new(1.0, 0.0, 0.2));
-        let q = triad(a, b, r * a, r * b).unwrap();
+        let q = best_rotation(&[a, b], &[r * a, r * b]).unwrap();
         assert!(q.dot(r).abs() > 1.0 - 1e-12);
-        assert!(triad(a, a, a, a).is_none());
+        // Two opposite directions and a third across them (a pelvis: both hips, the spine).
+        let (right, left, up) = (DVec3::X, -DVec3::X, DVec3::Y);
+        let q = best_rotation(&[right, left, up], &[r * right, r * left, r * up]).unwrap();
+        assert!(q.dot(r).abs() > 1.0 - 1e-12);
+        assert!(best_rotation(&[a, a], &[a, a]).is_none());
+        assert!(best_rotation(&[right, left], &[right, left]).is_none());
     }
 }
