@@ -1,7 +1,7 @@
 //! Same seed, same bytes: `choreo generate assets/sample-song.flac --seed 1` in every output
 //! format is pinned to the SHA-256 of what the code wrote before the pipeline moved from the
 //! binary into the `choreo` library (the BVH pins were retaken when the root bone began to
-//! carry the pelvis's rotation). A refactor that changes a single sample, a float's last bit
+//! carry the pelvis's rotation and limbs lost their twist). A refactor that changes a single sample, a float's last bit
 //! or the file layout fails here.
 //!
 //! Floating-point sums differ in their last bits between instruction sets (FMA or not, 8 or 16
@@ -17,7 +17,7 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "dance.bvh",
         &[],
-        &["78f61dab61a38ddfca15068b9eb0710fb3ec4a84d3c51d4d213ae900974cc27b"],
+        &["abe51f00334fde59963ff76d6d10ba4f26b1abedaa0f0cf3d013d8c87e26f3a0"],
     ),
     (
         "dance.npz",
@@ -33,8 +33,8 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
         "crowd.bvh",
         &["--dancers", "2", "--seconds", "10"],
         &[
-            "2606c3b20f065e140e515cacc59c81033d5c43fb0aba59e91adc6ae17dc17b4f",
-            "9a9b20792bb8d9401e0fd6d4316de259ae94883a81a51448fd1253ca74e29528",
+            "863ed553152f089010f8f5495704d092c0167b88c0bad1bcadefeef088c15a80",
+            "30e4298c480141ed128f41c4b30e48eb48f28ad966c82f8816a62310791142c2",
         ],
     ),
 ];

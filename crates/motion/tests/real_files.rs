@@ -235,6 +235,65 @@ fn the_bvh_root_turns_with_the_pelvis() {
     }
 }
 
+/// No twist builds up along a limb: each joint's BVH rotation turns its bone from the rest
+/// direction to the observed one without spinning about it (positions do not say how a bone
+/// is twisted, so a skinned character must not get candy-wrapper forearms from the writer).
+#[test]
+fn bvh_rotations_carry_no_twist_about_the_bone() {
+    use glam::{DQuat, DVec3};
+    for name in [
+        "bvh/01_01.bvh",
+        "bvh/Boxing_Toes.bvh",
+        "deepmimic/humanoid3d_dance_a.txt",
+        "deepmimic/humanoid3d_spinkick.txt",
+    ] {
+        let clip = to_h36m(&io::read(&choreo_testdata::path(name)).unwrap()).unwrap();
+        let text =
+            io::bvh_write::to_string(&resample::resample(&clip, Fps::new(24.0).unwrap())).unwrap();
+        let b = bvh::parse(&text).unwrap();
+        let per_frame: usize = b.joints.iter().map(|j| j.channels.len()).sum();
+        // (first channel, bone direction at rest) of every joint that aims one child bone.
+        let mut aims = Vec::new();
+        let mut at = 0;
+        for (i, j) in b.joints.iter().enumerate() {
+            let kids: Vec<&bvh::BvhJoint> =
+                b.joints.iter().filter(|c| c.parent == Some(i)).collect();
+            let rot = at + j.channels.len() - 3;
+            if let [c] = kids.as_slice() {
+                let dir = DVec3::from_array(c.offset);
+                if j.parent.is_some() && dir.length() > 1e-9 {
+                    aims.push((j.name.clone(), rot, dir.normalize()));
+                }
+            }
+            at += j.channels.len();
+        }
+        assert!(aims.len() >= 10, "{name}: {} aiming joints", aims.len());
+        let mut worst = (0.0f64, String::new());
+        for frame in b.values.chunks_exact(per_frame) {
+            for (joint, rot, axis) in &aims {
+                let [z, y, x] = [frame[*rot], frame[rot + 1], frame[rot + 2]].map(f64::to_radians);
+                let q = DQuat::from_rotation_z(z)
+                    * DQuat::from_rotation_y(y)
+                    * DQuat::from_rotation_x(x);
+                // Swing-twist: the twist is the part of q about the bone's axis.
+                let along = DVec3::new(q.x, q.y, q.z).dot(*axis);
+                let twist = (2.0 * along.atan2(q.w)).abs();
+                let twist = twist.min(2.0 * std::f64::consts::PI - twist).to_degrees();
+                if twist > worst.0 {
+                    worst = (twist, joint.clone());
+                }
+            }
+        }
+        eprintln!("{name}: largest twist {:.2} deg ({})", worst.0, worst.1);
+        assert!(
+            worst.0 < 1.0,
+            "{name}: {} twisted {:.1} deg",
+            worst.1,
+            worst.0
+        );
+    }
+}
+
 #[test]
 fn malformed_real_bvh_names_the_line() {
     let text = std::fs::read_to_string(bvh_path("01_01.bvh")).unwrap();

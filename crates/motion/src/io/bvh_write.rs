@@ -7,9 +7,11 @@
 //!   joint 3 rotation channels in the same order. Root `OFFSET` is zero so readers that add the
 //!   offset and readers that replace it agree.
 //! - Rotations are solved from bone directions. A joint with one child gets the swing that
-//!   takes the rest direction to the observed one; the twist about the bone, which positions do
-//!   not determine, is carried over from the previous frame (the minimal rotation from the last
-//!   frame's pose), so rotations and Euler angles stay continuous across frames. A joint with
+//!   takes the rest direction to the observed one, in its parent's frame, with no twist about
+//!   the bone (positions do not determine it, and twist that builds up shows as candy-wrapper
+//!   limbs on a skinned character). Only within 6 degrees of the bone pointing opposite to its
+//!   rest direction, where that swing is ill-defined, is the last frame's rotation turned
+//!   minimally instead, so rotations stay continuous across frames. A joint with
 //!   several children (hip, thorax) gets the rotation that best turns all its children's rest
 //!   directions onto the observed ones (Kabsch), so the root carries the pelvis orientation
 //!   (from both hips and the spine); each child hangs from a zero-offset helper joint named
@@ -149,6 +151,14 @@ fn best_rotation(rest: &[DVec3], now: &[DVec3]) -> Option<DQuat> {
     Some(DQuat::from_mat3(&DMat3::from_cols_slice(r.as_slice())).normalize())
 }
 
+/// The rotation that turns `rest` onto `target` about their common normal (a swing with no
+/// twist about the bone), or `None` near the opposite direction, where that normal, and with
+/// it the rotation, is ill-defined.
+fn twist_free(rest: DVec3, target: DVec3) -> Option<DQuat> {
+    let (a, b) = (rest.try_normalize()?, target.try_normalize()?);
+    (a.dot(b) > -0.995).then(|| DQuat::from_rotation_arc(a, b))
+}
+
 /// Minimal rotation update: `prev` turned so that `prev * rest` points along `target`.
 fn swing_from(prev: DQuat, rest: DVec3, target: DVec3) -> DQuat {
     let (Some(a), Some(b)) = ((prev * rest).try_normalize(), target.try_normalize()) else {
@@ -223,10 +233,11 @@ pub fn to_string(motion: &Motion) -> Result<String, MotionError> {
                         // A helper child (zero offset) or a coincident joint: nothing to aim.
                         if t == 0 { DQuat::IDENTITY } else { local[i] }
                     } else {
-                        let target = p(motion, t, c.source) - fk[i];
+                        // Solved in the parent's frame: the bone's own swing, no twist.
+                        let target = parent_rot.inverse() * (p(motion, t, c.source) - fk[i]);
                         let start = if t == 0 { DQuat::IDENTITY } else { local[i] };
-                        // Solve in the parent's frame so the twist carried over is local.
-                        swing_from(start, c.offset, parent_rot.inverse() * target)
+                        twist_free(c.offset, target)
+                            .unwrap_or_else(|| swing_from(start, c.offset, target))
                     }
                 }
                 helpers => {
