@@ -45,6 +45,10 @@ pub struct DanceOptions {
     pub smooth: f64,
     /// Pull each dancer's motion beats onto the nearest music beats by a time warp (true).
     pub beat_sync: bool,
+    /// Fit one rigid skeleton to each dance (every bone at its median length, aimed where the
+    /// sample puts it) so every output format holds the same joints. Off: the sampled joint
+    /// positions as they are (a BVH is rigid whatever this says).
+    pub rigid: bool,
     /// The bone-length constraint of the sampler.
     pub bones: BoneOptions,
     /// Distance between neighbouring dancers on the floor grid, metres (1.5).
@@ -65,6 +69,7 @@ impl Default for DanceOptions {
             seconds: None,
             smooth: 1.0,
             beat_sync: true,
+            rigid: true,
             bones: BoneOptions::default(),
             spacing_m: 1.5,
             music_guidance: 1.0,
@@ -387,6 +392,13 @@ impl Dancer {
                 motion = synced;
                 dances.anchored += info.anchored;
                 dances.motion_beats += info.motion_beats;
+            }
+            if opts.rigid {
+                // Every format is written from one rigid skeleton (the BVH's), so they all
+                // hold the same joints; fixing a stretched shin can put a foot under the floor.
+                motion = choreo_motion::rigid::rigid(&motion)
+                    .map_err(choreo_data::DataError::from)
+                    .and_then(|m| self.prep.lift_to_floor(m))?;
             }
             dances.motions.push(motion);
         }

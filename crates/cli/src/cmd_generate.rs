@@ -62,6 +62,11 @@ pub struct Args {
     /// to the music's phase by itself (models/default/README.md).
     #[arg(long)]
     no_beat_sync: bool,
+    /// Write the sampled joint positions as they are, bones stretching a little from frame to
+    /// frame. By default one rigid skeleton is fitted to each dance (every bone at its median
+    /// length), so BVH, NPZ and JSON hold the same joints; a BVH is always rigid.
+    #[arg(long)]
+    no_rigid: bool,
     /// Output format (default: from OUT's extension, else bvh).
     #[arg(long, value_enum)]
     format: Option<FormatArg>,
@@ -104,6 +109,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         seconds: args.seconds,
         smooth: args.smooth,
         beat_sync: !args.no_beat_sync,
+        rigid: !args.no_rigid,
         bones: args.bones.options(choreo::BoneOptions::default().tolerance),
         music_guidance: args.music_guidance,
         ..DanceOptions::default()

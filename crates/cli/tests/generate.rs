@@ -90,8 +90,8 @@ fn reduced_precision_sampling_dances_too_and_is_reproducible() {
 
 #[test]
 fn the_bone_constraint_keeps_limbs_their_length() {
-    // Raw samples (no smoothing, no retiming) written as joint positions, so bone lengths are
-    // the sampled ones (a BVH would make them rigid).
+    // Raw samples (no smoothing, no retiming, no rigid fit) written as joint positions, so
+    // bone lengths are the sampled ones.
     let dir = tempfile::tempdir().unwrap();
     let raw = [
         "--seconds",
@@ -101,6 +101,7 @@ fn the_bone_constraint_keeps_limbs_their_length() {
         "--smooth",
         "0",
         "--no-beat-sync",
+        "--no-rigid",
     ];
     let drift = |out: &str, extra: &[&str]| {
         let args: Vec<&str> = raw.iter().chain(extra).copied().collect();
@@ -169,6 +170,64 @@ fn several_dancers_in_npz() {
     let (ra, rc) = (a.frame(0)[0], c.frame(0)[0]);
     assert!(((ra[0] - rc[0]).powi(2) + (ra[2] - rc[2]).powi(2)).sqrt() > 1.0);
     assert_ne!(a.positions()[17 * 50 + 13], c.positions()[17 * 50 + 13]);
+}
+
+/// Every output format of one dance holds the same joints (one rigid skeleton: a bone keeps
+/// its length in every frame), whether read from BVH rotations or NPZ/JSON positions, and no
+/// joint is under the floor.
+#[test]
+fn every_format_holds_the_same_rigid_dance() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = ["--dancers", "2", "--seconds", "12", "--seed", "7"];
+    for ext in ["bvh", "npz", "json"] {
+        generate(dir.path(), &format!("d.{ext}"), &args);
+    }
+    let read = |name: &str| {
+        choreo_motion::retarget::to_h36m(&choreo_motion::io::read(&dir.path().join(name)).unwrap())
+            .unwrap()
+    };
+    for d in ["01", "02"] {
+        let [bvh, npz, json] = ["bvh", "npz", "json"].map(|e| read(&format!("d_{d}.{e}")));
+        for (what, other) in [("npz", &npz), ("json", &json)] {
+            let worst = bvh
+                .positions()
+                .iter()
+                .zip(other.positions())
+                .map(|(a, b)| (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f32>().sqrt())
+                .fold(0f32, f32::max);
+            assert!(
+                worst < 1e-3,
+                "dancer {d}: BVH and {what} differ by {worst} m"
+            );
+        }
+        // Fixing a stretched shin must not push a foot through the floor.
+        let lowest = npz
+            .positions()
+            .iter()
+            .map(|p| p[1])
+            .fold(f32::INFINITY, f32::min);
+        assert!(
+            lowest > -0.01,
+            "dancer {d}: a joint at {lowest} m, under the floor"
+        );
+        let sk = npz.skeleton();
+        let lengths = choreo_motion::retarget::median_bone_lengths(&npz);
+        for f in npz.frames() {
+            for j in 1..sk.len() {
+                let p = sk.parent(j).unwrap();
+                let len = (0..3)
+                    .map(|c| (f[j][c] - f[p][c]).powi(2))
+                    .sum::<f32>()
+                    .sqrt();
+                assert!(
+                    (len - lengths[j]).abs() < 1e-4,
+                    "dancer {d}: {} is {len} m, its median {} m",
+                    sk.name(j),
+                    lengths[j]
+                );
+            }
+        }
+    }
 }
 
 #[test]

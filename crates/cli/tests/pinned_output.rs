@@ -1,7 +1,8 @@
 //! Same seed, same bytes: `choreo generate assets/sample-song.flac --seed 1` in every output
 //! format is pinned to the SHA-256 of what the code wrote before the pipeline moved from the
-//! binary into the `choreo` library (the BVH pins were retaken when the root bone began to
-//! carry the pelvis's rotation and limbs lost their twist). A refactor that changes a single sample, a float's last bit
+//! binary into the `choreo` library (retaken when the BVH root began to carry the pelvis's
+//! rotation, limbs lost their twist and every format was written from one rigid skeleton). A
+//! refactor that changes a single sample, a float's last bit
 //! or the file layout fails here.
 //!
 //! Floating-point sums differ in their last bits between instruction sets (FMA or not, 8 or 16
@@ -17,24 +18,24 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "dance.bvh",
         &[],
-        &["abe51f00334fde59963ff76d6d10ba4f26b1abedaa0f0cf3d013d8c87e26f3a0"],
+        &["d898d408bb207f7c47ea7b49a6489fe14dd69a4582a96ab8ba85cec16ea373dd"],
     ),
     (
         "dance.npz",
         &[],
-        &["886755eed50a1944db3c54c0d2ebea8277612a9ab3d577dcd38dacf8fa002eee"],
+        &["ecbe80351c3d54418603973567258a5ef7a6fba97ee8987a4660acefd1c526bd"],
     ),
     (
         "dance.json",
         &[],
-        &["eb9456c28b0bef26b48917f04fb6e5fde35751665ad39e105e785d54bb52fbcd"],
+        &["c8d58d1a6c818fc715d5e33a20dd4f757c6fc97348081a215bc43074a7e71a5c"],
     ),
     (
         "crowd.bvh",
         &["--dancers", "2", "--seconds", "10"],
         &[
-            "863ed553152f089010f8f5495704d092c0167b88c0bad1bcadefeef088c15a80",
-            "30e4298c480141ed128f41c4b30e48eb48f28ad966c82f8816a62310791142c2",
+            "182a0db1fe99483d54596a1b34c4134e392d76825f26ba8ecd68713b9013ac6c",
+            "55e97c57196c309a07d248e7823e01ddf088202d6a62b1db84d2955129df5b4f",
         ],
     ),
 ];

@@ -253,6 +253,21 @@ impl Preprocessing {
         }
         Ok(from_root_relative(Fps::new(self.fps)?, &root, &poses)?)
     }
+
+    /// Lifts every frame of `motion` whose lowest joint is under [`Self::floor_clearance`] back
+    /// to it (frames above it are left alone, so a jump keeps its height).
+    pub fn lift_to_floor(&self, motion: Motion) -> Result<Motion, DataError> {
+        let joints = motion.num_joints().max(1);
+        let (fps, skeleton, mut positions) = motion.into_parts();
+        for frame in positions.chunks_exact_mut(joints) {
+            let low = frame.iter().map(|p| p[1]).fold(f32::INFINITY, f32::min);
+            let lift = self.floor_clearance - low;
+            if lift > 0.0 {
+                frame.iter_mut().for_each(|p| p[1] += lift);
+            }
+        }
+        Ok(Motion::new(fps, skeleton, positions)?)
+    }
 }
 
 #[cfg(test)]

@@ -43,6 +43,7 @@ pub mod pose;
 pub mod quantize;
 pub mod resample;
 pub mod retarget;
+pub mod rigid;
 pub mod signal;
 mod skeleton;
 pub mod summary;
