@@ -46,8 +46,8 @@ pub struct DanceOptions {
     /// Pull each dancer's motion beats onto the nearest music beats by a time warp (true).
     pub beat_sync: bool,
     /// Fit one rigid skeleton to each dance (every bone at its median length, aimed where the
-    /// sample puts it) so every output format holds the same joints. Off: the sampled joint
-    /// positions as they are (a BVH is rigid whatever this says).
+    /// sample puts it, knees bending forwards) so every output format holds the same joints.
+    /// Off: the sampled joint positions as they are (a BVH is rigid whatever this says).
     pub rigid: bool,
     /// The bone-length constraint of the sampler.
     pub bones: BoneOptions,
@@ -395,10 +395,12 @@ impl Dancer {
             }
             if opts.rigid {
                 // Every format is written from one rigid skeleton (the BVH's), so they all
-                // hold the same joints; fixing a stretched shin can put a foot under the floor.
-                motion = choreo_motion::rigid::rigid(&motion)
-                    .map_err(choreo_data::DataError::from)
-                    .and_then(|m| self.prep.lift_to_floor(m))?;
+                // hold the same joints; knees are hinges; fixing a stretched shin can put a
+                // foot under the floor.
+                let fitted = choreo_motion::rigid::rigid(&motion)
+                    .and_then(|m| choreo_motion::rigid::knees_forward(&m))
+                    .map_err(choreo_data::DataError::from)?;
+                motion = self.prep.lift_to_floor(fitted.0)?;
             }
             dances.motions.push(motion);
         }

@@ -173,8 +173,8 @@ fn several_dancers_in_npz() {
 }
 
 /// Every output format of one dance holds the same joints (one rigid skeleton: a bone keeps
-/// its length in every frame), whether read from BVH rotations or NPZ/JSON positions, and no
-/// joint is under the floor.
+/// its length in every frame), whether read from BVH rotations or NPZ/JSON positions, no knee
+/// bends backwards and no joint is under the floor.
 #[test]
 fn every_format_holds_the_same_rigid_dance() {
     let dir = tempfile::tempdir().unwrap();
@@ -200,6 +200,9 @@ fn every_format_holds_the_same_rigid_dance() {
                 "dancer {d}: BVH and {what} differ by {worst} m"
             );
         }
+        // Knees are hinges: none is left bent backwards.
+        let (_, backwards) = choreo_motion::rigid::knees_forward(&npz).unwrap();
+        assert_eq!(backwards, 0, "dancer {d}");
         // Fixing a stretched shin must not push a foot through the floor.
         let lowest = npz
             .positions()

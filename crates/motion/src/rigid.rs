@@ -38,6 +38,53 @@ pub fn rigid(motion: &Motion) -> Result<Motion, MotionError> {
     Motion::new(motion.fps(), sk.clone(), positions)
 }
 
+/// A knee counts as bent backwards when its hinge axis (thigh x shin) points more than 143
+/// degrees away from the pelvis's left-right axis, and it is bent by more than 10 degrees.
+const BACKWARDS_COS: f32 = -0.8;
+const MIN_BEND_SIN: f32 = 0.17;
+
+/// Knees of an H36M motion that bend backwards (see [`BACKWARDS_COS`]) turned half a turn about
+/// the hip-ankle line, so they bend forwards by as much; hip, ankle and both bone lengths stay.
+/// Knees are hinges: a sample can fold one the wrong way, and a rig then shows it snapping
+/// through the leg. The test reads the bend against the hips' own axis, so tucks, kicks and
+/// flips (a pelvis at any angle) are not mistaken for it. Other skeletons are returned as they
+/// are. Returns the motion and how many knees were turned.
+pub fn knees_forward(motion: &Motion) -> Result<(Motion, usize), MotionError> {
+    use crate::h36m::{LANKLE, LHIP, LKNEE, RANKLE, RHIP, RKNEE};
+    if !motion.skeleton().is_h36m() {
+        return Ok((motion.clone(), 0));
+    }
+    let joints = motion.num_joints();
+    let mut positions = motion.positions().to_vec();
+    let mut turned = 0;
+    for f in positions.chunks_exact_mut(joints) {
+        let v = |f: &[[f32; 3]], j: usize| Vec3::from_array(f[j]);
+        let Some(left) = (v(f, LHIP) - v(f, RHIP)).try_normalize() else {
+            continue;
+        };
+        for (hip, knee, ankle) in [(RHIP, RKNEE, RANKLE), (LHIP, LKNEE, LANKLE)] {
+            let (h, k, a) = (v(f, hip), v(f, knee), v(f, ankle));
+            let (Some(thigh), Some(shin), Some(axis)) = (
+                (k - h).try_normalize(),
+                (a - k).try_normalize(),
+                (a - h).try_normalize(),
+            ) else {
+                continue;
+            };
+            let hinge = thigh.cross(shin);
+            if hinge.length() > MIN_BEND_SIN && hinge.normalize().dot(left) < BACKWARDS_COS {
+                let across = (k - h) - axis * (k - h).dot(axis);
+                f[knee] = (k - 2.0 * across).to_array();
+                turned += 1;
+            }
+        }
+    }
+    Ok((
+        Motion::new(motion.fps(), motion.skeleton().clone(), positions)?,
+        turned,
+    ))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -74,6 +121,38 @@ mod tests {
             })
             .collect();
         Motion::new(Fps::new(24.0).unwrap(), sk, positions).unwrap()
+    }
+
+    #[test]
+    fn a_knee_bent_backwards_is_turned_to_bend_forwards() {
+        use crate::h36m::{LANKLE, LKNEE, RANKLE, RKNEE};
+        let sk = Skeleton::h36m();
+        // The rest pose (facing +z), its right knee pushed 10 cm back, the left 10 cm forward.
+        let mut rest = vec![[0f32; 3]; sk.len()];
+        for j in 0..sk.len() {
+            let o = Vec3::from_array(sk.joints()[j].offset);
+            rest[j] = (sk
+                .parent(j)
+                .map_or(Vec3::new(0.0, 1.0, 0.0), |p| Vec3::from_array(rest[p]))
+                + o)
+                .to_array();
+        }
+        let mut bent = rest.clone();
+        bent[RKNEE][2] -= 0.1;
+        bent[LKNEE][2] += 0.1;
+        let m = Motion::new(Fps::new(24.0).unwrap(), sk, bent.clone()).unwrap();
+        let (fixed, turned) = knees_forward(&m).unwrap();
+        assert_eq!(turned, 1);
+        let f = fixed.frame(0);
+        assert!(
+            (f[RKNEE][2] - (rest[RKNEE][2] + 0.1)).abs() < 1e-6,
+            "{:?}",
+            f[RKNEE]
+        );
+        assert_eq!(f[LKNEE], bent[LKNEE]);
+        assert_eq!((f[RANKLE], f[LANKLE]), (bent[RANKLE], bent[LANKLE]));
+        // Forward-bent knees are left alone.
+        assert_eq!(knees_forward(&fixed).unwrap().1, 0);
     }
 
     #[test]

@@ -294,6 +294,24 @@ fn bvh_rotations_carry_no_twist_about_the_bone() {
     }
 }
 
+/// Real people's knees bend forwards: the hinge fix-up leaves captured motion alone.
+#[test]
+fn captured_knees_never_count_as_bent_backwards() {
+    let mut clips: Vec<std::path::PathBuf> = ["01_01.bvh", "01_03.bvh", "Boxing_Toes.bvh"]
+        .iter()
+        .map(|n| bvh_path(n))
+        .collect();
+    clips.extend(choreo_testdata::files("deepmimic", "txt"));
+    let mut frames = 0;
+    for path in &clips {
+        let h = to_h36m(&io::read(path).unwrap()).unwrap();
+        let (_, turned) = choreo_motion::rigid::knees_forward(&h).unwrap();
+        frames += h.num_frames();
+        assert_eq!(turned, 0, "{}", path.display());
+    }
+    assert!(frames > 3000, "{frames} frames");
+}
+
 #[test]
 fn malformed_real_bvh_names_the_line() {
     let text = std::fs::read_to_string(bvh_path("01_01.bvh")).unwrap();
