@@ -1,9 +1,9 @@
 //! Same seed, same bytes: `choreo generate assets/sample-song.flac --seed 1` in every output
 //! format is pinned to the SHA-256 of what the code wrote before the pipeline moved from the
 //! binary into the `choreo` library (retaken when the BVH root began to carry the pelvis's
-//! rotation, limbs lost their twist and every format was written from one rigid skeleton). A
-//! refactor that changes a single sample, a float's last bit
-//! or the file layout fails here.
+//! rotation, limbs lost their twist, feet got toes and every format was written from one rigid
+//! skeleton). A refactor that changes a single sample, a float's last bit or the file layout
+//! fails here.
 //!
 //! Floating-point sums differ in their last bits between instruction sets (FMA or not, 8 or 16
 //! lanes), so the pins hold for the x86-64 AVX2 + FMA tier (without AVX-512) they were taken
@@ -18,7 +18,7 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "dance.bvh",
         &[],
-        &["d898d408bb207f7c47ea7b49a6489fe14dd69a4582a96ab8ba85cec16ea373dd"],
+        &["81a7c02952542e934ccc7f97ba6e71907bb9a6ae8473034f69f54b1ed72703fb"],
     ),
     (
         "dance.npz",
@@ -34,8 +34,8 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
         "crowd.bvh",
         &["--dancers", "2", "--seconds", "10"],
         &[
-            "182a0db1fe99483d54596a1b34c4134e392d76825f26ba8ecd68713b9013ac6c",
-            "55e97c57196c309a07d248e7823e01ddf088202d6a62b1db84d2955129df5b4f",
+            "03e53dd3fbcc576827fb1c1103a7ef52d587c8b7135255a19f04b0dbc928c86d",
+            "b7532d87e2128754fc07adff09148741c3ca9e3dfd9be45e0ee0c71e40462b7f",
         ],
     ),
 ];

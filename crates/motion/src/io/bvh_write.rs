@@ -18,6 +18,8 @@
 //!   `<child>`[`HELPER_SUFFIX`] whose swing places it exactly; [`super::bvh`] folds those helpers
 //!   away on reading, so positions survive a write-read round trip up to bone-length changes
 //!   within the clip (FK-derived motion has none: < 1 mm MPJPE).
+//! - End sites continue their bone by 10 cm, except an H36M ankle's, which points forward to
+//!   the toes.
 //! - Euler angles are unwrapped against the previous frame (no ±360° jumps).
 
 use std::fmt::Write as _;
@@ -25,7 +27,11 @@ use std::fmt::Write as _;
 use glam::{DMat3, DQuat, DVec3};
 
 use super::bvh::HELPER_SUFFIX;
-use crate::{Motion, MotionError};
+use crate::{Motion, MotionError, h36m};
+
+/// End Site of an H36M ankle (metres, the ankle's rest frame): the toes, 14 cm forward and
+/// 6 cm down.
+const FOOT_END_SITE: DVec3 = DVec3::new(0.0, -0.06, 0.14);
 
 /// One joint of the written hierarchy.
 struct OutJoint {
@@ -107,8 +113,13 @@ fn hierarchy(motion: &Motion) -> Vec<OutJoint> {
         };
         real[j] = out.len();
         let end_site = children[j].is_empty().then(|| {
-            let d = offset.try_normalize().unwrap_or(DVec3::Y);
-            d * 0.1
+            if sk.is_h36m() && (j == h36m::RANKLE || j == h36m::LANKLE) {
+                // A foot: forward (the rest pose faces +z) and down to the sole, so a rig's
+                // foot bone points where the toes are instead of continuing the shin.
+                FOOT_END_SITE
+            } else {
+                offset.try_normalize().unwrap_or(DVec3::Y) * 0.1
+            }
         });
         out.push(OutJoint {
             name: sk.name(j).to_string(),
@@ -326,6 +337,43 @@ fn write_hierarchy(joints: &[OutJoint], text: &mut String) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn h36m_feet_end_in_toes_that_point_forward() {
+        let sk = crate::Skeleton::h36m();
+        let mut rest = vec![DVec3::new(0.0, 1.0, 0.0); sk.len()];
+        for j in 1..sk.len() {
+            let p = sk.parent(j).expect("only the root has no parent");
+            rest[j] = rest[p] + DVec3::from_array(sk.joints()[j].offset.map(f64::from));
+        }
+        let positions = rest.iter().map(|p| p.as_vec3().to_array()).collect();
+        let fps = crate::Fps::new(24.0).expect("24 fps");
+        let motion = Motion::new(fps, sk, positions).expect("a rest pose");
+        let parsed = super::super::bvh::parse(&to_string(&motion).expect("writes")).expect("reads");
+        for name in ["rankle", "lankle"] {
+            let joint = parsed
+                .joints
+                .iter()
+                .find(|j| j.name == name)
+                .expect("the ankle");
+            assert_eq!(joint.end_sites.len(), 1, "{name}");
+            let [x, y, z] = joint.end_sites[0];
+            assert!(
+                z > 0.1 && y < 0.0 && x.abs() < 1e-9,
+                "{name}: {:?}",
+                joint.end_sites
+            );
+        }
+        let head = parsed
+            .joints
+            .iter()
+            .find(|j| j.name == "head")
+            .expect("the head");
+        assert!(
+            head.end_sites[0][1] > 0.05,
+            "the head's end site continues upwards"
+        );
+    }
 
     #[test]
     fn euler_zyx_matches_channel_composition() {
