@@ -46,7 +46,7 @@ pub struct DanceOptions {
     /// Pull each dancer's motion beats onto the nearest music beats by a time warp (true).
     pub beat_sync: bool,
     /// Fit one rigid skeleton to each dance (every bone at its median length, aimed where the
-    /// sample puts it, knees bending forwards) so every output format holds the same joints.
+    /// sample puts it, knees bending forwards, no limb folded flat) so every output format holds the same joints.
     /// Off: the sampled joint positions as they are (a BVH is rigid whatever this says).
     pub rigid: bool,
     /// The bone-length constraint of the sampler.
@@ -395,10 +395,11 @@ impl Dancer {
             }
             if opts.rigid {
                 // Every format is written from one rigid skeleton (the BVH's), so they all
-                // hold the same joints; knees are hinges; fixing a stretched shin can put a
-                // foot under the floor.
+                // hold the same joints; knees and elbows are hinges; fixing a stretched shin
+                // can put a foot under the floor.
                 let fitted = choreo_motion::rigid::rigid(&motion)
                     .and_then(|m| choreo_motion::rigid::knees_forward(&m))
+                    .and_then(|(m, _)| choreo_motion::rigid::limit_flexion(&m))
                     .map_err(choreo_data::DataError::from)?;
                 motion = self.prep.lift_to_floor(fitted.0)?;
             }

@@ -174,7 +174,7 @@ fn several_dancers_in_npz() {
 
 /// Every output format of one dance holds the same joints (one rigid skeleton: a bone keeps
 /// its length in every frame), whether read from BVH rotations or NPZ/JSON positions, no knee
-/// bends backwards and no joint is under the floor.
+/// bends backwards, no joint folds flat and no joint is under the floor.
 #[test]
 fn every_format_holds_the_same_rigid_dance() {
     let dir = tempfile::tempdir().unwrap();
@@ -202,7 +202,8 @@ fn every_format_holds_the_same_rigid_dance() {
         }
         // Knees are hinges: none is left bent backwards.
         let (_, backwards) = choreo_motion::rigid::knees_forward(&npz).unwrap();
-        assert_eq!(backwards, 0, "dancer {d}");
+        let (_, folded) = choreo_motion::rigid::limit_flexion(&npz).unwrap();
+        assert_eq!((backwards, folded), (0, 0), "dancer {d}");
         // Fixing a stretched shin must not push a foot through the floor.
         let lowest = npz
             .positions()

@@ -18,17 +18,17 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "dance.bvh",
         &[],
-        &["81a7c02952542e934ccc7f97ba6e71907bb9a6ae8473034f69f54b1ed72703fb"],
+        &["abcefb7e2a393f8e0d4b06da7f7ba2e5fe111a6ae0fee1341b23520a22faf508"],
     ),
     (
         "dance.npz",
         &[],
-        &["ecbe80351c3d54418603973567258a5ef7a6fba97ee8987a4660acefd1c526bd"],
+        &["bf7fd5544542a1830e1adcb8e8ce6994d5b679258a16ad152979e685989208cf"],
     ),
     (
         "dance.json",
         &[],
-        &["c8d58d1a6c818fc715d5e33a20dd4f757c6fc97348081a215bc43074a7e71a5c"],
+        &["b008ddee9170f565c67423f2dd0bef848e224919ed8222c22dd6a83fefdb486f"],
     ),
     (
         "crowd.bvh",

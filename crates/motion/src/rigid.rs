@@ -85,6 +85,87 @@ pub fn knees_forward(motion: &Motion) -> Result<(Motion, usize), MotionError> {
     ))
 }
 
+/// The most a knee or an elbow may fold (degrees between the two bones' directions): a bone
+/// folded flat onto its parent goes through it and leaves a rig's twist undefined. Captured
+/// knees reach 164 degrees in a deep crouch (CMU Boxing_Toes), so the limit sits above that.
+pub const MAX_FLEXION_DEG: f32 = 170.0;
+
+/// The most the neck and the two spine joints may fold: captured motion folds the neck 55, the
+/// upper spine 51 and the lower spine 75 degrees at most (a roll), a sample sometimes folds the
+/// head down into the chest (177).
+pub const MAX_NECK_FOLD_DEG: f32 = 90.0;
+pub const MAX_SPINE_FOLD_DEG: f32 = 110.0;
+
+/// Every fold of an H36M skeleton that has a limit: (parent, joint, child, degrees), proximal
+/// first, so opening one carries the folds below it along unchanged.
+const FOLDS: [(usize, usize, usize, f32); 7] = {
+    use crate::h36m::*;
+    [
+        (HIP, SPINE, THORAX, MAX_SPINE_FOLD_DEG),
+        (SPINE, THORAX, NECK, MAX_SPINE_FOLD_DEG),
+        (THORAX, NECK, HEAD, MAX_NECK_FOLD_DEG),
+        (RHIP, RKNEE, RANKLE, MAX_FLEXION_DEG),
+        (LHIP, LKNEE, LANKLE, MAX_FLEXION_DEG),
+        (RSHOULDER, RELBOW, RWRIST, MAX_FLEXION_DEG),
+        (LSHOULDER, LELBOW, LWRIST, MAX_FLEXION_DEG),
+    ]
+};
+
+/// Folds of an H36M motion past their limits (knees and elbows [`MAX_FLEXION_DEG`], the spine
+/// [`MAX_SPINE_FOLD_DEG`], the neck [`MAX_NECK_FOLD_DEG`]) opened to them, by turning the lower
+/// bone and everything hanging from it about the fold's axis; bone lengths stay. Other
+/// skeletons are returned as they are. Returns the motion and how many folds were opened.
+pub fn limit_flexion(motion: &Motion) -> Result<(Motion, usize), MotionError> {
+    if !motion.skeleton().is_h36m() {
+        return Ok((motion.clone(), 0));
+    }
+    let sk = motion.skeleton();
+    let children = sk.children();
+    // Each fold's child and all its descendants (parents come first, so one pass collects them).
+    let moving: Vec<Vec<usize>> = FOLDS
+        .iter()
+        .map(|&(_, _, child, _)| {
+            let mut set = vec![child];
+            let mut k = 0;
+            while k < set.len() {
+                set.extend(children[set[k]].iter().copied());
+                k += 1;
+            }
+            set
+        })
+        .collect();
+    let joints = motion.num_joints();
+    let mut positions = motion.positions().to_vec();
+    let mut opened = 0;
+    for f in positions.chunks_exact_mut(joints) {
+        for (&(parent, joint, child, limit), moving) in FOLDS.iter().zip(&moving) {
+            let v = |f: &[[f32; 3]], j: usize| Vec3::from_array(f[j]);
+            let (p, j) = (v(f, parent), v(f, joint));
+            let (upper, lower) = (j - p, v(f, child) - j);
+            let folded = upper.angle_between(lower);
+            // (NaN for a bone of zero length: nothing to open.)
+            let max = limit.to_radians();
+            if folded.is_nan() || folded <= max {
+                continue;
+            }
+            // Folded flat, the two bones fix no axis: open it sideways from the upper bone.
+            let axis = upper
+                .cross(lower)
+                .try_normalize()
+                .unwrap_or_else(|| upper.any_orthonormal_vector());
+            let open = glam::Quat::from_axis_angle(axis, max - folded);
+            for &m in moving {
+                f[m] = (j + open * (v(f, m) - j)).to_array();
+            }
+            opened += 1;
+        }
+    }
+    Ok((
+        Motion::new(motion.fps(), motion.skeleton().clone(), positions)?,
+        opened,
+    ))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -153,6 +234,69 @@ mod tests {
         assert_eq!((f[RANKLE], f[LANKLE]), (bent[RANKLE], bent[LANKLE]));
         // Forward-bent knees are left alone.
         assert_eq!(knees_forward(&fixed).unwrap().1, 0);
+    }
+
+    #[test]
+    fn a_limb_folded_too_far_is_opened_to_the_limit() {
+        use crate::h36m::{LELBOW, LSHOULDER, LWRIST, RANKLE, RHIP, RKNEE};
+        let sk = Skeleton::h36m();
+        let mut pose = vec![[0f32, 1.0, 0.0]; sk.len()];
+        // The right shin folded 175 degrees back along the thigh, the left forearm 120.
+        pose[RHIP] = [-0.1, 1.0, 0.0];
+        pose[RKNEE] = [-0.1, 0.6, 0.0];
+        let back = 175f32.to_radians();
+        pose[RANKLE] = [-0.1, 0.6 + 0.4 * back.cos().abs(), 0.4 * back.sin()];
+        pose[LSHOULDER] = [0.2, 1.5, 0.0];
+        pose[LELBOW] = [0.5, 1.5, 0.0];
+        let bend = 120f32.to_radians();
+        pose[LWRIST] = [0.5 + 0.25 * bend.cos(), 1.5 + 0.25 * bend.sin(), 0.0];
+        let m = Motion::new(Fps::new(24.0).unwrap(), sk, pose.clone()).unwrap();
+        let (fixed, opened) = limit_flexion(&m).unwrap();
+        assert_eq!(opened, 1);
+        let f = fixed.frame(0);
+        let v = |j: usize| Vec3::from_array(f[j]);
+        let folded = (v(RKNEE) - v(RHIP)).angle_between(v(RANKLE) - v(RKNEE));
+        assert!(
+            (folded.to_degrees() - MAX_FLEXION_DEG).abs() < 1e-3,
+            "{}",
+            folded.to_degrees()
+        );
+        assert!(((v(RANKLE) - v(RKNEE)).length() - 0.4).abs() < 1e-5);
+        assert_eq!(
+            f[LWRIST], pose[LWRIST],
+            "a limb within the limit is left alone"
+        );
+    }
+
+    #[test]
+    fn a_spine_folded_too_far_opens_with_everything_above_it() {
+        use crate::h36m::{HEAD, HIP, LWRIST, NECK, RANKLE, SPINE, THORAX};
+        let sk = Skeleton::h36m();
+        let mut pose = vec![[0f32, 0.0, 0.0]; sk.len()];
+        pose[HIP] = [0.0, 1.0, 0.0];
+        pose[SPINE] = [0.0, 1.2, 0.0];
+        // The upper body folded 150 degrees forward and down at the spine joint.
+        let fold = 150f32.to_radians();
+        let down = |r: f32| [0.0, 1.2 + r * fold.cos(), r * fold.sin()];
+        pose[THORAX] = down(0.2);
+        pose[NECK] = down(0.3);
+        pose[HEAD] = down(0.4);
+        // Limbs sit at the origin (no length), so only the spine's folds count.
+        let m = Motion::new(Fps::new(24.0).unwrap(), sk, pose.clone()).unwrap();
+        let (fixed, opened) = limit_flexion(&m).unwrap();
+        assert_eq!(opened, 1);
+        let f = fixed.frame(0);
+        let v = |j: usize| Vec3::from_array(f[j]);
+        let folded = (v(SPINE) - v(HIP)).angle_between(v(THORAX) - v(SPINE));
+        assert!((folded.to_degrees() - MAX_SPINE_FOLD_DEG).abs() < 1e-3);
+        // Neck and head came along: the upper body is still one straight line.
+        for (a, b, len) in [(SPINE, THORAX, 0.2), (THORAX, NECK, 0.1), (NECK, HEAD, 0.1)] {
+            assert!(((v(b) - v(a)).length() - len).abs() < 1e-5);
+        }
+        assert!((v(HEAD) - v(THORAX)).angle_between(v(THORAX) - v(SPINE)) < 1e-3);
+        // The arms hang from the thorax and come along; the legs stay.
+        assert_ne!(f[LWRIST], pose[LWRIST]);
+        assert_eq!(f[RANKLE], pose[RANKLE]);
     }
 
     #[test]

@@ -294,7 +294,8 @@ fn bvh_rotations_carry_no_twist_about_the_bone() {
     }
 }
 
-/// Real people's knees bend forwards: the hinge fix-up leaves captured motion alone.
+/// Real people's knees bend forwards and no limb folds flat: the hinge fix-ups leave
+/// captured motion alone.
 #[test]
 fn captured_knees_never_count_as_bent_backwards() {
     let mut clips: Vec<std::path::PathBuf> = ["01_01.bvh", "01_03.bvh", "Boxing_Toes.bvh"]
@@ -306,8 +307,9 @@ fn captured_knees_never_count_as_bent_backwards() {
     for path in &clips {
         let h = to_h36m(&io::read(path).unwrap()).unwrap();
         let (_, turned) = choreo_motion::rigid::knees_forward(&h).unwrap();
+        let (_, opened) = choreo_motion::rigid::limit_flexion(&h).unwrap();
         frames += h.num_frames();
-        assert_eq!(turned, 0, "{}", path.display());
+        assert_eq!((turned, opened), (0, 0), "{}", path.display());
     }
     assert!(frames > 3000, "{frames} frames");
 }

@@ -1,0 +1,170 @@
+//! What an animator gets: `choreo generate` -> BVH -> Blender's own importer (headless, Debian's
+//! Blender, driven by `tools/oracles/blender_bvh.py`). The rig Blender builds must put every
+//! joint where choreo's NPZ of the same dance puts it, turn its root bone with the pelvis, bend
+//! no knee backwards and twist no bone about itself, over whole dances of two dancers.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use choreo_motion::h36m;
+use glam::{DMat3, DVec3};
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// Blender's view of a BVH (see the oracle script for the fields).
+#[derive(serde::Deserialize)]
+struct Imported {
+    fps: f64,
+    joints: Vec<String>,
+    frames: Vec<Vec<[f64; 3]>>,
+    root_rotation: Vec<[[f64; 3]; 3]>,
+    twist_deg: std::collections::HashMap<String, f64>,
+}
+
+fn blender_import(bvh: &Path, out: &Path) -> Imported {
+    let bin = std::env::var("CHOREO_BLENDER").unwrap_or_else(|_| "blender".into());
+    let o = Command::new(bin)
+        .args([
+            "-b",
+            "--factory-startup",
+            "--python-exit-code",
+            "1",
+            "--python",
+        ])
+        .arg(repo().join("tools/oracles/blender_bvh.py"))
+        .arg("--")
+        .args([bvh, out])
+        .output()
+        .expect("blender runs (scripts/test installs it; CHOREO_BLENDER names another)");
+    assert!(
+        o.status.success(),
+        "blender failed:\n{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&std::fs::read(out).unwrap()).unwrap()
+}
+
+#[test]
+fn blender_imports_the_bvh_as_the_dance_choreo_wrote() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let song = repo().join("assets/sample-song.flac");
+    for ext in ["bvh", "npz"] {
+        let o = Command::new(env!("CARGO_BIN_EXE_choreo"))
+            .args([
+                "generate",
+                song.to_str().unwrap(),
+                "--dancers",
+                "2",
+                "--seed",
+                "1",
+            ])
+            .args(["-o", &format!("d.{ext}")])
+            .current_dir(d)
+            .env_remove("CHOREO_MODEL")
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    for dancer in ["01", "02"] {
+        let npz = choreo_motion::io::read(&d.join(format!("d_{dancer}.npz"))).unwrap();
+        let rig = blender_import(
+            &d.join(format!("d_{dancer}.bvh")),
+            &d.join(format!("blender_{dancer}.json")),
+        );
+        assert_eq!(rig.fps, 24.0);
+        assert_eq!(
+            rig.frames.len(),
+            npz.num_frames(),
+            "dancer {dancer}: frames"
+        );
+        let sk = npz.skeleton();
+        let column: Vec<usize> = (0..sk.len())
+            .map(|j| {
+                rig.joints
+                    .iter()
+                    .position(|n| n == sk.name(j))
+                    .unwrap_or_else(|| panic!("no bone {}", sk.name(j)))
+            })
+            .collect();
+        // Joint world positions: Blender's bone heads against choreo's NPZ.
+        let (mut sum, mut worst, mut n) = (0.0, 0.0f64, 0usize);
+        for (t, bones) in rig.frames.iter().enumerate() {
+            for (j, &c) in column.iter().enumerate() {
+                let ours = DVec3::from_array(npz.frame(t)[j].map(f64::from));
+                let e = DVec3::from_array(bones[c]).distance(ours);
+                (sum, worst, n) = (sum + e, worst.max(e), n + 1);
+            }
+        }
+        let mean = sum / n as f64;
+        eprintln!(
+            "dancer {dancer}: Blender vs NPZ mean {:.4} mm, max {:.4} mm",
+            mean * 1e3,
+            worst * 1e3
+        );
+        assert!(
+            mean < 0.01 && worst < 0.02,
+            "dancer {dancer}: {mean} / {worst} m"
+        );
+        // The root bone faces where the pelvis faces (its rest pose faces +z).
+        let mut facing = 0.0f64;
+        for (t, r) in rig.root_rotation.iter().enumerate() {
+            let rot = DMat3::from_cols_array_2d(r).transpose();
+            let f = npz.frame(t);
+            let v = |j: usize| DVec3::from_array(f[j].map(f64::from));
+            let pelvis = (v(h36m::LHIP) - v(h36m::RHIP)).cross(v(h36m::SPINE) - v(h36m::HIP));
+            let heading = |d: DVec3| d.x.atan2(d.z);
+            let e = heading(rot * DVec3::Z) - heading(pelvis);
+            let e =
+                (e + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+            facing = facing.max(e.abs().to_degrees());
+        }
+        eprintln!("dancer {dancer}: root heading within {facing:.3} deg of the pelvis");
+        assert!(facing < 5.0, "dancer {dancer}: facing error {facing} deg");
+        // Knees bend forwards in the rig too.
+        let rig_motion = choreo_motion::Motion::new(
+            npz.fps(),
+            sk.clone(),
+            rig.frames
+                .iter()
+                .flat_map(|bones| column.iter().map(|&c| bones[c].map(|x| x as f32)))
+                .collect(),
+        )
+        .unwrap();
+        let (_, backwards) = choreo_motion::rigid::knees_forward(&rig_motion).unwrap();
+        assert_eq!(
+            backwards, 0,
+            "dancer {dancer}: knees bent backwards in Blender"
+        );
+        // No bone twists about its own axis. Left out: joints whose children all start where
+        // they do (the root, whose turn is its facing, and the thorax), as Blender makes up
+        // their bones' axes (see the oracle script).
+        let text = std::fs::read_to_string(d.join(format!("d_{dancer}.bvh"))).unwrap();
+        let parsed = choreo_motion::io::bvh::parse(&text).unwrap();
+        let axis_less: Vec<&str> = (0..parsed.joints.len())
+            .filter(|&i| {
+                let mut kids = parsed
+                    .joints
+                    .iter()
+                    .filter(|c| c.parent == Some(i))
+                    .peekable();
+                kids.peek().is_some() && kids.all(|c| c.offset == [0.0; 3])
+            })
+            .map(|i| parsed.joints[i].name.as_str())
+            .collect();
+        assert_eq!(axis_less, ["hip", "thorax"], "dancer {dancer}");
+        let (bone, twist) = rig
+            .twist_deg
+            .iter()
+            .filter(|(name, _)| !axis_less.contains(&name.as_str()))
+            .fold(
+                ("", 0.0f64),
+                |m, (name, &t)| if t > m.1 { (name, t) } else { m },
+            );
+        eprintln!("dancer {dancer}: largest twist {twist:.2} deg ({bone})");
+        assert!(twist < 90.0, "dancer {dancer}: {bone} twisted {twist} deg");
+    }
+}
