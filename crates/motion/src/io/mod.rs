@@ -16,6 +16,7 @@ pub mod bvh_write;
 pub mod deepmimic;
 pub mod json;
 pub mod npy;
+pub mod rig;
 
 use std::io::Write;
 use std::path::Path;
