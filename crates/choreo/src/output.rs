@@ -13,6 +13,9 @@ pub enum Format {
     Npz,
     /// JSON joint positions.
     Json,
+    /// glTF 2.0 binary: a skinned, animated rig with a simple body (three.js, Blender, Unity,
+    /// Godot, any glTF viewer).
+    Glb,
 }
 
 impl Format {
@@ -22,11 +25,12 @@ impl Format {
             Format::Bvh => "bvh",
             Format::Npz => "npz",
             Format::Json => "json",
+            Format::Glb => "glb",
         }
     }
 
     fn from_ext(ext: &str) -> Option<Format> {
-        [Format::Bvh, Format::Npz, Format::Json]
+        [Format::Bvh, Format::Npz, Format::Json, Format::Glb]
             .into_iter()
             .find(|f| f.ext() == ext)
     }
@@ -59,7 +63,7 @@ pub fn dancer_paths(
         (None, None) => Format::Bvh,
         (None, Some(e)) => Format::from_ext(e).ok_or_else(|| {
             fail(format!(
-                "cannot write .{e} files: use .bvh, .npz or .json (or name a format)"
+                "cannot write .{e} files: use .bvh, .npz, .json or .glb (or name a format)"
             ))
         })?,
     };

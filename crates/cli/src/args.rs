@@ -28,6 +28,8 @@ pub enum FormatArg {
     Bvh,
     Npz,
     Json,
+    /// glTF 2.0 binary: a skinned, animated rig with a simple body.
+    Glb,
 }
 
 impl From<FormatArg> for Format {
@@ -36,6 +38,7 @@ impl From<FormatArg> for Format {
             FormatArg::Bvh => Format::Bvh,
             FormatArg::Npz => Format::Npz,
             FormatArg::Json => Format::Json,
+            FormatArg::Glb => Format::Glb,
         }
     }
 }

@@ -1,7 +1,8 @@
-//! What an animator gets: `choreo generate` -> BVH -> Blender's own importer (headless, Debian's
-//! Blender, driven by `tools/oracles/blender_bvh.py`). The rig Blender builds must put every
-//! joint where choreo's NPZ of the same dance puts it, turn its root bone with the pelvis, bend
-//! no knee backwards and twist no bone about itself, over whole dances of two dancers.
+//! What an animator gets: `choreo generate` -> BVH or GLB -> Blender's own importers (headless,
+//! Debian's Blender, driven by `tools/oracles/blender_import.py`). The rig Blender builds must
+//! put every joint where choreo's NPZ of the same dance puts it, turn its root bone with the
+//! pelvis, bend no knee backwards and twist no bone about itself beyond 90 degrees, over whole
+//! dances of two dancers.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -23,7 +24,7 @@ struct Imported {
     twist_deg: std::collections::HashMap<String, f64>,
 }
 
-fn blender_import(bvh: &Path, out: &Path) -> Imported {
+fn blender_import(file: &Path, out: &Path) -> Imported {
     let bin = std::env::var("CHOREO_BLENDER").unwrap_or_else(|_| "blender".into());
     let o = Command::new(bin)
         .args([
@@ -33,9 +34,9 @@ fn blender_import(bvh: &Path, out: &Path) -> Imported {
             "1",
             "--python",
         ])
-        .arg(repo().join("tools/oracles/blender_bvh.py"))
+        .arg(repo().join("tools/oracles/blender_import.py"))
         .arg("--")
-        .args([bvh, out])
+        .args([file, out])
         .output()
         .expect("blender runs (scripts/test installs it; CHOREO_BLENDER names another)");
     assert!(
@@ -48,11 +49,11 @@ fn blender_import(bvh: &Path, out: &Path) -> Imported {
 }
 
 #[test]
-fn blender_imports_the_bvh_as_the_dance_choreo_wrote() {
+fn blender_imports_the_bvh_and_the_glb_as_the_dance_choreo_wrote() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let song = repo().join("assets/sample-song.flac");
-    for ext in ["bvh", "npz"] {
+    for ext in ["bvh", "glb", "npz"] {
         let o = Command::new(env!("CARGO_BIN_EXE_choreo"))
             .args([
                 "generate",
@@ -69,11 +70,12 @@ fn blender_imports_the_bvh_as_the_dance_choreo_wrote() {
             .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
-    for dancer in ["01", "02"] {
-        let npz = choreo_motion::io::read(&d.join(format!("d_{dancer}.npz"))).unwrap();
+    for (dancer, format) in [("01", "bvh"), ("02", "bvh"), ("01", "glb"), ("02", "glb")] {
+        let dancer = &format!("{dancer} ({format})");
+        let npz = choreo_motion::io::read(&d.join(format!("d_{}.npz", &dancer[..2]))).unwrap();
         let rig = blender_import(
-            &d.join(format!("d_{dancer}.bvh")),
-            &d.join(format!("blender_{dancer}.json")),
+            &d.join(format!("d_{}.{format}", &dancer[..2])),
+            &d.join(format!("blender_{}_{format}.json", &dancer[..2])),
         );
         assert_eq!(rig.fps, 24.0);
         assert_eq!(
@@ -142,7 +144,7 @@ fn blender_imports_the_bvh_as_the_dance_choreo_wrote() {
         // No bone twists about its own axis. Left out: joints whose children all start where
         // they do (the root, whose turn is its facing, and the thorax), as Blender makes up
         // their bones' axes (see the oracle script).
-        let text = std::fs::read_to_string(d.join(format!("d_{dancer}.bvh"))).unwrap();
+        let text = std::fs::read_to_string(d.join(format!("d_{}.bvh", &dancer[..2]))).unwrap();
         let parsed = choreo_motion::io::bvh::parse(&text).unwrap();
         let axis_less: Vec<&str> = (0..parsed.joints.len())
             .filter(|&i| {

@@ -7,6 +7,7 @@
 //! | `.json` | choreo JSON ([`json`]) | choreo JSON |
 //! | `.npy` | `[T, J, 3]` float32/float64 ([`npy`]) | `[T, J, 3]` float32 |
 //! | `.npz` | `positions` `[T, J, 3]` plus optional skeleton arrays | the same |
+//! | `.glb` | — | glTF 2.0 binary: the rig as skinned nodes with a simple body, one animation ([`glb`]) |
 //!
 //! Every writer is atomic: it writes a temporary file in the destination folder and renames it
 //! over the destination, so a crash never leaves a half-written motion file.
@@ -14,6 +15,7 @@
 pub mod bvh;
 pub mod bvh_write;
 pub mod deepmimic;
+pub mod glb;
 pub mod json;
 pub mod npy;
 pub mod rig;
@@ -94,7 +96,7 @@ pub fn read(path: &Path) -> Result<Motion, MotionError> {
 }
 
 /// Writes a motion file atomically; the format comes from the extension (`.bvh`, `.json`,
-/// `.npy`, `.npz`).
+/// `.npy`, `.npz`, `.glb`).
 pub fn write(path: &Path, motion: &Motion) -> Result<(), MotionError> {
     choreo_atomic::commit_all(vec![stage(path, motion)?]).map_err(|(_, e)| io_err(path)(e))
 }
@@ -117,6 +119,13 @@ pub fn stage(path: &Path, motion: &Motion) -> Result<choreo_atomic::Staged, Moti
                 message,
             })?;
             staged(&mut |f| f.write_all(text.as_bytes()))
+        }
+        "glb" => {
+            let name = path
+                .file_stem()
+                .map_or("dance".into(), |s| s.to_string_lossy());
+            let bytes = glb::to_bytes(motion, &name)?;
+            staged(&mut |f| f.write_all(&bytes))
         }
         "npy" => staged(&mut |f| npy::write_npy(f, motion)),
         "npz" => staged(&mut |f| npy::write_npz(f, motion)),

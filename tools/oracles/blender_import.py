@@ -1,7 +1,7 @@
-"""Imports a BVH into Blender (headless) the way an animator would and writes what the rig does,
-as JSON, for choreo's export tests to compare with choreo's own joint positions.
+"""Imports a BVH or a GLB into Blender (headless) the way an animator would and writes what the
+rig does, as JSON, for choreo's export tests to compare with choreo's own joint positions.
 
-  blender -b --factory-startup --python-exit-code 1 --python blender_bvh.py -- IN.bvh OUT.json
+  blender -b --factory-startup --python-exit-code 1 --python blender_import.py -- IN OUT.json
 
 OUT.json: {"fps": scene fps, "frame_end": last scene frame, "joints": [names], "frames": [[[x, y,
 z] per joint] per keyed frame] (each bone's head in world space, converted back to the BVH's own y-up
@@ -11,17 +11,22 @@ children all start where it does (a branching joint whose children hang from hel
 direction of its own: Blender makes one up ("zero length bone found"), and its twist about it
 means nothing.
 
-Debian's Blender 3.4 BVH importer opens files with mode 'rU', which Python 3.11 removed; the
-importer module's `open` is patched here at run time (the installed file is left alone).
+Debian's Blender 3.4 importers need two patches, made here at run time (the installed files
+are left alone): the BVH importer opens files with mode 'rU', which Python 3.11 removed, and
+the glTF importer uses `numpy.bool`, which numpy 1.24 removed.
 """
 import builtins
 import json
 import math
 import sys
 
-import bpy
-from mathutils import Vector
-import io_anim_bvh.import_bvh as import_bvh
+import numpy
+
+numpy.bool = bool
+
+import bpy  # noqa: E402
+import io_anim_bvh.import_bvh as import_bvh  # noqa: E402
+from mathutils import Vector  # noqa: E402
 
 
 def open_without_u(path, mode="r", *args, **kwargs):
@@ -36,18 +41,22 @@ def to_bvh_axes(v):
 def main():
     argv = sys.argv[sys.argv.index("--") + 1:]
     src, out = argv[0], argv[1]
-    import_bvh.open = open_without_u
-    bpy.ops.import_anim.bvh(
-        filepath=src,
-        global_scale=1.0,
-        frame_start=1,
-        use_fps_scale=False,
-        update_scene_fps=True,
-        update_scene_duration=True,
-        rotate_mode="NATIVE",
-        axis_forward="-Z",
-        axis_up="Y",
-    )
+    if src.lower().endswith(".glb"):
+        # glTF is y-up like BVH; the importer applies the same axis map.
+        bpy.ops.import_scene.gltf(filepath=src)
+    else:
+        import_bvh.open = open_without_u
+        bpy.ops.import_anim.bvh(
+            filepath=src,
+            global_scale=1.0,
+            frame_start=1,
+            use_fps_scale=False,
+            update_scene_fps=True,
+            update_scene_duration=True,
+            rotate_mode="NATIVE",
+            axis_forward="-Z",
+            axis_up="Y",
+        )
     arm = next(o for o in bpy.context.scene.objects if o.type == "ARMATURE")
     scene = bpy.context.scene
     bones = list(arm.pose.bones)
