@@ -18,7 +18,7 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "dance.bvh",
         &[],
-        &["abcefb7e2a393f8e0d4b06da7f7ba2e5fe111a6ae0fee1341b23520a22faf508"],
+        &["2a6af169d0dee39ef66bf3c9bdc6b9b4661b78f1f117f229179396c629ab2783"],
     ),
     (
         "dance.npz",
@@ -34,8 +34,8 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
         "crowd.bvh",
         &["--dancers", "2", "--seconds", "10"],
         &[
-            "03e53dd3fbcc576827fb1c1103a7ef52d587c8b7135255a19f04b0dbc928c86d",
-            "b7532d87e2128754fc07adff09148741c3ca9e3dfd9be45e0ee0c71e40462b7f",
+            "5f6e91a399b86e656a75648ac23a64610ed87d908fd5b0f038609c034873e138",
+            "ab624e5902b3b1a9d60c164e2a1cc0c43ddbd96c750afbd1de80621c415e5a30",
         ],
     ),
 ];

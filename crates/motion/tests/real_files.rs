@@ -165,6 +165,20 @@ fn bvh_write_read_round_trip_is_below_1_mm() {
     );
 }
 
+/// The rotation of a BVH joint's rotation channels (the product in the order listed).
+fn channel_rotation(channels: &[bvh::Channel], values: &[f64]) -> glam::DQuat {
+    use bvh::Channel::{Xrotation, Yrotation, Zrotation};
+    channels
+        .iter()
+        .zip(values)
+        .fold(glam::DQuat::IDENTITY, |q, (c, v)| match c {
+            Xrotation => q * glam::DQuat::from_rotation_x(v.to_radians()),
+            Yrotation => q * glam::DQuat::from_rotation_y(v.to_radians()),
+            Zrotation => q * glam::DQuat::from_rotation_z(v.to_radians()),
+            _ => q,
+        })
+}
+
 /// The BVH root carries the pelvis: on clips that turn (a spin, a cartwheel, a spin kick) and
 /// on CMU's captured walk and boxing, the root bone's rotation channels face the way the hips
 /// and spine face, frame by frame, within 5 degrees of heading.
@@ -190,21 +204,11 @@ fn the_bvh_root_turns_with_the_pelvis() {
     ];
     for (name, must_turn) in clips {
         let clip = to_h36m(&io::read(&choreo_testdata::path(name)).unwrap()).unwrap();
-        let text = io::bvh_write::to_string(&clip).unwrap();
-        let rows = text
-            .lines()
-            .skip_while(|l| !l.starts_with("Frame Time"))
-            .skip(1);
+        let b = bvh::parse(&io::bvh_write::to_string(&clip).unwrap()).unwrap();
+        let per_frame: usize = b.joints.iter().map(|j| j.channels.len()).sum();
         let (mut worst, mut turned) = (0.0f64, 0.0f64);
-        for (t, row) in rows.enumerate() {
-            let c: Vec<f64> = row
-                .split_whitespace()
-                .take(6)
-                .map(|x| x.parse().unwrap())
-                .collect();
-            let [z, y, x] = [c[3], c[4], c[5]].map(f64::to_radians);
-            let root =
-                DQuat::from_rotation_z(z) * DQuat::from_rotation_y(y) * DQuat::from_rotation_x(x);
+        for (t, c) in b.values.chunks_exact(per_frame).enumerate() {
+            let root: DQuat = channel_rotation(&b.joints[0].channels, c);
             let f = clip.frame(t);
             let pelvis = forward(
                 v(f[h36m::RHIP]) - v(f[h36m::HIP]),
@@ -240,7 +244,7 @@ fn the_bvh_root_turns_with_the_pelvis() {
 /// is twisted, so a skinned character must not get candy-wrapper forearms from the writer).
 #[test]
 fn bvh_rotations_carry_no_twist_about_the_bone() {
-    use glam::{DQuat, DVec3};
+    use glam::DVec3;
     for name in [
         "bvh/01_01.bvh",
         "bvh/Boxing_Toes.bvh",
@@ -252,17 +256,16 @@ fn bvh_rotations_carry_no_twist_about_the_bone() {
             io::bvh_write::to_string(&resample::resample(&clip, Fps::new(24.0).unwrap())).unwrap();
         let b = bvh::parse(&text).unwrap();
         let per_frame: usize = b.joints.iter().map(|j| j.channels.len()).sum();
-        // (first channel, bone direction at rest) of every joint that aims one child bone.
+        // (first channel, channels, bone direction at rest) of every joint aiming one bone.
         let mut aims = Vec::new();
         let mut at = 0;
         for (i, j) in b.joints.iter().enumerate() {
             let kids: Vec<&bvh::BvhJoint> =
                 b.joints.iter().filter(|c| c.parent == Some(i)).collect();
-            let rot = at + j.channels.len() - 3;
             if let [c] = kids.as_slice() {
                 let dir = DVec3::from_array(c.offset);
                 if j.parent.is_some() && dir.length() > 1e-9 {
-                    aims.push((j.name.clone(), rot, dir.normalize()));
+                    aims.push((j.name.clone(), at, &j.channels, dir.normalize()));
                 }
             }
             at += j.channels.len();
@@ -270,11 +273,8 @@ fn bvh_rotations_carry_no_twist_about_the_bone() {
         assert!(aims.len() >= 10, "{name}: {} aiming joints", aims.len());
         let mut worst = (0.0f64, String::new());
         for frame in b.values.chunks_exact(per_frame) {
-            for (joint, rot, axis) in &aims {
-                let [z, y, x] = [frame[*rot], frame[rot + 1], frame[rot + 2]].map(f64::to_radians);
-                let q = DQuat::from_rotation_z(z)
-                    * DQuat::from_rotation_y(y)
-                    * DQuat::from_rotation_x(x);
+            for (joint, at, channels, axis) in &aims {
+                let q = channel_rotation(channels, &frame[*at..*at + channels.len()]);
                 // Swing-twist: the twist is the part of q about the bone's axis.
                 let along = DVec3::new(q.x, q.y, q.z).dot(*axis);
                 let twist = (2.0 * along.atan2(q.w)).abs();
@@ -291,6 +291,45 @@ fn bvh_rotations_carry_no_twist_about_the_bone() {
             worst.1,
             worst.0
         );
+    }
+}
+
+/// Euler curves follow the rotation: between two frames no channel of any joint jumps by more
+/// than 30 degrees beyond what the joint actually turns (gimbal lock makes the outer two
+/// angles of an Euler triple trade off wildly while the rotation hardly moves).
+#[test]
+fn bvh_euler_channels_do_not_jump_near_gimbal_lock() {
+    let mut clips: Vec<std::path::PathBuf> = ["01_01.bvh", "01_03.bvh", "Boxing_Toes.bvh"]
+        .iter()
+        .map(|n| bvh_path(n))
+        .collect();
+    clips.extend(choreo_testdata::files("deepmimic", "txt"));
+    for path in &clips {
+        let name = path.file_name().unwrap().to_string_lossy();
+        let clip = to_h36m(&io::read(path).unwrap()).unwrap();
+        let text =
+            io::bvh_write::to_string(&resample::resample(&clip, Fps::new(24.0).unwrap())).unwrap();
+        let b = bvh::parse(&text).unwrap();
+        let per_frame: usize = b.joints.iter().map(|j| j.channels.len()).sum();
+        let frames: Vec<&[f64]> = b.values.chunks_exact(per_frame).collect();
+        let mut jumps = Vec::new();
+        let mut at = 0;
+        for j in &b.joints {
+            let n = j.channels.len();
+            let rot = n - 3;
+            for (t, w) in frames.windows(2).enumerate() {
+                let (a, c) = (&w[0][at..at + n], &w[1][at..at + n]);
+                let turned = channel_rotation(&j.channels, a)
+                    .angle_between(channel_rotation(&j.channels, c))
+                    .to_degrees();
+                let moved = (rot..n).map(|k| (c[k] - a[k]).abs()).fold(0.0, f64::max);
+                if moved > 30.0 && moved > 3.0 * turned {
+                    jumps.push((t, j.name.clone(), moved, turned));
+                }
+            }
+            at += n;
+        }
+        assert!(jumps.is_empty(), "{name}: {jumps:?}");
     }
 }
 

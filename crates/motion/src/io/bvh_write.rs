@@ -2,26 +2,117 @@
 //! Unreal import, and that re-reads to the same positions.
 //!
 //! The rig (rest offsets, helper joints, rotations solved from bone directions) is
-//! [`super::rig`]'s. Here: the root has 6 channels (position in metres, then `Zrotation
-//! Yrotation Xrotation`), every other joint 3 rotation channels in the same order, so a
-//! joint's rotation is `Rz * Ry * Rx` of its channels. Root `OFFSET` is zero so readers that
-//! add the offset and readers that replace it agree. Euler angles are unwrapped against the
-//! previous frame (no ±360° jumps).
+//! [`super::rig`]'s. Here: the root has 6 channels (position in metres, then 3 rotations),
+//! every other joint 3 rotation channels; a joint's rotation is the product of its channels'
+//! rotations in the order they are listed. Root `OFFSET` is zero so readers that add the offset
+//! and readers that replace it agree.
+//!
+//! Each joint's channel order puts a small angle in the middle, where an Euler triple locks
+//! (at ±90° there the outer two angles trade off and jump while the rotation hardly moves).
+//! By default:
+//! - the root and other branching joints: `Yrotation Xrotation Zrotation` (heading first, so
+//!   turning round never comes near the lock; pitch and roll stay small);
+//! - a joint aiming a bone along x (the arms of a T-pose): `Zrotation Xrotation Yrotation`,
+//!   along z: `Yrotation Zrotation Xrotation`, along y (legs, spine, neck) and leaves:
+//!   `Zrotation Yrotation Xrotation`: the middle angle is the twist about the bone, which the
+//!   rig keeps at zero.
+//!
+//! A clip that takes a joint near the default order's lock (a pelvis lying flat in a floor
+//! spin) gets, for that joint, the order whose middle angle stays farthest from it.
+//!
+//! Euler angles are unwrapped against the previous frame (no ±360° jumps).
 
 use std::fmt::Write as _;
 
-use glam::{DMat3, DQuat};
+use glam::{DQuat, EulerRot};
 
-use super::rig::{RigJoint, pose};
+use super::rig::{Posed, RigJoint, pose};
 use crate::{Motion, MotionError};
 
-/// `q = Rz(z) · Ry(y) · Rx(x)`: returns (z, y, x) in radians.
-fn euler_zyx(q: DQuat) -> [f64; 3] {
-    let m = DMat3::from_quat(q);
-    let y = (-m.x_axis.z).clamp(-1.0, 1.0).asin();
-    let x = m.y_axis.z.atan2(m.z_axis.z);
-    let z = m.x_axis.y.atan2(m.x_axis.x);
-    [z, y, x]
+/// The rotation order of a joint's channels (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Order {
+    Zyx,
+    Zxy,
+    Yxz,
+    Yzx,
+    Xyz,
+    Xzy,
+}
+
+impl Order {
+    const ALL: [Order; 6] = [
+        Order::Zyx,
+        Order::Zxy,
+        Order::Yxz,
+        Order::Yzx,
+        Order::Xyz,
+        Order::Xzy,
+    ];
+
+    /// The order for joint `i` of a posed clip: the one whose middle angle stays farthest
+    /// from the lock over the whole clip, [`Order::preferred`] unless another keeps it
+    /// clearly (10 degrees) farther.
+    fn for_clip(posed: &Posed, i: usize) -> Order {
+        let preferred = Order::preferred(&posed.joints[i], &posed.joints);
+        let worst = |o: Order| {
+            (0..posed.num_frames())
+                .map(|t| o.euler(posed.frame(t)[i])[1].abs())
+                .fold(0.0f64, f64::max)
+        };
+        let mine = worst(preferred);
+        Order::ALL
+            .into_iter()
+            .map(|o| (worst(o), o))
+            .filter(|(w, _)| *w < mine - 10f64.to_radians())
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map_or(preferred, |(_, o)| o)
+    }
+
+    fn preferred(joint: &RigJoint, joints: &[RigJoint]) -> Order {
+        match joint.children.as_slice() {
+            [c] => {
+                let d = joints[*c].offset.abs();
+                if d.x > d.y && d.x >= d.z {
+                    Order::Zxy
+                } else if d.z > d.y && d.z > d.x {
+                    Order::Yzx
+                } else {
+                    Order::Zyx
+                }
+            }
+            [] => Order::Zyx,
+            _ => Order::Yxz,
+        }
+    }
+
+    fn glam(self) -> EulerRot {
+        match self {
+            Order::Zyx => EulerRot::ZYX,
+            Order::Zxy => EulerRot::ZXY,
+            Order::Yxz => EulerRot::YXZ,
+            Order::Yzx => EulerRot::YZX,
+            Order::Xyz => EulerRot::XYZ,
+            Order::Xzy => EulerRot::XZY,
+        }
+    }
+
+    fn channels(self) -> &'static str {
+        match self {
+            Order::Zyx => "Zrotation Yrotation Xrotation",
+            Order::Zxy => "Zrotation Xrotation Yrotation",
+            Order::Yxz => "Yrotation Xrotation Zrotation",
+            Order::Yzx => "Yrotation Zrotation Xrotation",
+            Order::Xyz => "Xrotation Yrotation Zrotation",
+            Order::Xzy => "Xrotation Zrotation Yrotation",
+        }
+    }
+
+    /// The angles (radians) of `q` in this order: `q = R1(a) * R2(b) * R3(c)`.
+    fn euler(self, q: DQuat) -> [f64; 3] {
+        let (a, b, c) = q.to_euler(self.glam());
+        [a, b, c]
+    }
 }
 
 /// The Euler triple equivalent to `e` that is closest to `prev` (both solutions, 2π shifts).
@@ -52,7 +143,8 @@ pub fn to_string(motion: &Motion) -> Result<String, MotionError> {
     let joints = &posed.joints;
     let (frames, n) = (posed.num_frames(), joints.len());
     let mut text = String::with_capacity(frames * n * 30 + 4096);
-    write_hierarchy(joints, &mut text);
+    let orders: Vec<Order> = (0..n).map(|i| Order::for_clip(&posed, i)).collect();
+    write_hierarchy(joints, &orders, &mut text);
     let _ = write!(
         text,
         "MOTION\nFrames: {frames}\nFrame Time: {}\n",
@@ -62,7 +154,7 @@ pub fn to_string(motion: &Motion) -> Result<String, MotionError> {
     for (t, r) in posed.root.iter().enumerate() {
         let _ = write!(text, "{:.6} {:.6} {:.6} ", r.x, r.y, r.z);
         for (i, q) in posed.frame(t).iter().enumerate() {
-            let e = unwrap_euler(euler_zyx(*q), euler_prev[i]);
+            let e = unwrap_euler(orders[i].euler(*q), euler_prev[i]);
             euler_prev[i] = e;
             let _ = write!(
                 text,
@@ -77,7 +169,7 @@ pub fn to_string(motion: &Motion) -> Result<String, MotionError> {
     Ok(text)
 }
 
-fn write_hierarchy(joints: &[RigJoint], text: &mut String) {
+fn write_hierarchy(joints: &[RigJoint], orders: &[Order], text: &mut String) {
     text.push_str("HIERARCHY\n");
     // Iterative depth-first walk: (joint, depth, entering?).
     let mut stack: Vec<(usize, usize, bool)> = joints
@@ -101,10 +193,11 @@ fn write_hierarchy(joints: &[RigJoint], text: &mut String) {
             continue;
         }
         let kw = if j.parent.is_none() { "ROOT" } else { "JOINT" };
+        let order = orders[i].channels();
         let channels = if j.parent.is_none() {
-            "CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation"
+            format!("CHANNELS 6 Xposition Yposition Zposition {order}")
         } else {
-            "CHANNELS 3 Zrotation Yrotation Xrotation"
+            format!("CHANNELS 3 {order}")
         };
         let o = j.offset;
         let _ = writeln!(
@@ -161,12 +254,30 @@ mod tests {
     }
 
     #[test]
-    fn euler_zyx_matches_channel_composition() {
-        let q = DQuat::from_rotation_z(0.3)
-            * DQuat::from_rotation_y(-0.7)
-            * DQuat::from_rotation_x(1.1);
-        let [z, y, x] = euler_zyx(q);
-        assert!((z - 0.3).abs() < 1e-12 && (y + 0.7).abs() < 1e-12 && (x - 1.1).abs() < 1e-12);
+    fn every_order_matches_its_channel_composition_and_its_other_solution() {
+        use std::f64::consts::PI;
+        let axis = |c: char, a: f64| match c {
+            'X' => DQuat::from_rotation_x(a),
+            'Y' => DQuat::from_rotation_y(a),
+            _ => DQuat::from_rotation_z(a),
+        };
+        for order in Order::ALL {
+            let letters: Vec<char> = order
+                .channels()
+                .split_whitespace()
+                .map(|c| c.chars().next().unwrap_or('X'))
+                .collect();
+            let compose = |e: [f64; 3]| {
+                axis(letters[0], e[0]) * axis(letters[1], e[1]) * axis(letters[2], e[2])
+            };
+            let q = compose([0.3, -0.7, 1.1]);
+            let e = order.euler(q);
+            assert!(compose(e).dot(q).abs() > 1.0 - 1e-12, "{order:?}: {e:?}");
+            assert!((e[1] + 0.7).abs() < 1e-12, "{order:?}: {e:?}");
+            // The unwrapping's other solution is the same rotation in every order.
+            let alt = [e[0] + PI, PI - e[1], e[2] + PI];
+            assert!(compose(alt).dot(q).abs() > 1.0 - 1e-12, "{order:?}");
+        }
     }
 
     #[test]
