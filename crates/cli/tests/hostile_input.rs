@@ -89,8 +89,8 @@ fn zip_of(path: &Path, members: &[(&str, &[u8])], method: zip::CompressionMethod
     z.finish().unwrap();
 }
 
-/// A 16-bit mono PCM WAV of `samples` zeros that claims `rate` Hz.
-fn wav(path: &Path, rate: u32, samples: u32) {
+/// The 44-byte header of a 16-bit mono PCM WAV at `rate` Hz claiming `samples` samples.
+fn wav_header(rate: u32, samples: u32) -> Vec<u8> {
     let data = samples * 2;
     let mut b = Vec::new();
     b.extend_from_slice(b"RIFF");
@@ -105,7 +105,13 @@ fn wav(path: &Path, rate: u32, samples: u32) {
     b.extend_from_slice(&16u16.to_le_bytes());
     b.extend_from_slice(b"data");
     b.extend_from_slice(&data.to_le_bytes());
-    b.resize(b.len() + data as usize, 0);
+    b
+}
+
+/// A 16-bit mono PCM WAV of `samples` zeros that claims `rate` Hz.
+fn wav(path: &Path, rate: u32, samples: u32) {
+    let mut b = wav_header(rate, samples);
+    b.resize(b.len() + samples as usize * 2, 0);
     std::fs::write(path, b).unwrap();
 }
 
@@ -366,20 +372,7 @@ fn flags_that_would_run_forever_are_refused() {
 fn a_short_dance_reads_only_the_start_of_a_long_song() {
     let dir = tempfile::tempdir().unwrap();
     let rate = 8000u32;
-    let claimed = 3 * 3600 * rate * 2;
-    let mut b = Vec::new();
-    b.extend_from_slice(b"RIFF");
-    b.extend_from_slice(&(36 + claimed).to_le_bytes());
-    b.extend_from_slice(b"WAVEfmt ");
-    b.extend_from_slice(&16u32.to_le_bytes());
-    b.extend_from_slice(&1u16.to_le_bytes());
-    b.extend_from_slice(&1u16.to_le_bytes());
-    b.extend_from_slice(&rate.to_le_bytes());
-    b.extend_from_slice(&(rate * 2).to_le_bytes());
-    b.extend_from_slice(&2u16.to_le_bytes());
-    b.extend_from_slice(&16u16.to_le_bytes());
-    b.extend_from_slice(b"data");
-    b.extend_from_slice(&claimed.to_le_bytes());
+    let mut b = wav_header(rate, 3 * 3600 * rate);
     // 60 s of a 120 BPM kick over a quiet tone.
     for i in 0..60 * rate {
         let t = f64::from(i) / f64::from(rate);

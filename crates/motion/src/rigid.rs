@@ -96,6 +96,9 @@ pub const MAX_FLEXION_DEG: f32 = 170.0;
 pub const MAX_NECK_FOLD_DEG: f32 = 90.0;
 pub const MAX_SPINE_FOLD_DEG: f32 = 110.0;
 
+/// How far past its limit a fold must be to be opened (radians, 0.01 degrees): rounding.
+const FOLD_TOLERANCE: f32 = 1.75e-4;
+
 /// Every fold of an H36M skeleton that has a limit: (parent, joint, child, degrees), proximal
 /// first, so opening one carries the folds below it along unchanged.
 const FOLDS: [(usize, usize, usize, f32); 7] = {
@@ -143,9 +146,10 @@ pub fn limit_flexion(motion: &Motion) -> Result<(Motion, usize), MotionError> {
             let (p, j) = (v(f, parent), v(f, joint));
             let (upper, lower) = (j - p, v(f, child) - j);
             let folded = upper.angle_between(lower);
-            // (NaN for a bone of zero length: nothing to open.)
+            // (NaN for a bone of zero length: nothing to open.) A fold opened to its limit
+            // may read back a rounding error past it: that is not past it.
             let max = limit.to_radians();
-            if folded.is_nan() || folded <= max {
+            if folded.is_nan() || folded <= max + FOLD_TOLERANCE {
                 continue;
             }
             // Folded flat, the two bones fix no axis: open it sideways from the upper bone.

@@ -9,6 +9,16 @@ fn bvh_path(name: &str) -> std::path::PathBuf {
     choreo_testdata::path(&format!("bvh/{name}"))
 }
 
+/// Every real clip: the three CMU/boxing BVHs, then the 15 DeepMimic clips.
+fn all_clips() -> Vec<std::path::PathBuf> {
+    let mut clips: Vec<std::path::PathBuf> = ["01_01.bvh", "01_03.bvh", "Boxing_Toes.bvh"]
+        .iter()
+        .map(|n| bvh_path(n))
+        .collect();
+    clips.extend(choreo_testdata::files("deepmimic", "txt"));
+    clips
+}
+
 /// Mean per-joint position error in metres (same skeleton and frame count).
 fn mpjpe(a: &Motion, b: &Motion) -> f64 {
     assert_eq!(a.positions().len(), b.positions().len());
@@ -87,11 +97,7 @@ fn cmu_01_01_reads_and_converts_like_the_acceptance_says() {
 
 #[test]
 fn every_bvh_and_deepmimic_clip_retargets_with_plausible_bones() {
-    let mut clips: Vec<std::path::PathBuf> = ["01_01.bvh", "01_03.bvh", "Boxing_Toes.bvh"]
-        .iter()
-        .map(|n| bvh_path(n))
-        .collect();
-    clips.extend(choreo_testdata::files("deepmimic", "txt"));
+    let clips = all_clips();
     assert_eq!(clips.len(), 18);
     for path in &clips {
         let what = path.file_name().unwrap().to_string_lossy().to_string();
@@ -114,11 +120,7 @@ fn every_bvh_and_deepmimic_clip_retargets_with_plausible_bones() {
 #[test]
 fn bvh_write_read_round_trip_is_below_1_mm() {
     let dir = tempfile::tempdir().unwrap();
-    let mut clips: Vec<std::path::PathBuf> = ["01_01.bvh", "01_03.bvh", "Boxing_Toes.bvh"]
-        .iter()
-        .map(|n| bvh_path(n))
-        .collect();
-    clips.extend(choreo_testdata::files("deepmimic", "txt"));
+    let clips = all_clips();
     let out = dir.path().join("rt.bvh");
     let (mut worst, mut worst_24) = (0.0f64, 0.0f64);
     for path in &clips {
@@ -299,11 +301,7 @@ fn bvh_rotations_carry_no_twist_about_the_bone() {
 /// angles of an Euler triple trade off wildly while the rotation hardly moves).
 #[test]
 fn bvh_euler_channels_do_not_jump_near_gimbal_lock() {
-    let mut clips: Vec<std::path::PathBuf> = ["01_01.bvh", "01_03.bvh", "Boxing_Toes.bvh"]
-        .iter()
-        .map(|n| bvh_path(n))
-        .collect();
-    clips.extend(choreo_testdata::files("deepmimic", "txt"));
+    let clips = all_clips();
     for path in &clips {
         let name = path.file_name().unwrap().to_string_lossy();
         let clip = to_h36m(&io::read(path).unwrap()).unwrap();
@@ -337,11 +335,7 @@ fn bvh_euler_channels_do_not_jump_near_gimbal_lock() {
 /// captured motion alone.
 #[test]
 fn captured_knees_never_count_as_bent_backwards() {
-    let mut clips: Vec<std::path::PathBuf> = ["01_01.bvh", "01_03.bvh", "Boxing_Toes.bvh"]
-        .iter()
-        .map(|n| bvh_path(n))
-        .collect();
-    clips.extend(choreo_testdata::files("deepmimic", "txt"));
+    let clips = all_clips();
     let mut frames = 0;
     for path in &clips {
         let h = to_h36m(&io::read(path).unwrap()).unwrap();
@@ -429,11 +423,7 @@ fn malformed_real_bvh_names_the_line() {
 #[test]
 fn quantizer_round_trip_on_real_clips() {
     // Fit on every clip's root-relative poses at 24 fps, as the training corpus would.
-    let mut clips: Vec<std::path::PathBuf> = ["01_01.bvh", "01_03.bvh", "Boxing_Toes.bvh"]
-        .iter()
-        .map(|n| bvh_path(n))
-        .collect();
-    clips.extend(choreo_testdata::files("deepmimic", "txt"));
+    let clips = all_clips();
     let mut data: Vec<f32> = Vec::new();
     for path in &clips {
         let h = resample::resample(
