@@ -51,17 +51,11 @@ const MIN_BEND_SIN: f32 = 0.17;
 /// are. Returns the motion and how many knees were turned.
 pub fn knees_forward(motion: &Motion) -> Result<(Motion, usize), MotionError> {
     use crate::h36m::{LANKLE, LHIP, LKNEE, RANKLE, RHIP, RKNEE};
-    if !motion.skeleton().is_h36m() {
-        return Ok((motion.clone(), 0));
-    }
-    let joints = motion.num_joints();
-    let mut positions = motion.positions().to_vec();
-    let mut turned = 0;
-    for f in positions.chunks_exact_mut(joints) {
-        let v = |f: &[[f32; 3]], j: usize| Vec3::from_array(f[j]);
+    fix_h36m_frames(motion, |f| {
         let Some(left) = (v(f, LHIP) - v(f, RHIP)).try_normalize() else {
-            continue;
+            return 0;
         };
+        let mut turned = 0;
         for (hip, knee, ankle) in [(RHIP, RKNEE, RANKLE), (LHIP, LKNEE, LANKLE)] {
             let (h, k, a) = (v(f, hip), v(f, knee), v(f, ankle));
             let (Some(thigh), Some(shin), Some(axis)) = (
@@ -78,10 +72,32 @@ pub fn knees_forward(motion: &Motion) -> Result<(Motion, usize), MotionError> {
                 turned += 1;
             }
         }
+        turned
+    })
+}
+
+/// Joint `j` of frame `f`.
+fn v(f: &[[f32; 3]], j: usize) -> Vec3 {
+    Vec3::from_array(f[j])
+}
+
+/// `fix` applied to every frame of an H36M motion; it returns how many joints it changed in
+/// that frame. Other skeletons are returned as they are. Returns the motion and the total.
+fn fix_h36m_frames(
+    motion: &Motion,
+    mut fix: impl FnMut(&mut [[f32; 3]]) -> usize,
+) -> Result<(Motion, usize), MotionError> {
+    if !motion.skeleton().is_h36m() {
+        return Ok((motion.clone(), 0));
     }
+    let mut positions = motion.positions().to_vec();
+    let fixed = positions
+        .chunks_exact_mut(motion.num_joints())
+        .map(&mut fix)
+        .sum();
     Ok((
         Motion::new(motion.fps(), motion.skeleton().clone(), positions)?,
-        turned,
+        fixed,
     ))
 }
 
@@ -119,11 +135,7 @@ const FOLDS: [(usize, usize, usize, f32); 7] = {
 /// bone and everything hanging from it about the fold's axis; bone lengths stay. Other
 /// skeletons are returned as they are. Returns the motion and how many folds were opened.
 pub fn limit_flexion(motion: &Motion) -> Result<(Motion, usize), MotionError> {
-    if !motion.skeleton().is_h36m() {
-        return Ok((motion.clone(), 0));
-    }
-    let sk = motion.skeleton();
-    let children = sk.children();
+    let children = motion.skeleton().children();
     // Each fold's child and all its descendants (parents come first, so one pass collects them).
     let moving: Vec<Vec<usize>> = FOLDS
         .iter()
@@ -131,18 +143,15 @@ pub fn limit_flexion(motion: &Motion) -> Result<(Motion, usize), MotionError> {
             let mut set = vec![child];
             let mut k = 0;
             while k < set.len() {
-                set.extend(children[set[k]].iter().copied());
+                set.extend(children.get(set[k]).into_iter().flatten().copied());
                 k += 1;
             }
             set
         })
         .collect();
-    let joints = motion.num_joints();
-    let mut positions = motion.positions().to_vec();
-    let mut opened = 0;
-    for f in positions.chunks_exact_mut(joints) {
+    fix_h36m_frames(motion, |f| {
+        let mut opened = 0;
         for (&(parent, joint, child, limit), moving) in FOLDS.iter().zip(&moving) {
-            let v = |f: &[[f32; 3]], j: usize| Vec3::from_array(f[j]);
             let (p, j) = (v(f, parent), v(f, joint));
             let (upper, lower) = (j - p, v(f, child) - j);
             let folded = upper.angle_between(lower);
@@ -163,11 +172,8 @@ pub fn limit_flexion(motion: &Motion) -> Result<(Motion, usize), MotionError> {
             }
             opened += 1;
         }
-    }
-    Ok((
-        Motion::new(motion.fps(), motion.skeleton().clone(), positions)?,
-        opened,
-    ))
+        opened
+    })
 }
 
 #[cfg(test)]

@@ -55,15 +55,22 @@ impl Order {
     /// clearly (10 degrees) farther.
     fn for_clip(posed: &Posed, i: usize) -> Order {
         let preferred = Order::preferred(&posed.joints[i], &posed.joints);
-        let worst = |o: Order| {
-            (0..posed.num_frames())
-                .map(|t| o.euler(posed.frame(t)[i])[1].abs())
-                .fold(0.0f64, f64::max)
-        };
-        let mine = worst(preferred);
-        Order::ALL
+        // Each order's largest middle angle over the clip, computed once.
+        let worst: Vec<(f64, Order)> = Order::ALL
             .into_iter()
-            .map(|o| (worst(o), o))
+            .map(|o| {
+                let w = (0..posed.num_frames())
+                    .map(|t| o.euler(posed.frame(t)[i])[1].abs())
+                    .fold(0.0f64, f64::max);
+                (w, o)
+            })
+            .collect();
+        let mine = worst
+            .iter()
+            .find(|(_, o)| *o == preferred)
+            .map_or(0.0, |(w, _)| *w);
+        worst
+            .into_iter()
             .filter(|(w, _)| *w < mine - 10f64.to_radians())
             .min_by(|a, b| a.0.total_cmp(&b.0))
             .map_or(preferred, |(_, o)| o)
