@@ -2,35 +2,15 @@
 //! beat network on the sample song, a tiny network trained on two rendered MIDI songs and
 //! scored, and the errors a user meets.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn choreo(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_choreo"))
-        .args(args)
-        .current_dir(cwd)
-        .env("RUST_BACKTRACE", "0")
-        .output()
-        .expect("choreo runs")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
-fn sample_song() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/sample-song.flac")
-}
+use common::{choreo, sample_song, succeeds, text};
 
 #[test]
 fn learned_beats_of_the_sample_song_with_downbeats_and_a_click_track() {
     let dir = tempfile::tempdir().unwrap();
     let song = sample_song();
-    let o = choreo(
+    let o = succeeds(
         &[
             "audio",
             "beats",
@@ -42,7 +22,6 @@ fn learned_beats_of_the_sample_song_with_downbeats_and_a_click_track() {
         ],
         dir.path(),
     );
-    assert!(o.status.success(), "{}", text(&o));
     let out = String::from_utf8_lossy(&o.stdout);
     let header = out.lines().next().unwrap_or_default();
     assert!(header.contains("(learned tracker)"), "{out}");
@@ -79,7 +58,7 @@ fn a_tiny_network_trains_on_two_songs_and_is_scored_per_fold() {
     let midi = |name: &str| choreo_testdata::path(&format!("music/openmsx/{name}.mid"));
     let (a, b) = (midi("no_work_song_redfarn"), midi("city_blues_redfarn"));
     let sf = choreo_testdata::path("music/TimGM6mb.sf2");
-    let o = choreo(
+    succeeds(
         &[
             "audio",
             "beat-train",
@@ -98,7 +77,6 @@ fn a_tiny_network_trains_on_two_songs_and_is_scored_per_fold() {
         ],
         dir.path(),
     );
-    assert!(o.status.success(), "{}", text(&o));
     for name in ["fold0", "fold1", "all"] {
         assert!(
             dir.path()
@@ -106,7 +84,7 @@ fn a_tiny_network_trains_on_two_songs_and_is_scored_per_fold() {
                 .is_file()
         );
     }
-    let o = choreo(
+    let o = succeeds(
         &[
             "audio",
             "beat-eval",
@@ -121,7 +99,6 @@ fn a_tiny_network_trains_on_two_songs_and_is_scored_per_fold() {
         ],
         dir.path(),
     );
-    assert!(o.status.success(), "{}", text(&o));
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(out.contains("| no_work_song_redfarn "), "{out}");
     assert!(out.contains("| city_blues_redfarn "), "{out}");
@@ -138,9 +115,8 @@ fn the_shipped_network_tracks_a_song_it_was_trained_on() {
     let dir = tempfile::tempdir().unwrap();
     let song = choreo_testdata::path("music/openmsx/mighty_giant_run.mid");
     let sf = choreo_testdata::path("music/TimGM6mb.sf2");
-    let weights =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/beats/weights.safetensors");
-    let o = choreo(
+    let weights = common::repo().join("models/beats/weights.safetensors");
+    let o = succeeds(
         &[
             "audio",
             "beat-eval",
@@ -152,7 +128,6 @@ fn the_shipped_network_tracks_a_song_it_was_trained_on() {
         ],
         dir.path(),
     );
-    assert!(o.status.success(), "{}", text(&o));
     let out = String::from_utf8_lossy(&o.stdout);
     // librosa's tracker hears this 160 BPM song at 2/3 of its tempo (F 0.395); the network
     // keeps it (a training song: a regression check, not a held-out score).

@@ -4,15 +4,14 @@
 //! pelvis, bend no knee backwards and twist no bone about itself beyond 90 degrees, over whole
 //! dances of two dancers.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 use std::process::Command;
 
 use choreo_motion::h36m;
+use common::{repo, sample_song, succeeds};
 use glam::{DMat3, DVec3};
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
 
 /// Blender's view of a BVH (see the oracle script for the fields).
 #[derive(serde::Deserialize)]
@@ -52,30 +51,25 @@ fn blender_import(file: &Path, out: &Path) -> Imported {
 fn blender_imports_the_bvh_and_the_glb_as_the_dance_choreo_wrote() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let song = repo().join("assets/sample-song.flac");
+    let song = sample_song();
     for ext in ["bvh", "glb", "npz"] {
-        let o = Command::new(env!("CARGO_BIN_EXE_choreo"))
-            .args([
-                "generate",
-                song.to_str().unwrap(),
-                "--dancers",
-                "2",
-                "--seed",
-                "1",
-            ])
-            .args(["-o", &format!("d.{ext}")])
-            .current_dir(d)
-            .env_remove("CHOREO_MODEL")
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let out = format!("d.{ext}");
+        let args = [
+            "generate",
+            song.to_str().unwrap(),
+            "--dancers",
+            "2",
+            "--seed",
+            "1",
+        ];
+        succeeds(&[&args[..], &["-o", &out]].concat(), d);
     }
-    for (dancer, format) in [("01", "bvh"), ("02", "bvh"), ("01", "glb"), ("02", "glb")] {
-        let dancer = &format!("{dancer} ({format})");
-        let npz = choreo_motion::io::read(&d.join(format!("d_{}.npz", &dancer[..2]))).unwrap();
+    for (number, format) in [("01", "bvh"), ("02", "bvh"), ("01", "glb"), ("02", "glb")] {
+        let dancer = &format!("{number} ({format})");
+        let npz = choreo_motion::io::read(&d.join(format!("d_{number}.npz"))).unwrap();
         let rig = blender_import(
-            &d.join(format!("d_{}.{format}", &dancer[..2])),
-            &d.join(format!("blender_{}_{format}.json", &dancer[..2])),
+            &d.join(format!("d_{number}.{format}")),
+            &d.join(format!("blender_{number}_{format}.json")),
         );
         assert_eq!(rig.fps, 24.0);
         assert_eq!(
@@ -144,8 +138,8 @@ fn blender_imports_the_bvh_and_the_glb_as_the_dance_choreo_wrote() {
         // No bone twists about its own axis. Left out: joints whose children all start where
         // they do (the root, whose turn is its facing, and the thorax), as Blender makes up
         // their bones' axes (see the oracle script).
-        let text = std::fs::read_to_string(d.join(format!("d_{}.bvh", &dancer[..2]))).unwrap();
-        let parsed = choreo_motion::io::bvh::parse(&text).unwrap();
+        let bvh = std::fs::read_to_string(d.join(format!("d_{number}.bvh"))).unwrap();
+        let parsed = choreo_motion::io::bvh::parse(&bvh).unwrap();
         let axis_less: Vec<&str> = (0..parsed.joints.len())
             .filter(|&i| {
                 let mut kids = parsed

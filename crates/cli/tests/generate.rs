@@ -2,40 +2,19 @@
 //! that choreo_motion reads back, several dancers, and bad inputs (corrupt file, 0.5 s clip,
 //! silence) that end in a clear message or a sensible dance, never a panic or a damaged output.
 
+mod common;
+
 use choreo_audio::{Audio, wav::write_wav};
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn choreo(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_choreo"))
-        .args(args)
-        .current_dir(cwd)
-        .env_remove("CHOREO_MODEL")
-        .env("RUST_BACKTRACE", "0")
-        .output()
-        .expect("choreo runs")
-}
-
-fn sample_song() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/sample-song.flac")
-}
+use common::{choreo, sample_song, succeeds, text};
+use std::path::Path;
 
 /// `choreo generate <sample song> -o out <extra>` in `dir`; panics with the output on failure.
 fn generate(dir: &Path, out: &str, extra: &[&str]) -> String {
     let song = sample_song();
     let mut args = vec!["generate", song.to_str().unwrap(), "-o", out];
     args.extend_from_slice(extra);
-    let o = choreo(&args, dir);
-    assert!(o.status.success(), "{}", text(&o));
+    let o = succeeds(&args, dir);
     text(&o)
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
 }
 
 /// `path` holds `frames` frames at 24 fps of a standing dancer: head above hips above ankles,

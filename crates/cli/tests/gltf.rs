@@ -3,12 +3,11 @@
 //! skinning) plays the animation to the joints choreo's NPZ of the same dance holds, with the
 //! body staying on its bones.
 
-use std::path::{Path, PathBuf};
+mod common;
+
 use std::process::Command;
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+use common::{repo, sample_song, succeeds};
 
 fn run(cmd: &mut Command, what: &str) -> Vec<u8> {
     let o = cmd
@@ -44,23 +43,18 @@ struct Played {
 fn the_glb_validates_and_plays_back_as_the_dance() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let song = repo().join("assets/sample-song.flac");
+    let song = sample_song();
     for ext in ["glb", "npz"] {
-        run(
-            Command::new(env!("CARGO_BIN_EXE_choreo"))
-                .args([
-                    "generate",
-                    song.to_str().unwrap(),
-                    "--dancers",
-                    "2",
-                    "--seconds",
-                    "20",
-                ])
-                .args(["--seed", "3", "-o", &format!("d.{ext}")])
-                .current_dir(d)
-                .env_remove("CHOREO_MODEL"),
-            "choreo",
-        );
+        let out = format!("d.{ext}");
+        let args = [
+            "generate",
+            song.to_str().unwrap(),
+            "--dancers",
+            "2",
+            "--seconds",
+            "20",
+        ];
+        succeeds(&[&args[..], &["--seed", "3", "-o", &out]].concat(), d);
     }
     for dancer in ["01", "02"] {
         let glb = d.join(format!("d_{dancer}.glb"));

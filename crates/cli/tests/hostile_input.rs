@@ -3,9 +3,13 @@
 //! frame count, absurd flags. Each must end in a one-line error that names the file and the
 //! field, never a panic, and no child may ever reach 1 GB of memory.
 
+mod common;
+
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Output;
+
+use common::{sample_song, text};
 
 /// Peak resident memory allowed to any `choreo` run on these inputs (all under 10 MB).
 const MAX_RSS_BYTES: i64 = 1 << 30;
@@ -37,14 +41,6 @@ fn choreo(args: &[&str], cwd: &Path) -> Output {
     out
 }
 
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
 /// The run fails cleanly (exit 1, no panic) and its message contains every needle.
 fn refuses(args: &[&str], cwd: &Path, needles: &[&str]) -> String {
     let out = choreo(args, cwd);
@@ -55,10 +51,6 @@ fn refuses(args: &[&str], cwd: &Path, needles: &[&str]) -> String {
         assert!(said.contains(n), "{args:?} should mention `{n}`: {said}");
     }
     said
-}
-
-fn sample_song() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/sample-song.flac")
 }
 
 /// An NPY file: a version-1 header for `descr` and `shape`, then `data`.

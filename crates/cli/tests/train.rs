@@ -1,33 +1,15 @@
 //! End-to-end `choreo data build` -> `choreo train` (with a resume) -> `--export-only` ->
 //! `choreo generate --model` on a small real corpus and the tiny model preset.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn choreo(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_choreo"))
-        .args(args)
-        .current_dir(cwd)
-        .env("RUST_BACKTRACE", "0")
-        .output()
-        .expect("choreo runs")
-}
-
-fn ok(o: &Output) -> String {
-    let t = format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    assert!(o.status.success(), "{t}");
-    t
-}
+use common::{sample_song, succeeds, text};
 
 #[test]
 fn build_train_resume_export_generate() {
     let dir = tempfile::tempdir().unwrap();
     let data = choreo_testdata::root();
-    let built = ok(&choreo(
+    let built = text(&succeeds(
         &[
             "data",
             "build",
@@ -46,19 +28,19 @@ fn build_train_resume_export_generate() {
         built.contains("corpus:") && built.contains("min of music-dance pairs"),
         "{built}"
     );
-    let info = ok(&choreo(&["data", "info", "corpus"], dir.path()));
+    let info = text(&succeeds(&["data", "info", "corpus"], dir.path()));
     assert!(info.contains("3 songs"), "{info}");
 
     let config = "corpus = 'corpus'\nrun_dir = 'run'\nexport = 'model'\npreset = 'tiny'\n\
                   [train]\nepochs = 1\nbatch_size = 2\nwindow = 64\nmax_steps = 2\n\
                   checkpoint_every_steps = 1\n";
     std::fs::write(dir.path().join("train.toml"), config).unwrap();
-    let first = ok(&choreo(&["train", "--config", "train.toml"], dir.path()));
+    let first = text(&succeeds(&["train", "--config", "train.toml"], dir.path()));
     assert!(first.contains("trained 2 steps"), "{first}");
     // Resume with a larger step budget: continues from step 2 instead of starting over.
     let more = config.replace("max_steps = 2", "max_steps = 3");
     std::fs::write(dir.path().join("train.toml"), more).unwrap();
-    let resumed = ok(&choreo(
+    let resumed = text(&succeeds(
         &["train", "--config", "train.toml", "--resume"],
         dir.path(),
     ));
@@ -67,8 +49,8 @@ fn build_train_resume_export_generate() {
     assert_eq!(log.lines().count(), 1 + 3, "{log}");
     assert!(dir.path().join("model/weights.safetensors").is_file());
 
-    let song = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/sample-song.flac");
-    let generated = ok(&choreo(
+    let song = sample_song();
+    let generated = text(&succeeds(
         &[
             "generate",
             song.to_str().unwrap(),
