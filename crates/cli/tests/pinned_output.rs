@@ -1,9 +1,9 @@
 //! Same seed, same bytes: `choreo generate assets/sample-song.flac --seed 1` in every output
 //! format is pinned to the SHA-256 of what the code wrote before the pipeline moved from the
 //! binary into the `choreo` library (retaken when the BVH root began to carry the pelvis's
-//! rotation, limbs lost their twist, feet got toes and every format was written from one rigid
-//! skeleton). A refactor that changes a single sample, a float's last bit or the file layout
-//! fails here.
+//! rotation, limbs lost their twist, feet got toes, every format was written from one rigid
+//! skeleton and its pelvis became rigid). A refactor
+//! that changes a single sample, a float's last bit or the file layout fails here.
 //!
 //! Floating-point sums differ in their last bits between instruction sets (FMA or not, 8 or 16
 //! lanes), so the pins hold for the x86-64 AVX2 + FMA tier (without AVX-512) they were taken
@@ -18,24 +18,24 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "dance.bvh",
         &[],
-        &["2a6af169d0dee39ef66bf3c9bdc6b9b4661b78f1f117f229179396c629ab2783"],
+        &["4561c729e65f759a87bbfe79e25d86e905b1fd698463aaf64b490f511285e212"],
     ),
     (
         "dance.npz",
         &[],
-        &["bf7fd5544542a1830e1adcb8e8ce6994d5b679258a16ad152979e685989208cf"],
+        &["6c16d8f41ae7d5e1666b5deb2b4845b551f960b83046b5636356262e0c0fbc42"],
     ),
     (
         "dance.json",
         &[],
-        &["b008ddee9170f565c67423f2dd0bef848e224919ed8222c22dd6a83fefdb486f"],
+        &["00db856d46bfa02b4b8c71f2eaac6e10fc874e1f453c17f1127a436b5695de7d"],
     ),
     (
         "crowd.bvh",
         &["--dancers", "2", "--seconds", "10"],
         &[
-            "5f6e91a399b86e656a75648ac23a64610ed87d908fd5b0f038609c034873e138",
-            "ab624e5902b3b1a9d60c164e2a1cc0c43ddbd96c750afbd1de80621c415e5a30",
+            "b669ff04e91e1b7ec651492d8b7d2927a322454bde5b7f41c9a2aaf32de09bb8",
+            "0dc32618988ce1fc501f27a76e9e2cf16ef915d9a3832e4a82a5fab1d0eedf72",
         ],
     ),
 ];

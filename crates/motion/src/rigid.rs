@@ -3,9 +3,15 @@
 //! stretches its bones a little from frame to frame; the BVH writer cannot (its offsets are
 //! fixed), so writing every format from this fit makes BVH, NPZ and JSON hold the same joints,
 //! and it is exactly what the BVH writer's forward kinematics reproduces.
+//!
+//! An H36M pelvis is rigid too: its two hip joints sit opposite each other through the hip, on
+//! the line between where the motion has them. A sample can fold them towards each other
+//! (73 degrees apart instead of 180 in one dance), which no body does, and which a humanoid
+//! rig (VRM, MMD), whose legs hang from one pelvis bone, could not show.
 
 use glam::Vec3;
 
+use crate::h36m::{LHIP, RHIP};
 use crate::retarget::median_bone_lengths;
 use crate::{Motion, MotionError};
 
@@ -19,16 +25,27 @@ pub fn rigid(motion: &Motion) -> Result<Motion, MotionError> {
         .iter()
         .map(|j| Vec3::from_array(j.offset).normalize_or(Vec3::Y))
         .collect();
+    let pelvis = sk.is_h36m();
     let mut positions = Vec::with_capacity(motion.positions().len());
     let mut placed = vec![Vec3::ZERO; sk.len()];
     for frame in motion.frames() {
+        // The pelvis's left-right axis, from the right hip to the left one.
+        let across = pelvis
+            .then(|| {
+                (Vec3::from_array(frame[LHIP]) - Vec3::from_array(frame[RHIP])).try_normalize()
+            })
+            .flatten();
         for j in 0..sk.len() {
             let seen = Vec3::from_array(frame[j]);
             placed[j] = match sk.parent(j) {
                 None => seen,
                 Some(p) => {
                     // Skeletons list parents first, so `placed[p]` is this frame's.
-                    let dir = (seen - placed[p]).try_normalize().unwrap_or(rest[j]);
+                    let dir = match (across, j) {
+                        (Some(a), RHIP) => -a,
+                        (Some(a), LHIP) => a,
+                        _ => (seen - placed[p]).try_normalize().unwrap_or(rest[j]),
+                    };
                     placed[p] + dir * lengths[j]
                 }
             };
@@ -212,6 +229,41 @@ mod tests {
             })
             .collect();
         Motion::new(Fps::new(24.0).unwrap(), sk, positions).unwrap()
+    }
+
+    #[test]
+    fn a_folded_pelvis_is_opened_along_its_hip_axis() {
+        use crate::h36m::{HIP, LKNEE, RKNEE};
+        let sk = Skeleton::h36m();
+        let mut rest = vec![Vec3::ZERO; sk.len()];
+        for j in 0..sk.len() {
+            let base = sk.parent(j).map_or(Vec3::new(0.0, 1.0, 0.0), |p| rest[p]);
+            rest[j] = base + Vec3::from_array(sk.joints()[j].offset);
+        }
+        // Three frames of the rest pose, the middle one with both hips swung 30 cm forward
+        // (the pelvis folded to about 90 degrees), the knees where they were.
+        let mut frames = [rest.clone(), rest.clone(), rest.clone()];
+        frames[1][RHIP].z += 0.13;
+        frames[1][LHIP].z += 0.13;
+        let positions = frames.iter().flatten().map(|p| p.to_array()).collect();
+        let m = rigid(&Motion::new(Fps::new(24.0).unwrap(), sk, positions).unwrap()).unwrap();
+        let f = |t: usize, j: usize| Vec3::from_array(m.frame(t)[j]);
+        for (t, seen) in frames.iter().enumerate() {
+            let (right, left) = (f(t, RHIP) - f(t, HIP), f(t, LHIP) - f(t, HIP));
+            assert!(right.normalize().dot(left.normalize()) < -1.0 + 1e-6, "{t}");
+            assert!((right.length() - 0.13).abs() < 1e-6 && (left.length() - 0.13).abs() < 1e-6);
+            // Each thigh is aimed from its placed hip at its knee.
+            let thigh = f(t, RKNEE) - f(t, RHIP);
+            let aim = seen[RKNEE] - f(t, RHIP);
+            assert!(thigh.normalize().dot(aim.normalize()) > 1.0 - 1e-6);
+        }
+        // The axis is the line between where the motion has the two hips (still along x).
+        assert!(
+            (f(1, LHIP) - f(1, RHIP))
+                .normalize()
+                .abs_diff_eq(Vec3::X, 1e-6)
+        );
+        assert!(f(1, LKNEE).distance(rest[LKNEE]) < 1e-6);
     }
 
     #[test]
