@@ -16,6 +16,12 @@ pub enum Format {
     /// glTF 2.0 binary: a skinned, animated rig with a simple body (three.js, Blender, Unity,
     /// Godot, any glTF viewer).
     Glb,
+    /// VRM Animation: the dance on the VRM humanoid bones, for any VRM avatar (three-vrm,
+    /// UniVRM and the VTuber tools built on them).
+    Vrma,
+    /// MikuMikuDance motion: the dance on an MMD model's standard bones (MikuMikuDance,
+    /// MikuMikuMoving, Blender's MMD Tools, three.js).
+    Vmd,
 }
 
 impl Format {
@@ -26,13 +32,22 @@ impl Format {
             Format::Npz => "npz",
             Format::Json => "json",
             Format::Glb => "glb",
+            Format::Vrma => "vrma",
+            Format::Vmd => "vmd",
         }
     }
 
     fn from_ext(ext: &str) -> Option<Format> {
-        [Format::Bvh, Format::Npz, Format::Json, Format::Glb]
-            .into_iter()
-            .find(|f| f.ext() == ext)
+        [
+            Format::Bvh,
+            Format::Npz,
+            Format::Json,
+            Format::Glb,
+            Format::Vrma,
+            Format::Vmd,
+        ]
+        .into_iter()
+        .find(|f| f.ext() == ext)
     }
 }
 

@@ -30,6 +30,10 @@ pub enum FormatArg {
     Json,
     /// glTF 2.0 binary: a skinned, animated rig with a simple body.
     Glb,
+    /// VRM Animation (glTF with VRMC_vrm_animation) for VRM avatars.
+    Vrma,
+    /// MikuMikuDance motion (VMD) on MMD's standard bones.
+    Vmd,
 }
 
 impl From<FormatArg> for Format {
@@ -39,6 +43,8 @@ impl From<FormatArg> for Format {
             FormatArg::Npz => Format::Npz,
             FormatArg::Json => Format::Json,
             FormatArg::Glb => Format::Glb,
+            FormatArg::Vrma => Format::Vrma,
+            FormatArg::Vmd => Format::Vmd,
         }
     }
 }

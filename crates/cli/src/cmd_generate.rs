@@ -67,7 +67,8 @@ pub struct Args {
     /// length), so BVH, NPZ and JSON hold the same joints; a BVH is always rigid.
     #[arg(long)]
     no_rigid: bool,
-    /// Output format (default: from OUT's extension, else bvh).
+    /// Output format (default: from OUT's extension, else bvh): bvh, glb (skinned glTF), vrma
+    /// (VRM avatars), vmd (MikuMikuDance models), npz or json (joint positions).
     #[arg(long, value_enum)]
     format: Option<FormatArg>,
     /// Number format of the sampler. f32 reproduces the trained model exactly; f16 keeps the

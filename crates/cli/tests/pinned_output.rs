@@ -2,7 +2,7 @@
 //! format is pinned to the SHA-256 of what the code wrote before the pipeline moved from the
 //! binary into the `choreo` library (retaken when the BVH root began to carry the pelvis's
 //! rotation, limbs lost their twist, feet got toes, every format was written from one rigid
-//! skeleton and its pelvis became rigid). A refactor
+//! skeleton and its pelvis became rigid; VRMA and VMD pinned when they were added). A refactor
 //! that changes a single sample, a float's last bit or the file layout fails here.
 //!
 //! Floating-point sums differ in their last bits between instruction sets (FMA or not, 8 or 16
@@ -29,6 +29,16 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
         "dance.json",
         &[],
         &["00db856d46bfa02b4b8c71f2eaac6e10fc874e1f453c17f1127a436b5695de7d"],
+    ),
+    (
+        "dance.vrma",
+        &[],
+        &["03b86593b70031dee48a82d02cc168ae7e02ef4b2c871f8cdb2670587d4549b6"],
+    ),
+    (
+        "dance.vmd",
+        &[],
+        &["e129a18b0514c9e3511133ed01055eded7c78391e8650b6a13548984a2304cf0"],
     ),
     (
         "crowd.bvh",

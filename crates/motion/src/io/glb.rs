@@ -31,16 +31,16 @@ const ELEMENT_ARRAY_BUFFER: u32 = 34963;
 
 /// The binary buffer and the JSON that describes its pieces.
 #[derive(Default)]
-struct Builder {
-    bin: Vec<u8>,
-    views: Vec<Value>,
-    accessors: Vec<Value>,
+pub(super) struct Builder {
+    pub(super) bin: Vec<u8>,
+    pub(super) views: Vec<Value>,
+    pub(super) accessors: Vec<Value>,
 }
 
 impl Builder {
     /// Appends `bytes` as a buffer view (4-byte aligned) and an accessor over it; returns the
     /// accessor's index.
-    fn add(&mut self, bytes: &[u8], target: Option<u32>, mut accessor: Value) -> usize {
+    pub(super) fn add(&mut self, bytes: &[u8], target: Option<u32>, mut accessor: Value) -> usize {
         while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
@@ -56,7 +56,13 @@ impl Builder {
         self.accessors.len() - 1
     }
 
-    fn floats(&mut self, values: &[f32], kind: &str, target: Option<u32>, bounds: bool) -> usize {
+    pub(super) fn floats(
+        &mut self,
+        values: &[f32],
+        kind: &str,
+        target: Option<u32>,
+        bounds: bool,
+    ) -> usize {
         let width = match kind {
             "SCALAR" => 1,
             "VEC3" => 3,
@@ -187,7 +193,7 @@ fn prism(b: &mut Body, a: Vec3, end: Vec3, radius: f32, joint: u16) {
 
 /// Rotations of joint `i` over all frames as glTF `[x, y, z, w]`, each on the previous key's
 /// hemisphere.
-fn rotation_keys(posed: &Posed, i: usize) -> Vec<f32> {
+pub(super) fn rotation_keys(posed: &Posed, i: usize) -> Vec<f32> {
     let mut prev = DQuat::IDENTITY;
     let mut out = Vec::with_capacity(posed.num_frames() * 4);
     for t in 0..posed.num_frames() {
@@ -305,7 +311,7 @@ pub fn to_bytes(motion: &Motion, name: &str) -> Result<Vec<u8>, MotionError> {
 
 /// The GLB container: a 12-byte header, the JSON chunk (space-padded) and the binary chunk
 /// (zero-padded), each to a multiple of 4 bytes.
-fn container(json_text: &str, mut bin: Vec<u8>) -> Result<Vec<u8>, MotionError> {
+pub(super) fn container(json_text: &str, mut bin: Vec<u8>) -> Result<Vec<u8>, MotionError> {
     let mut json_bytes = json_text.as_bytes().to_vec();
     while !json_bytes.len().is_multiple_of(4) {
         json_bytes.push(b' ');

@@ -8,6 +8,8 @@
 //! | `.npy` | `[T, J, 3]` float32/float64 ([`npy`]) | `[T, J, 3]` float32 |
 //! | `.npz` | `positions` `[T, J, 3]` plus optional skeleton arrays | the same |
 //! | `.glb` | — | glTF 2.0 binary: the rig as skinned nodes with a simple body, one animation ([`glb`]) |
+//! | `.vrma` | — | VRM Animation: the H36M joints as VRM humanoid bones, T-pose rest ([`vrma`]) |
+//! | `.vmd` | — | MikuMikuDance motion: MMD's standard bones at 30 fps, A-pose rest, leg IK off ([`vmd`]) |
 //!
 //! Every writer is atomic: it writes a temporary file in the destination folder and renames it
 //! over the destination, so a crash never leaves a half-written motion file.
@@ -19,6 +21,8 @@ pub mod glb;
 pub mod json;
 pub mod npy;
 pub mod rig;
+pub mod vmd;
+pub mod vrma;
 
 use std::io::Write;
 use std::path::Path;
@@ -96,7 +100,7 @@ pub fn read(path: &Path) -> Result<Motion, MotionError> {
 }
 
 /// Writes a motion file atomically; the format comes from the extension (`.bvh`, `.json`,
-/// `.npy`, `.npz`, `.glb`).
+/// `.npy`, `.npz`, `.glb`, `.vrma`, `.vmd`).
 pub fn write(path: &Path, motion: &Motion) -> Result<(), MotionError> {
     choreo_atomic::commit_all(vec![stage(path, motion)?]).map_err(|(_, e)| io_err(path)(e))
 }
@@ -120,11 +124,15 @@ pub fn stage(path: &Path, motion: &Motion) -> Result<choreo_atomic::Staged, Moti
             })?;
             staged(&mut |f| f.write_all(text.as_bytes()))
         }
-        "glb" => {
+        ext @ ("glb" | "vrma" | "vmd") => {
             let name = path
                 .file_stem()
                 .map_or("dance".into(), |s| s.to_string_lossy());
-            let bytes = glb::to_bytes(motion, &name)?;
+            let bytes = match ext {
+                "glb" => glb::to_bytes(motion, &name)?,
+                "vrma" => vrma::to_bytes(motion, &name)?,
+                _ => vmd::to_bytes(motion, &name)?,
+            };
             staged(&mut |f| f.write_all(&bytes))
         }
         "npy" => staged(&mut |f| npy::write_npy(f, motion)),

@@ -18,6 +18,12 @@
 //!   changes within the clip (FK-derived motion has none: < 1 mm MPJPE).
 //! - End sites continue their bone by 10 cm, except an H36M ankle's, which points forward to
 //!   the toes.
+//! - [`Helpers::None`] builds the rig without helpers, and [`Helpers::Above`] with helpers
+//!   above some children only, for formats whose readers keep only the bones they know by
+//!   name (VRM Animation, MikuMikuDance). A child with no helper hangs directly from its
+//!   branching parent and sits where the parent's rotation puts it, so the fit weighs those
+//!   children a thousand times more than the ones a helper places exactly: a pelvis whose
+//!   legs hang from it aims its hip axis at the hips and takes only its roll from the spine.
 
 use glam::{DMat3, DQuat, DVec3};
 
@@ -43,7 +49,41 @@ pub struct RigJoint {
     pub children: Vec<usize>,
     /// Rest offset of an End Site (where the bone of a leaf ends).
     pub end_site: Option<DVec3>,
+    /// A zero-offset helper between a branching joint and one of its children.
+    pub helper: bool,
 }
+
+/// Whether the children of a branching joint hang from helper joints (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Helpers {
+    /// One zero-offset helper per child: every joint lands exactly where the motion has it.
+    PerChild,
+    /// No helpers: the joints are the motion's own, one per motion joint, in its order.
+    None,
+    /// A helper above each of these motion joints (whose parent branches) and no others.
+    Above(&'static [usize]),
+}
+
+impl Helpers {
+    /// Whether motion joint `child`, whose parent branches, hangs from a helper.
+    fn above(self, child: usize) -> bool {
+        match self {
+            Helpers::PerChild => true,
+            Helpers::None => false,
+            Helpers::Above(children) => children.contains(&child),
+        }
+    }
+}
+
+/// The H36M joints above which a humanoid rig (VRM, MikuMikuDance) has a bone of its own,
+/// starting where the H36M parent joint is: the spine (at the hip), the neck and the shoulders
+/// (at the thorax). Used as [`Helpers::Above`].
+pub const HUMANOID_HELPERS: [usize; 4] =
+    [h36m::SPINE, h36m::NECK, h36m::LSHOULDER, h36m::RSHOULDER];
+
+/// How much more a branching joint's fit weighs a child hanging directly from it than one a
+/// helper places (see the module docs).
+const DIRECT_CHILD_WEIGHT: f64 = 1e3;
 
 fn median(mut v: Vec<f64>) -> f64 {
     if v.is_empty() {
@@ -62,8 +102,8 @@ fn p(motion: &Motion, t: usize, j: usize) -> DVec3 {
     DVec3::from_array(motion.frame(t)[j].map(f64::from))
 }
 
-/// Builds the written hierarchy with helper joints and median-length rest offsets.
-fn hierarchy(motion: &Motion) -> Vec<RigJoint> {
+/// Builds the written hierarchy with median-length rest offsets (and helper joints, if asked).
+fn hierarchy(motion: &Motion, helpers: Helpers) -> Vec<RigJoint> {
     let sk = motion.skeleton();
     let children = sk.children();
     let t_count = motion.num_frames();
@@ -89,7 +129,7 @@ fn hierarchy(motion: &Motion) -> Vec<RigJoint> {
                         .unwrap_or(DVec3::Y)
                 };
                 let offset = dir * len;
-                if children[pj].len() > 1 {
+                if children[pj].len() > 1 && helpers.above(j) {
                     // A zero-offset helper between the branching parent and this child.
                     let h = out.len();
                     out.push(RigJoint {
@@ -99,6 +139,7 @@ fn hierarchy(motion: &Motion) -> Vec<RigJoint> {
                         source: pj,
                         children: Vec::new(),
                         end_site: None,
+                        helper: true,
                     });
                     if let Some(po) = parent_out {
                         out[po].children.push(h);
@@ -126,6 +167,7 @@ fn hierarchy(motion: &Motion) -> Vec<RigJoint> {
             source: j,
             children: Vec::new(),
             end_site,
+            helper: false,
         });
         if let Some(po) = parent_out {
             out[po].children.push(real[j]);
@@ -134,15 +176,15 @@ fn hierarchy(motion: &Motion) -> Vec<RigJoint> {
     out
 }
 
-/// The rotation that best turns each rest direction `rest[i]` onto `now[i]` (Wahba's problem,
-/// solved by SVD as in Kabsch's method; every direction weighs the same), or `None` when the
+/// The rotation that best turns each rest direction `rest[i]` onto `now[i]`, each weighing
+/// `weight[i]` (Wahba's problem, solved by SVD as in Kabsch's method), or `None` when the
 /// directions do not fix a rotation (fewer than two that are not parallel).
-fn best_rotation(rest: &[DVec3], now: &[DVec3]) -> Option<DQuat> {
+fn best_rotation(rest: &[DVec3], now: &[DVec3], weight: &[f64]) -> Option<DQuat> {
     use nalgebra::{Matrix3, Vector3};
     let v = |d: DVec3| Vector3::new(d.x, d.y, d.z);
     let mut b = Matrix3::<f64>::zeros();
-    for (r, n) in rest.iter().zip(now) {
-        b += v(n.try_normalize()?) * v(r.try_normalize()?).transpose();
+    for ((r, n), w) in rest.iter().zip(now).zip(weight) {
+        b += *w * v(n.try_normalize()?) * v(r.try_normalize()?).transpose();
     }
     let svd = b.svd(true, true);
     let mut sv: Vec<f64> = svd.singular_values.iter().copied().collect();
@@ -200,13 +242,19 @@ impl Posed {
     }
 }
 
-/// Solves the rig of `motion` (see the module docs).
+/// Solves the rig of `motion` with a helper per child of a branching joint (see the module
+/// docs).
 pub fn pose(motion: &Motion) -> Result<Posed, MotionError> {
+    pose_with(motion, Helpers::PerChild)
+}
+
+/// Solves the rig of `motion` (see the module docs).
+pub fn pose_with(motion: &Motion, helpers: Helpers) -> Result<Posed, MotionError> {
     let frames = motion.num_frames();
     if frames == 0 {
         return Err(MotionError::Empty);
     }
-    let joints = hierarchy(motion);
+    let joints = hierarchy(motion, helpers);
     let n = joints.len();
     let mut rotations = Vec::with_capacity(frames * n);
     let mut root = Vec::with_capacity(frames);
@@ -235,19 +283,26 @@ pub fn pose(motion: &Motion) -> Result<Posed, MotionError> {
                             .unwrap_or_else(|| swing_from(start, c.offset, target))
                     }
                 }
-                helpers => {
-                    // Branching joint: children hang from helpers (each has exactly its one
-                    // real child). Oriented by all its children at once, so a pelvis whose
-                    // two hips point exactly apart still turns with the spine.
-                    let (rest, now): (Vec<DVec3>, Vec<DVec3>) = helpers
-                        .iter()
-                        .map(|&h| {
-                            let c = &joints[joints[h].children.first().map_or(h, |&c| c)];
-                            let now = p(motion, t, c.source) - p(motion, t, j.source);
-                            (c.offset, parent_rot.inverse() * now)
-                        })
-                        .unzip();
-                    match best_rotation(&rest, &now) {
+                branches => {
+                    // Branching joint: children hang from it or from helpers (each with exactly
+                    // its one real child). Oriented by all its children at once, so a pelvis
+                    // whose two hips point exactly apart still turns with the spine.
+                    let mut rest = Vec::with_capacity(branches.len());
+                    let mut now = Vec::with_capacity(branches.len());
+                    let mut weight = Vec::with_capacity(branches.len());
+                    for &h in branches {
+                        let (real, w) = if joints[h].helper {
+                            (joints[h].children.first().map_or(h, |&c| c), 1.0)
+                        } else {
+                            (h, DIRECT_CHILD_WEIGHT)
+                        };
+                        let c = &joints[real];
+                        let observed = p(motion, t, c.source) - p(motion, t, j.source);
+                        rest.push(c.offset);
+                        now.push(parent_rot.inverse() * observed);
+                        weight.push(w);
+                    }
+                    match best_rotation(&rest, &now, &weight) {
                         Some(q) => q,
                         None if t > 0 => local[i],
                         None => DQuat::IDENTITY,
@@ -266,6 +321,31 @@ pub fn pose(motion: &Motion) -> Result<Posed, MotionError> {
     })
 }
 
+/// The rest offset of motion joint `j`'s own rig joint (not a helper above it).
+pub(super) fn rest_offset(posed: &Posed, j: usize) -> DVec3 {
+    posed
+        .joints
+        .iter()
+        .find(|r| r.source == j && !r.helper)
+        .map_or(DVec3::ZERO, |r| r.offset)
+}
+
+/// How high an H36M rig's hip stands when its T-pose is on the floor: as high as the legs are
+/// long, plus the lowest the ankles get above the floor in the dance (an ankle is a few
+/// centimetres above the sole).
+pub(super) fn standing_hips_height(motion: &Motion, posed: &Posed) -> f64 {
+    let leg = |hip: usize, knee: usize, ankle: usize| {
+        rest_offset(posed, knee).length() + rest_offset(posed, ankle).length()
+            - rest_offset(posed, hip).y.min(0.0)
+    };
+    let ankle_floor = (0..motion.num_frames())
+        .flat_map(|t| [h36m::RANKLE, h36m::LANKLE].map(|j| f64::from(motion.frame(t)[j][1])))
+        .fold(f64::INFINITY, f64::min)
+        .max(0.0);
+    0.5 * (leg(h36m::RHIP, h36m::RKNEE, h36m::RANKLE) + leg(h36m::LHIP, h36m::LKNEE, h36m::LANKLE))
+        + ankle_floor
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -274,13 +354,22 @@ mod tests {
     fn best_rotation_recovers_a_rotation() {
         let r = DQuat::from_rotation_y(0.8) * DQuat::from_rotation_x(0.3);
         let (a, b) = (DVec3::new(0.0, 1.0, 0.0), DVec3::new(1.0, 0.0, 0.2));
-        let q = best_rotation(&[a, b], &[r * a, r * b]).unwrap();
+        let q = best_rotation(&[a, b], &[r * a, r * b], &[1.0, 1.0]).unwrap();
         assert!(q.dot(r).abs() > 1.0 - 1e-12);
         // Two opposite directions and a third across them (a pelvis: both hips, the spine).
         let (right, left, up) = (DVec3::X, -DVec3::X, DVec3::Y);
-        let q = best_rotation(&[right, left, up], &[r * right, r * left, r * up]).unwrap();
+        let three = [1.0; 3];
+        let q = best_rotation(&[right, left, up], &[r * right, r * left, r * up], &three).unwrap();
         assert!(q.dot(r).abs() > 1.0 - 1e-12);
-        assert!(best_rotation(&[a, a], &[a, a]).is_none());
-        assert!(best_rotation(&[right, left], &[right, left]).is_none());
+        assert!(best_rotation(&[a, a], &[a, a], &three).is_none());
+        assert!(best_rotation(&[right, left], &[right, left], &three).is_none());
+        // A heavy pair decides the axis it spans; the light direction, tilted across that axis,
+        // only the roll about it. Weighed the same, the fit would tilt the axis too.
+        let tilted = [r * right, r * left, r * (DQuat::from_rotation_z(0.4) * up)];
+        let heavy = [DIRECT_CHILD_WEIGHT, DIRECT_CHILD_WEIGHT, 1.0];
+        let q = best_rotation(&[right, left, up], &tilted, &heavy).unwrap();
+        assert!((q * right).distance(r * right) < 1e-3);
+        let q = best_rotation(&[right, left, up], &tilted, &three).unwrap();
+        assert!((q * right).distance(r * right) > 0.05);
     }
 }
