@@ -18,7 +18,8 @@ pub enum Command {
     ///
     /// Steps run in the paper's order: read -> retarget (--skeleton h36m) -> Hodrick-Prescott
     /// filter (--hp-lambda) -> cubic resampling (--fps) -> write. The output format comes from
-    /// OUT's extension (.bvh, .json, .npy, .npz); the write is atomic.
+    /// OUT's extension (.bvh, .json, .npy, .npz, .glb; .vrma and .vmd from an H36M skeleton);
+    /// the write is atomic.
     ///
     /// Example (the training-data preparation of the paper):
     /// `choreo motion convert 01_01.bvh 01_01.npz --skeleton h36m --hp-lambda 1 --fps 24`
@@ -49,7 +50,7 @@ pub enum SkeletonChoice {
 pub struct ConvertArgs {
     /// Input motion file (.bvh, DeepMimic .txt/.json, .json, .npy, .npz).
     pub input: PathBuf,
-    /// Output file; its extension picks the format (.bvh, .json, .npy, .npz).
+    /// Output file; its extension picks the format (.bvh, .json, .npy, .npz, .glb, .vrma, .vmd).
     pub output: PathBuf,
     /// Resample to this frame rate with cubic (Catmull-Rom) interpolation; the paper uses 24.
     /// Default: keep the source rate.
