@@ -215,6 +215,15 @@ impl Dances {
     /// is written to a temporary beside its target first, and only when all are complete are
     /// they renamed into place, so a full disk at dancer 7 leaves every old file as it was.
     pub fn write(&self, paths: &[PathBuf]) -> Result<(), ChoreoError> {
+        self.write_with(paths, &choreo_motion::io::WriteOptions::default())
+    }
+
+    /// [`Dances::write`] with the writers' options (a BVH's bone names).
+    pub fn write_with(
+        &self,
+        paths: &[PathBuf],
+        options: &choreo_motion::io::WriteOptions,
+    ) -> Result<(), ChoreoError> {
         if paths.len() != self.motions.len() {
             return Err(ChoreoError::option(
                 "output paths",
@@ -226,9 +235,11 @@ impl Dances {
             .iter()
             .zip(paths)
             .map(|(motion, path)| {
-                choreo_motion::io::stage(path, motion).map_err(|source| ChoreoError::Write {
-                    path: path.clone(),
-                    source,
+                choreo_motion::io::stage_with(path, motion, options).map_err(|source| {
+                    ChoreoError::Write {
+                        path: path.clone(),
+                        source,
+                    }
                 })
             })
             .collect::<Result<Vec<_>, _>>()?;

@@ -49,6 +49,24 @@ impl From<FormatArg> for Format {
     }
 }
 
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+/// `--rig` values.
+pub enum RigArg {
+    /// choreo's H36M joint names.
+    Choreo,
+    /// Mixamo's skeleton and names.
+    Mixamo,
+}
+
+impl From<RigArg> for choreo_motion::io::bvh_write::BoneNames {
+    fn from(r: RigArg) -> Self {
+        match r {
+            RigArg::Choreo => Self::Choreo,
+            RigArg::Mixamo => Self::Mixamo,
+        }
+    }
+}
+
 /// The sampler's bone-length constraint, shared by `generate` and `eval`.
 #[derive(Clone, Debug, clap::Args)]
 pub struct BoneArgs {

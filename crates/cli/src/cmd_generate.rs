@@ -4,10 +4,12 @@
 use anyhow::Context;
 use choreo::output::{Format, dancer_paths};
 use choreo::{DanceOptions, Dancer, ModelSource};
+use choreo_motion::io::WriteOptions;
+use choreo_motion::io::bvh_write::BoneNames;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use crate::args::{BoneArgs, FormatArg, PrecisionArg, bar, non_negative, positive};
+use crate::args::{BoneArgs, FormatArg, PrecisionArg, RigArg, bar, non_negative, positive};
 
 /// Generate a dance for a song.
 ///
@@ -71,6 +73,11 @@ pub struct Args {
     /// (VRM avatars), vmd (MikuMikuDance models), npz or json (joint positions).
     #[arg(long, value_enum)]
     format: Option<FormatArg>,
+    /// Joint names of a BVH: `choreo` (the H36M names, helpers `<child>__link`) or `mixamo`
+    /// (Mixamo's skeleton and `mixamorig:` names, with Spine, Neck and shoulder bones), so
+    /// retargeting tools map the dance onto Mixamo characters by name. BVH output only.
+    #[arg(long, value_enum, default_value_t = RigArg::Choreo)]
+    rig: RigArg,
     /// Number format of the sampler. f32 reproduces the trained model exactly; f16 keeps the
     /// weights and the attention cache in half precision (f32 arithmetic), which halves the
     /// memory read per frame, so large models sample up to ~2x faster, at about 1e-3 relative
@@ -117,6 +124,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     opts.validate()?;
     let outputs = dancer_paths(&args.out, args.format.map(Format::from), opts.dancers)?;
+    let write = WriteOptions {
+        bvh_names: args.rig.into(),
+    };
+    if write.bvh_names != BoneNames::Choreo
+        && !outputs
+            .iter()
+            .all(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh")))
+    {
+        anyhow::bail!("--rig mixamo names the joints of a BVH; write a .bvh (or leave --rig out)");
+    }
     let source = args
         .model
         .clone()
@@ -153,7 +170,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_context(|| format!("dancing to {}", args.music.display()))?;
     let sampled_s = sampling.elapsed().as_secs_f64();
     bar.set_message("writing");
-    dances.write(&outputs)?;
+    dances.write_with(&outputs, &write)?;
     bar.finish_and_clear();
 
     for path in &outputs {

@@ -2,7 +2,8 @@
 //! Debian's Blender, driven by `tools/oracles/blender_import.py`). The rig Blender builds must
 //! put every joint where choreo's NPZ of the same dance puts it, turn its root bone with the
 //! pelvis, bend no knee backwards and twist no bone about itself beyond 90 degrees, over whole
-//! dances of two dancers.
+//! dances of two dancers. `--rig mixamo` gives a BVH whose bones carry Mixamo's names, and
+//! Blender puts each named bone where the NPZ has its joint.
 
 mod common;
 
@@ -163,4 +164,81 @@ fn blender_imports_the_bvh_and_the_glb_as_the_dance_choreo_wrote() {
         eprintln!("dancer {dancer}: largest twist {twist:.2} deg ({bone})");
         assert!(twist < 90.0, "dancer {dancer}: {bone} twisted {twist} deg");
     }
+}
+
+#[test]
+fn the_mixamo_bvh_puts_every_mixamo_bone_on_its_joint_in_blender_and_in_choreo() {
+    use choreo_motion::io::bvh_write::{MIXAMO_NAMES, MIXAMO_NAMES_ABOVE, MIXAMO_PREFIX};
+    use choreo_motion::io::rig::HUMANOID_HELPERS;
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let song = sample_song();
+    let args = ["generate", song.to_str().unwrap(), "--seed", "2"];
+    succeeds(
+        &[&args[..], &["-o", "m.bvh", "--rig", "mixamo"]].concat(),
+        d,
+    );
+    succeeds(&[&args[..], &["-o", "m.npz"]].concat(), d);
+    let npz = choreo_motion::io::read(&d.join("m.npz")).unwrap();
+    // Each Mixamo bone and the H36M joint it starts at.
+    let bones: Vec<(String, usize)> = MIXAMO_NAMES
+        .iter()
+        .enumerate()
+        .map(|(j, n)| (format!("{MIXAMO_PREFIX}{n}"), j))
+        .chain(
+            HUMANOID_HELPERS
+                .iter()
+                .zip(MIXAMO_NAMES_ABOVE)
+                .map(|(&c, n)| {
+                    let parent = npz.skeleton().parent(c).expect("a joint above the root");
+                    (format!("{MIXAMO_PREFIX}{n}"), parent)
+                }),
+        )
+        .collect();
+    let rig = blender_import(&d.join("m.bvh"), &d.join("blender_m.json"));
+    assert_eq!(rig.frames.len(), npz.num_frames());
+    let (mut sum, mut worst, mut n) = (0.0, 0.0f64, 0usize);
+    for (name, j) in &bones {
+        let c = rig
+            .joints
+            .iter()
+            .position(|b| b == name)
+            .unwrap_or_else(|| panic!("no bone {name} in {:?}", rig.joints));
+        for (t, frame) in rig.frames.iter().enumerate() {
+            let ours = DVec3::from_array(npz.frame(t)[*j].map(f64::from));
+            let e = DVec3::from_array(frame[c]).distance(ours);
+            (sum, worst, n) = (sum + e, worst.max(e), n + 1);
+        }
+    }
+    let mean = sum / n as f64;
+    eprintln!(
+        "Mixamo BVH in Blender vs NPZ: mean {:.4} mm, max {:.4} mm",
+        mean * 1e3,
+        worst * 1e3
+    );
+    assert!(mean < 0.01 && worst < 0.02, "{mean} / {worst} m");
+    // choreo reads it back onto H36M (the Mixamo retargeting table) as the same dance.
+    let back =
+        choreo_motion::retarget::to_h36m(&choreo_motion::io::read(&d.join("m.bvh")).unwrap())
+            .unwrap();
+    let worst = (0..npz.num_frames())
+        .flat_map(|t| (0..h36m::NUM_JOINTS).map(move |j| (t, j)))
+        .map(|(t, j)| {
+            let a = DVec3::from_array(back.frame(t)[j].map(f64::from));
+            a.distance(DVec3::from_array(npz.frame(t)[j].map(f64::from)))
+        })
+        .fold(0.0f64, f64::max);
+    assert!(worst < 1e-3, "read back: {worst} m");
+    // The names are a BVH's: another format is refused, and nothing is written.
+    let o = common::choreo(
+        &[&args[..], &["-o", "m.glb", "--rig", "mixamo"]].concat(),
+        d,
+    );
+    assert!(!o.status.success());
+    assert!(
+        common::text(&o).contains("--rig mixamo"),
+        "{}",
+        common::text(&o)
+    );
+    assert!(!d.join("m.glb").exists());
 }

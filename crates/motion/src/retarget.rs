@@ -4,15 +4,15 @@
 //! point between two source joints. Source joints were chosen so that every H36M bone joins
 //! two points fixed in one source segment, i.e. bone lengths stay constant over a clip:
 //!
-//! | H36M | CMU 31-joint BVH | DeepMimic humanoid | Boxing_Toes BVH (21 joints) |
-//! |---|---|---|---|
-//! | hip | Hips | root | Hips |
-//! | r/l hip, knee, ankle | Right/LeftUpLeg, Leg, Foot | right/left_hip, knee, ankle | Right/LeftHip, Knee, Ankle |
-//! | spine | Spine | chest | Chest |
-//! | thorax | Spine1 (where neck and clavicles start) | neck | Neck |
-//! | neck/nose | Neck1 | halfway neck to head centre | halfway Neck to Head |
-//! | head | Head | head (sphere centre) | Head |
-//! | l/r shoulder, elbow, wrist | Left/RightArm, ForeArm, Hand | left/right_shoulder, elbow, wrist | Left/RightShoulder, Elbow, Wrist |
+//! | H36M | CMU 31-joint BVH | DeepMimic humanoid | Boxing_Toes BVH (21 joints) | Mixamo (`mixamorig:`) |
+//! |---|---|---|---|---|
+//! | hip | Hips | root | Hips | Hips |
+//! | r/l hip, knee, ankle | Right/LeftUpLeg, Leg, Foot | right/left_hip, knee, ankle | Right/LeftHip, Knee, Ankle | Right/LeftUpLeg, Leg, Foot |
+//! | spine | Spine | chest | Chest | Spine1 |
+//! | thorax | Spine1 (where neck and clavicles start) | neck | Neck | Spine2 |
+//! | neck/nose | Neck1 | halfway neck to head centre | halfway Neck to Head | Head |
+//! | head | Head | head (sphere centre) | Head | HeadTop_End |
+//! | l/r shoulder, elbow, wrist | Left/RightArm, ForeArm, Hand | left/right_shoulder, elbow, wrist | Left/RightShoulder, Elbow, Wrist | Left/RightArm, ForeArm, Hand |
 //!
 //! Adding a skeleton (BlazePose, COCO, SMPL) means adding one [`Table`] here.
 
@@ -101,6 +101,28 @@ pub const TABLES: &[Table] = &[
             J("RightShoulder"),
             J("RightElbow"),
             J("RightWrist"),
+        ],
+    },
+    Table {
+        skeleton: "Mixamo (choreo's BVH with Mixamo names)",
+        joints: [
+            J("mixamorig:Hips"),
+            J("mixamorig:RightUpLeg"),
+            J("mixamorig:RightLeg"),
+            J("mixamorig:RightFoot"),
+            J("mixamorig:LeftUpLeg"),
+            J("mixamorig:LeftLeg"),
+            J("mixamorig:LeftFoot"),
+            J("mixamorig:Spine1"),
+            J("mixamorig:Spine2"),
+            J("mixamorig:Head"),
+            J("mixamorig:HeadTop_End"),
+            J("mixamorig:LeftArm"),
+            J("mixamorig:LeftForeArm"),
+            J("mixamorig:LeftHand"),
+            J("mixamorig:RightArm"),
+            J("mixamorig:RightForeArm"),
+            J("mixamorig:RightHand"),
         ],
     },
 ];

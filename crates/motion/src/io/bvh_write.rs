@@ -21,13 +21,96 @@
 //! spin) gets, for that joint, the order whose middle angle stays farthest from it.
 //!
 //! Euler angles are unwrapped against the previous frame (no ±360° jumps).
+//!
+//! [`BoneNames::Mixamo`] writes an H36M dance on Mixamo's skeleton instead, so retargeting
+//! tools (Blender's, Unity's Humanoid, Unreal's IK Retargeter, Rokoko, Auto-Rig Pro) map it
+//! onto Mixamo characters by name: the helpers above the spine, the neck and the shoulders
+//! become `Spine`, `Neck` and `LeftShoulder`/`RightShoulder` (see [`super::rig::Helpers::Above`]),
+//! every joint is named as in [`MIXAMO_NAMES`], with Mixamo's `mixamorig:` prefix.
 
 use std::fmt::Write as _;
 
 use glam::{DQuat, EulerRot};
 
-use super::rig::{Posed, RigJoint, pose};
-use crate::{Motion, MotionError};
+use super::rig::{HUMANOID_HELPERS, Helpers, Posed, RigJoint, pose, pose_with};
+use crate::{Motion, MotionError, h36m};
+
+/// How the joints of a written BVH are named.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum BoneNames {
+    /// choreo's own: the H36M joint names, helpers `<child>__link`; any skeleton.
+    #[default]
+    Choreo,
+    /// Mixamo's (H36M dances only; see the module docs).
+    Mixamo,
+}
+
+/// Mixamo's name of each H36M joint (prefix [`MIXAMO_PREFIX`]): the joint at the H36M joint's
+/// position. H36M's neck joint (the skull's base) is Mixamo's `Head` and its head top
+/// `HeadTop_End`.
+pub const MIXAMO_NAMES: [&str; h36m::NUM_JOINTS] = [
+    "Hips",
+    "RightUpLeg",
+    "RightLeg",
+    "RightFoot",
+    "LeftUpLeg",
+    "LeftLeg",
+    "LeftFoot",
+    "Spine1",
+    "Spine2",
+    "Head",
+    "HeadTop_End",
+    "LeftArm",
+    "LeftForeArm",
+    "LeftHand",
+    "RightArm",
+    "RightForeArm",
+    "RightHand",
+];
+
+/// Mixamo's name of the bone above each of [`HUMANOID_HELPERS`], in that order; it starts at
+/// the H36M parent joint.
+pub const MIXAMO_NAMES_ABOVE: [&str; 4] = ["Spine", "Neck", "LeftShoulder", "RightShoulder"];
+
+/// The prefix of every bone of a Mixamo character.
+pub const MIXAMO_PREFIX: &str = "mixamorig:";
+
+/// The rig of `motion` with the joints named as `names` asks.
+fn named_rig(motion: &Motion, names: BoneNames) -> Result<Posed, MotionError> {
+    match names {
+        BoneNames::Choreo => pose(motion),
+        BoneNames::Mixamo => {
+            if !motion.skeleton().is_h36m() {
+                return Err(MotionError::NotH36m {
+                    operation: "Mixamo bone names",
+                    joints: motion.skeleton().len(),
+                });
+            }
+            let mut posed = pose_with(motion, Helpers::Above(&HUMANOID_HELPERS))?;
+            let names: Vec<String> = posed
+                .joints
+                .iter()
+                .map(|j| {
+                    let name = if j.helper {
+                        // A helper is named by the joint below it.
+                        let child = j.children.first().map(|&c| posed.joints[c].source);
+                        HUMANOID_HELPERS
+                            .iter()
+                            .position(|&h| Some(h) == child)
+                            .map_or("Helper", |k| MIXAMO_NAMES_ABOVE[k])
+                    } else {
+                        MIXAMO_NAMES[j.source]
+                    };
+                    format!("{MIXAMO_PREFIX}{name}")
+                })
+                .collect();
+            for (joint, name) in posed.joints.iter_mut().zip(names) {
+                joint.name = name;
+            }
+            Ok(posed)
+        }
+    }
+}
 
 /// The rotation order of a joint's channels (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -146,7 +229,12 @@ fn unwrap_euler(e: [f64; 3], prev: [f64; 3]) -> [f64; 3] {
 
 /// Serialises a motion as BVH text (metres, see the module docs).
 pub fn to_string(motion: &Motion) -> Result<String, MotionError> {
-    let posed = pose(motion)?;
+    to_string_named(motion, BoneNames::Choreo)
+}
+
+/// Serialises a motion as BVH text with its joints named as `names` asks.
+pub fn to_string_named(motion: &Motion, names: BoneNames) -> Result<String, MotionError> {
+    let posed = named_rig(motion, names)?;
     let joints = &posed.joints;
     let (frames, n) = (posed.num_frames(), joints.len());
     let mut text = String::with_capacity(frames * n * 30 + 4096);

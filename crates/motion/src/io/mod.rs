@@ -99,6 +99,13 @@ pub fn read(path: &Path) -> Result<Motion, MotionError> {
     }
 }
 
+/// Choices a writer offers beyond the format.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct WriteOptions {
+    /// How a BVH names its joints (choreo's or Mixamo's); other formats ignore it.
+    pub bvh_names: bvh_write::BoneNames,
+}
+
 /// Writes a motion file atomically; the format comes from the extension (`.bvh`, `.json`,
 /// `.npy`, `.npz`, `.glb`, `.vrma`, `.vmd`).
 pub fn write(path: &Path, motion: &Motion) -> Result<(), MotionError> {
@@ -109,12 +116,21 @@ pub fn write(path: &Path, motion: &Motion) -> Result<(), MotionError> {
 /// a set of outputs is staged one by one and put in place with [`choreo_atomic::commit_all`],
 /// so a failure half-way leaves every old file as it was.
 pub fn stage(path: &Path, motion: &Motion) -> Result<choreo_atomic::Staged, MotionError> {
+    stage_with(path, motion, &WriteOptions::default())
+}
+
+/// [`stage`] with the writer's options.
+pub fn stage_with(
+    path: &Path,
+    motion: &Motion,
+    options: &WriteOptions,
+) -> Result<choreo_atomic::Staged, MotionError> {
     let staged = |fill: &mut dyn FnMut(&mut std::fs::File) -> std::io::Result<()>| {
         choreo_atomic::stage(path, fill).map_err(io_err(path))
     };
     match extension(path).as_str() {
         "bvh" => {
-            let text = bvh_write::to_string(motion)?;
+            let text = bvh_write::to_string_named(motion, options.bvh_names)?;
             staged(&mut |f| f.write_all(text.as_bytes()))
         }
         "json" => {
