@@ -67,6 +67,12 @@ pub struct BuildArgs {
     /// pelvis bounce on the beat (the moves are still chosen by --intensity-weight).
     #[arg(long)]
     no_expression: bool,
+    /// Add hits to the expression pass: on the strongest onsets the arms snap to a pose the
+    /// music's brightness picks and the knees drop (an experiment: the network trained on it
+    /// still did not listen, and the dance lands fewer motion beats on the beat; see
+    /// models/default/README.md).
+    #[arg(long, conflicts_with = "no_expression")]
+    hits: bool,
     /// Beat tracker of every song: `librosa` (the shipped corpus) or `learned` (choreo's beat
     /// network; see `choreo audio beats --help`). Its beats place every move.
     #[arg(long, value_enum, default_value_t = crate::cmd_audio::Tracker::Librosa)]
@@ -104,6 +110,11 @@ fn build_cmd(args: BuildArgs) -> anyhow::Result<()> {
     cfg.choreo.intensity_weight_m = args.intensity_weight;
     if args.no_expression {
         cfg.expression = None;
+    }
+    if args.hits
+        && let Some(expression) = &mut cfg.expression
+    {
+        expression.hit_strength = choreo_data::expression::HITS_STRENGTH;
     }
     let started = Instant::now();
     let bar = ProgressBar::new(sources.songs.len() as u64);

@@ -374,11 +374,14 @@ pub fn build(
             }
         };
         if let Some(expression) = &cfg.expression {
+            // MFCC 1 is the spectral tilt: high for a bright sound, low for a dark one.
+            let timbre: Vec<f64> = music.mfcc.iter().map(|m| f64::from(m[1])).collect();
             express(
                 &mut dance.positions,
                 dance.fps,
                 &music.beat_times,
                 &loudness,
+                &timbre,
                 expression,
             );
         }

@@ -17,6 +17,12 @@
 //!   they were and the knees bend (two-bone IK), so the bounce is a knee bend, not a sink into
 //!   the floor.
 //!
+//! - **hits** (off by default; `choreo data build --hits`): on the strongest onsets (a sudden rise of the loudness, which the motion's own
+//!   past cannot foresee) the arms snap to a pose within two frames and the knees drop, then
+//!   release over a third of a second; the music's brightness at the onset decides which pose
+//!   (arms up in a V for a bright onset, a forward punch for a dark one). These are the frames
+//!   where only the music says what comes next, the kind of cue a next-frame model can learn.
+//!
 //! The legs are never scaled, so foot contacts of the mocap survive.
 
 use crate::song_cues::{half_beat_grid, loudness_rank};
@@ -43,6 +49,17 @@ pub struct ExpressionParams {
     pub bounce_m: f64,
     /// Fraction of the dip that remains in the quietest passage (default 0.3).
     pub quiet_bounce: f64,
+    /// How far the arms move towards the hit pose on the strongest onset of a loud passage,
+    /// 0 to 1 (default 0: no hits; [`HITS_STRENGTH`] with `choreo data build --hits`, an
+    /// experiment that did not make the network listen, models/default/README.md).
+    pub hit_strength: f64,
+    /// Onset strength, as a fraction of the song's 95th-percentile loudness rise, from which an
+    /// onset is a hit (default 0.5).
+    pub hit_threshold: f64,
+    /// Extra pelvis drop of a full-strength hit, metres (default 0.06 m).
+    pub hit_dip_m: f64,
+    /// Shortest time between two hits, seconds (default 0.5 s).
+    pub hit_min_gap_seconds: f64,
 }
 
 impl Default for ExpressionParams {
@@ -55,7 +72,98 @@ impl Default for ExpressionParams {
             loudness_smooth_seconds: 0.25,
             bounce_m: 0.05,
             quiet_bounce: 0.3,
+            hit_strength: 0.0,
+            hit_threshold: 0.5,
+            hit_dip_m: 0.06,
+            hit_min_gap_seconds: 0.5,
         }
+    }
+}
+
+/// The hit strength of the hits experiment (`choreo data build --hits`).
+pub const HITS_STRENGTH: f64 = 0.8;
+
+/// Which pose a hit snaps the arms to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HitPose {
+    /// Both arms up and out in a V (a bright onset).
+    ArmsUp,
+    /// Both arms thrust forward at shoulder height (a dark onset).
+    Punch,
+}
+
+/// One hit: its onset frame, strength in `(0, 1]` and pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hit {
+    pub frame: usize,
+    pub strength: f64,
+    pub pose: HitPose,
+}
+
+/// The hits of a song: every frame whose loudness rise reaches `threshold` of the song's
+/// 95th-percentile rise, at least `min_gap` frames after the previous hit, the strongest first
+/// within a gap. The strength grows with the rise and the loudness rank (a loud passage hits
+/// harder); `timbre` above its song median (a bright onset) picks [`HitPose::ArmsUp`].
+pub fn hits(
+    loudness: &[f64],
+    rank: &[f64],
+    timbre: &[f64],
+    threshold: f64,
+    min_gap: usize,
+) -> Vec<Hit> {
+    let n = loudness.len().min(rank.len()).min(timbre.len());
+    if n < 2 {
+        return Vec::new();
+    }
+    let rise: Vec<f64> = (0..n)
+        .map(|t| {
+            if t == 0 {
+                0.0
+            } else {
+                (loudness[t] - loudness[t - 1]).max(0.0)
+            }
+        })
+        .collect();
+    let mut sorted: Vec<f64> = rise.iter().copied().filter(|r| *r > 0.0).collect();
+    sorted.sort_by(f64::total_cmp);
+    let Some(&scale) = sorted.get((sorted.len() as f64 * 0.95) as usize) else {
+        return Vec::new();
+    };
+    let mut bright: Vec<f64> = timbre[..n].to_vec();
+    bright.sort_by(f64::total_cmp);
+    let median = bright[n / 2];
+    // Strongest candidates first; a candidate within `min_gap` of a taken hit is dropped.
+    let mut candidates: Vec<usize> = (1..n).filter(|&t| rise[t] >= threshold * scale).collect();
+    candidates.sort_by(|&a, &b| rise[b].total_cmp(&rise[a]).then(a.cmp(&b)));
+    let mut taken: Vec<usize> = Vec::new();
+    for t in candidates {
+        if taken.iter().all(|&h| h.abs_diff(t) >= min_gap.max(1)) {
+            taken.push(t);
+        }
+    }
+    taken.sort_unstable();
+    taken
+        .into_iter()
+        .map(|t| Hit {
+            frame: t,
+            strength: (rise[t] / scale).min(1.0) * (0.4 + 0.6 * rank[t]),
+            pose: if timbre[t] > median {
+                HitPose::ArmsUp
+            } else {
+                HitPose::Punch
+            },
+        })
+        .collect()
+}
+
+/// Weight of a hit `age` frames after its onset: a two-frame attack, two frames held, then an
+/// exponential release with a time constant of four frames, cut at 16 frames.
+fn hit_envelope(age: usize) -> f64 {
+    match age {
+        0 => 0.6,
+        1..=3 => 1.0,
+        4..=16 => (-((age - 3) as f64) / 4.0).exp(),
+        _ => 0.0,
     }
 }
 
@@ -126,14 +234,15 @@ const UPPER: [usize; 10] = [
 ];
 
 /// Applies the expression rules to a dance of H36M joint positions (frame-major, 17 per frame)
-/// at `fps`, given the song's `beats` (seconds) and per-frame `loudness` (any monotone scale,
-/// e.g. MFCC 0). Frames beyond the loudness are left alone; fewer than two beats skip the
-/// bounce.
+/// at `fps`, given the song's `beats` (seconds), per-frame `loudness` (any monotone scale,
+/// e.g. MFCC 0) and `timbre` (brightness, e.g. MFCC 1; it picks the hit pose). Frames beyond
+/// the loudness are left alone; fewer than two beats skip the bounce.
 pub fn express(
     positions: &mut [[f32; 3]],
     fps: f64,
     beats: &[f64],
     loudness: &[f64],
+    timbre: &[f64],
     params: &ExpressionParams,
 ) {
     let joints = h36m::NUM_JOINTS;
@@ -157,16 +266,117 @@ pub fn express(
         &amplitude,
         params.base_smooth_seconds * fps,
     );
-    if params.bounce_m > 0.0
-        && let Some(phase) = beat_phase(beats, frames, fps)
-    {
-        for t in 0..frames {
-            let depth =
-                params.bounce_m * (params.quiet_bounce + (1.0 - params.quiet_bounce) * rank[t]);
-            let dip = depth * 0.5 * (1.0 + (std::f64::consts::TAU * phase[t]).cos());
-            bend_knees(&mut positions[t * joints..(t + 1) * joints], dip as f32);
+    // Hit weight and pose of every frame (the latest hit wins where two overlap).
+    let mut hit_at: Vec<Option<(f64, HitPose)>> = vec![None; frames];
+    if params.hit_strength > 0.0 {
+        let min_gap = (params.hit_min_gap_seconds * fps).round() as usize;
+        for hit in hits(loudness, &rank, timbre, params.hit_threshold, min_gap) {
+            for (age, slot) in hit_at.iter_mut().skip(hit.frame).enumerate() {
+                let w = hit_envelope(age);
+                if w == 0.0 {
+                    break;
+                }
+                *slot = Some((w * hit.strength, hit.pose));
+            }
+        }
+        for (t, slot) in hit_at.iter().enumerate() {
+            if let Some((w, pose)) = slot {
+                strike(
+                    &mut positions[t * joints..(t + 1) * joints],
+                    *pose,
+                    (params.hit_strength * w).min(1.0),
+                );
+            }
         }
     }
+    let phase = if params.bounce_m > 0.0 {
+        beat_phase(beats, frames, fps)
+    } else {
+        None
+    };
+    for t in 0..frames {
+        let mut dip = 0.0;
+        if let Some(phase) = &phase {
+            let depth =
+                params.bounce_m * (params.quiet_bounce + (1.0 - params.quiet_bounce) * rank[t]);
+            dip += depth * 0.5 * (1.0 + (std::f64::consts::TAU * phase[t]).cos());
+        }
+        if let Some((w, _)) = hit_at[t] {
+            dip += params.hit_dip_m * w;
+        }
+        bend_knees(&mut positions[t * joints..(t + 1) * joints], dip as f32);
+    }
+}
+
+/// Turns both arms of one frame towards `pose` by `weight` (0 keeps the frame, 1 is the pose):
+/// each upper arm and forearm direction is interpolated towards the pose's direction in the
+/// frame's facing (from the hips), keeping bone lengths; the shoulders stay.
+fn strike(frame: &mut [[f32; 3]], pose: HitPose, weight: f64) {
+    if weight <= 0.0 {
+        return;
+    }
+    let (l, r) = (to64(frame[h36m::LHIP]), to64(frame[h36m::RHIP]));
+    // Left of the dancer, level with the floor; forward as in `bend_knees`.
+    let side = [l[0] - r[0], 0.0, l[2] - r[2]];
+    let n = norm(side);
+    if n < 1e-6 {
+        return;
+    }
+    let left = [side[0] / n, 0.0, side[2] / n];
+    let forward = [-left[2], 0.0, left[0]];
+    let arms = [
+        (h36m::LSHOULDER, h36m::LELBOW, h36m::LWRIST, 1.0),
+        (h36m::RSHOULDER, h36m::RELBOW, h36m::RWRIST, -1.0),
+    ];
+    for (shoulder, elbow, wrist, sign) in arms {
+        let (upper, fore) = match pose {
+            HitPose::ArmsUp => {
+                let out = [sign * left[0] * 0.6, 0.8, sign * left[2] * 0.6];
+                (out, [sign * left[0] * 0.3, 0.95, sign * left[2] * 0.3])
+            }
+            HitPose::Punch => {
+                let ahead = [
+                    forward[0] + sign * left[0] * 0.25,
+                    0.0,
+                    forward[2] + sign * left[2] * 0.25,
+                ];
+                (ahead, ahead)
+            }
+        };
+        let s = to64(frame[shoulder]);
+        let e = to64(frame[elbow]);
+        let w = to64(frame[wrist]);
+        let new_e = add(s, turn_towards(sub(e, s), upper, weight));
+        let new_w = add(new_e, turn_towards(sub(w, e), fore, weight));
+        frame[elbow] = to32(new_e);
+        frame[wrist] = to32(new_w);
+    }
+}
+
+/// `bone` turned towards the direction `target` by `weight`, keeping its length.
+fn turn_towards(bone: [f64; 3], target: [f64; 3], weight: f64) -> [f64; 3] {
+    let length = norm(bone);
+    let tn = norm(target);
+    if length < 1e-9 || tn < 1e-9 {
+        return bone;
+    }
+    let a = [bone[0] / length, bone[1] / length, bone[2] / length];
+    let b = [target[0] / tn, target[1] / tn, target[2] / tn];
+    let mixed = [
+        a[0] + weight * (b[0] - a[0]),
+        a[1] + weight * (b[1] - a[1]),
+        a[2] + weight * (b[2] - a[2]),
+    ];
+    let m = norm(mixed);
+    // Exactly opposite directions mix to nothing halfway; keep the bone there.
+    if m < 1e-6 {
+        return bone;
+    }
+    [
+        length * mixed[0] / m,
+        length * mixed[1] / m,
+        length * mixed[2] / m,
+    ]
 }
 
 /// Interpolates every upper-body bone between its smoothed and captured direction by the
@@ -305,6 +515,10 @@ fn to32(p: [f64; 3]) -> [f32; 3] {
     [p[0] as f32, p[1] as f32, p[2] as f32]
 }
 
+fn add(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
@@ -356,10 +570,11 @@ mod tests {
         let params = ExpressionParams {
             bounce_m: 0.0,
             accent_gain: 0.0,
+            hit_strength: 0.0,
             ..ExpressionParams::default()
         };
         let mut p = captured.clone();
-        express(&mut p, FPS, &[], &loudness, &params);
+        express(&mut p, FPS, &[], &loudness, &loudness, &params);
         let quiet = 24..200;
         let loud = 280..456;
         let before = wrist_speed(&captured, quiet.clone()) / wrist_speed(&captured, loud.clone());
@@ -404,7 +619,7 @@ mod tests {
             ..ExpressionParams::default()
         };
         let mut p = captured.clone();
-        express(&mut p, FPS, &beats, &loudness, &params);
+        express(&mut p, FPS, &beats, &loudness, &loudness, &params);
         let height: Vec<f32> = (0..frames).map(|t| p[t * 17][1]).collect();
         let lows = choreo_motion::signal::local_minima(
             &height.iter().map(|&h| f64::from(h)).collect::<Vec<_>>(),
@@ -439,6 +654,63 @@ mod tests {
             }
             // Forward is +z for the rest pose: a bent knee moves forward, never backward.
             assert!(b[h36m::RKNEE][2] >= a[h36m::RKNEE][2] - 1e-6);
+        }
+    }
+
+    /// A sudden rise of the loudness is a hit: within two frames the arms reach most of the
+    /// pose its brightness picks and the pelvis drops, bones keep their length, and 16 frames
+    /// later the frame is as before. A steady song has no hits.
+    #[test]
+    fn an_onset_snaps_the_arms_to_the_pose_its_brightness_picks() {
+        let motion = swing(FPS, 6.0, 0.0);
+        let captured = motion.positions().to_vec();
+        let frames = captured.len() / 17;
+        let loudness: Vec<f64> = (0..frames)
+            .map(|t| if !(48..96).contains(&t) { -30.0 } else { -10.0 })
+            .collect();
+        let dark = vec![-1.0; frames];
+        let bright: Vec<f64> = (0..frames)
+            .map(|t| if t == 48 { 1.0 } else { 0.0 })
+            .collect();
+        let params = ExpressionParams {
+            quiet_amplitude: 1.0,
+            accent_gain: 0.0,
+            bounce_m: 0.0,
+            hit_strength: HITS_STRENGTH,
+            ..ExpressionParams::default()
+        };
+        let found = hits(&loudness, &vec![1.0; frames], &bright, 0.5, 12);
+        assert_eq!(found.len(), 1, "{found:?}");
+        assert_eq!((found[0].frame, found[0].pose), (48, HitPose::ArmsUp));
+        assert!(hits(&vec![-20.0; frames], &vec![1.0; frames], &dark, 0.5, 12).is_empty());
+        for (timbre, pose) in [(&bright, HitPose::ArmsUp), (&dark, HitPose::Punch)] {
+            let mut p = captured.clone();
+            express(&mut p, FPS, &[], &loudness, timbre, &params);
+            let at = |t: usize, j: usize| to64(p[t * 17 + j]);
+            let before = |t: usize, j: usize| to64(captured[t * 17 + j]);
+            assert_eq!(
+                p[..48 * 17],
+                captured[..48 * 17],
+                "nothing moves before the onset"
+            );
+            let forearm = sub(at(49, h36m::LWRIST), at(49, h36m::LELBOW));
+            let up = forearm[1] / norm(forearm);
+            match pose {
+                HitPose::ArmsUp => assert!(up > 0.6, "forearm up {up}"),
+                // The rest pose faces +z: a punch points the forearm there.
+                HitPose::Punch => assert!(forearm[2] / norm(forearm) > 0.6, "{forearm:?}"),
+            }
+            assert!(
+                at(49, h36m::HIP)[1] < before(49, h36m::HIP)[1] - 0.03,
+                "pelvis drops"
+            );
+            for t in 0..frames {
+                let (a, b) = (&captured[t * 17..(t + 1) * 17], &p[t * 17..(t + 1) * 17]);
+                for j in 1..17 {
+                    assert!((bone_length(a, j) - bone_length(b, j)).abs() < 1e-4);
+                }
+            }
+            assert_eq!(p[65 * 17..96 * 17], captured[65 * 17..96 * 17], "released");
         }
     }
 
