@@ -8,6 +8,7 @@
 
 mod common;
 
+use std::path::Path;
 use std::process::Command;
 
 use common::{repo, sample_song, succeeds};
@@ -42,6 +43,23 @@ struct Played {
     skin_reach_m: f64,
 }
 
+/// The Khronos validator reports no error and no warning on `file`.
+fn assert_validates(file: &Path, dancer: &str) {
+    let report = run(
+        Command::new("node")
+            .arg(repo().join("tools/oracles/gltf_validate.mjs"))
+            .arg(file),
+        "node with gltf-validator",
+    );
+    let issues: Issues = serde_json::from_slice(&report).unwrap();
+    assert_eq!(
+        (issues.errors, issues.warnings),
+        (0, 0),
+        "dancer {dancer}: {:?}",
+        issues.messages
+    );
+}
+
 #[test]
 fn the_glb_validates_and_plays_back_as_the_dance() {
     let dir = tempfile::tempdir().unwrap();
@@ -61,19 +79,7 @@ fn the_glb_validates_and_plays_back_as_the_dance() {
     }
     for dancer in ["01", "02"] {
         let glb = d.join(format!("d_{dancer}.glb"));
-        let report = run(
-            Command::new("node")
-                .arg(repo().join("tools/oracles/gltf_validate.mjs"))
-                .arg(&glb),
-            "node with gltf-validator",
-        );
-        let issues: Issues = serde_json::from_slice(&report).unwrap();
-        assert_eq!(
-            (issues.errors, issues.warnings),
-            (0, 0),
-            "dancer {dancer}: {:?}",
-            issues.messages
-        );
+        assert_validates(&glb, dancer);
         let out = d.join(format!("played_{dancer}.json"));
         run(
             Command::new("python3")
@@ -137,19 +143,7 @@ fn the_vrma_validates_and_a_vrm_reader_plays_it_as_the_dance() {
     }
     for dancer in ["01", "02"] {
         let vrma = d.join(format!("d_{dancer}.vrma"));
-        let report = run(
-            Command::new("node")
-                .arg(repo().join("tools/oracles/gltf_validate.mjs"))
-                .arg(&vrma),
-            "node with gltf-validator",
-        );
-        let issues: Issues = serde_json::from_slice(&report).unwrap();
-        assert_eq!(
-            (issues.errors, issues.warnings),
-            (0, 0),
-            "dancer {dancer}: {:?}",
-            issues.messages
-        );
+        assert_validates(&vrma, dancer);
         let played = run(
             Command::new("node")
                 .arg(repo().join("tools/oracles/vrma_fk.mjs"))

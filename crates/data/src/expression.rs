@@ -115,18 +115,8 @@ pub fn hits(
     if n < 2 {
         return Vec::new();
     }
-    let rise: Vec<f64> = (0..n)
-        .map(|t| {
-            if t == 0 {
-                0.0
-            } else {
-                (loudness[t] - loudness[t - 1]).max(0.0)
-            }
-        })
-        .collect();
-    let mut sorted: Vec<f64> = rise.iter().copied().filter(|r| *r > 0.0).collect();
-    sorted.sort_by(f64::total_cmp);
-    let Some(&scale) = sorted.get((sorted.len() as f64 * 0.95) as usize) else {
+    let (rise, scale) = rises(&loudness[..n]);
+    let Some(scale) = scale else {
         return Vec::new();
     };
     let mut bright: Vec<f64> = timbre[..n].to_vec();
@@ -167,9 +157,9 @@ fn hit_envelope(age: usize) -> f64 {
     }
 }
 
-/// Per-frame accent strength in `[0, 1]`: the loudness rise from the previous frame, divided by
-/// the song's 95th-percentile rise, held with an exponential decay of `decay_frames`.
-pub fn accents(loudness: &[f64], decay_frames: f64) -> Vec<f64> {
+/// Each frame's loudness rise from the previous one (0 for a fall), and the 95th percentile of
+/// the rises (`None` when the loudness never rises).
+fn rises(loudness: &[f64]) -> (Vec<f64>, Option<f64>) {
     let rise: Vec<f64> = (0..loudness.len())
         .map(|t| {
             if t == 0 {
@@ -181,7 +171,15 @@ pub fn accents(loudness: &[f64], decay_frames: f64) -> Vec<f64> {
         .collect();
     let mut sorted: Vec<f64> = rise.iter().copied().filter(|r| *r > 0.0).collect();
     sorted.sort_by(f64::total_cmp);
-    let Some(&scale) = sorted.get((sorted.len() as f64 * 0.95) as usize) else {
+    let scale = sorted.get((sorted.len() as f64 * 0.95) as usize).copied();
+    (rise, scale)
+}
+
+/// Per-frame accent strength in `[0, 1]`: the loudness rise from the previous frame, divided by
+/// the song's 95th-percentile rise, held with an exponential decay of `decay_frames`.
+pub fn accents(loudness: &[f64], decay_frames: f64) -> Vec<f64> {
+    let (rise, scale) = rises(loudness);
+    let Some(scale) = scale else {
         return vec![0.0; loudness.len()];
     };
     let keep = if decay_frames > 0.0 {

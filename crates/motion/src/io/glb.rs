@@ -193,7 +193,7 @@ fn prism(b: &mut Body, a: Vec3, end: Vec3, radius: f32, joint: u16) {
 
 /// Rotations of joint `i` over all frames as glTF `[x, y, z, w]`, each on the previous key's
 /// hemisphere.
-pub(super) fn rotation_keys(posed: &Posed, i: usize) -> Vec<f32> {
+fn rotation_keys(posed: &Posed, i: usize) -> Vec<f32> {
     let mut prev = DQuat::IDENTITY;
     let mut out = Vec::with_capacity(posed.num_frames() * 4);
     for t in 0..posed.num_frames() {
@@ -205,6 +205,39 @@ pub(super) fn rotation_keys(posed: &Posed, i: usize) -> Vec<f32> {
         out.extend_from_slice(&q.as_quat().normalize().to_array());
     }
     out
+}
+
+/// The samplers and channels of a rig's animation, one key per frame (`fps`): the rotation of
+/// every node `animated` accepts, and the root's translation.
+pub(super) fn animation(
+    b: &mut Builder,
+    posed: &Posed,
+    fps: f64,
+    animated: impl Fn(usize) -> bool,
+) -> (Vec<Value>, Vec<Value>) {
+    let times: Vec<f32> = (0..posed.num_frames())
+        .map(|t| (t as f64 / fps) as f32)
+        .collect();
+    let input = b.floats(&times, "SCALAR", None, true);
+    let mut samplers = Vec::new();
+    let mut channels = Vec::new();
+    for i in (0..posed.joints.len()).filter(|&i| animated(i)) {
+        let keys = b.floats(&rotation_keys(posed, i), "VEC4", None, false);
+        channels.push(
+            json!({ "sampler": samplers.len(), "target": { "node": i, "path": "rotation" } }),
+        );
+        samplers.push(json!({ "input": input, "output": keys, "interpolation": "LINEAR" }));
+    }
+    let root_keys: Vec<f32> = posed
+        .root
+        .iter()
+        .flat_map(|p: &DVec3| p.as_vec3().to_array())
+        .collect();
+    let root_keys = b.floats(&root_keys, "VEC3", None, false);
+    channels
+        .push(json!({ "sampler": samplers.len(), "target": { "node": 0, "path": "translation" } }));
+    samplers.push(json!({ "input": input, "output": root_keys, "interpolation": "LINEAR" }));
+    (samplers, channels)
 }
 
 /// Serialises a motion as a GLB file (see the module docs); `name` names the scene and the
@@ -240,29 +273,7 @@ pub fn to_bytes(motion: &Motion, name: &str) -> Result<Vec<u8>, MotionError> {
     );
 
     // Animation: one key per frame.
-    let fps = motion.fps().get();
-    let times: Vec<f32> = (0..posed.num_frames())
-        .map(|t| (t as f64 / fps) as f32)
-        .collect();
-    let input = b.floats(&times, "SCALAR", None, true);
-    let mut samplers = Vec::new();
-    let mut channels = Vec::new();
-    for i in 0..n {
-        let keys = b.floats(&rotation_keys(&posed, i), "VEC4", None, false);
-        channels.push(
-            json!({ "sampler": samplers.len(), "target": { "node": i, "path": "rotation" } }),
-        );
-        samplers.push(json!({ "input": input, "output": keys, "interpolation": "LINEAR" }));
-    }
-    let root_keys: Vec<f32> = posed
-        .root
-        .iter()
-        .flat_map(|p: &DVec3| p.as_vec3().to_array())
-        .collect();
-    let root_keys = b.floats(&root_keys, "VEC3", None, false);
-    channels
-        .push(json!({ "sampler": samplers.len(), "target": { "node": 0, "path": "translation" } }));
-    samplers.push(json!({ "input": input, "output": root_keys, "interpolation": "LINEAR" }));
+    let (samplers, channels) = animation(&mut b, &posed, motion.fps().get(), |_| true);
 
     let mut nodes: Vec<Value> = posed
         .joints

@@ -27,7 +27,7 @@
 use glam::DVec3;
 use serde_json::{Map, Value, json};
 
-use super::glb::{Builder, container, rotation_keys};
+use super::glb::{Builder, animation, container};
 use super::rig::{HUMANOID_HELPERS, Helpers, RigJoint, pose_with, standing_hips_height};
 use crate::{Motion, MotionError, h36m};
 
@@ -88,32 +88,9 @@ pub fn to_bytes(motion: &Motion, name: &str) -> Result<Vec<u8>, MotionError> {
     let n = posed.joints.len();
     let mut b = Builder::default();
 
-    let fps = motion.fps().get();
-    let times: Vec<f32> = (0..posed.num_frames())
-        .map(|t| (t as f64 / fps) as f32)
-        .collect();
-    let input = b.floats(&times, "SCALAR", None, true);
-    let mut samplers = Vec::new();
-    let mut channels = Vec::new();
-    for i in 0..n {
-        if vrm_bone(&posed.joints, i).is_none() {
-            continue;
-        }
-        let keys = b.floats(&rotation_keys(&posed, i), "VEC4", None, false);
-        channels.push(
-            json!({ "sampler": samplers.len(), "target": { "node": i, "path": "rotation" } }),
-        );
-        samplers.push(json!({ "input": input, "output": keys, "interpolation": "LINEAR" }));
-    }
-    let root_keys: Vec<f32> = posed
-        .root
-        .iter()
-        .flat_map(|p| p.as_vec3().to_array())
-        .collect();
-    let root_keys = b.floats(&root_keys, "VEC3", None, false);
-    channels
-        .push(json!({ "sampler": samplers.len(), "target": { "node": 0, "path": "translation" } }));
-    samplers.push(json!({ "input": input, "output": root_keys, "interpolation": "LINEAR" }));
+    let (samplers, channels) = animation(&mut b, &posed, motion.fps().get(), |i| {
+        vrm_bone(&posed.joints, i).is_some()
+    });
 
     let hips_height = standing_hips_height(motion, &posed);
     let nodes: Vec<Value> = posed
