@@ -11,7 +11,7 @@ use std::path::Path;
 use std::process::Command;
 
 use choreo_motion::h36m;
-use common::{repo, sample_song, succeeds};
+use common::{Gaps, repo, sample_song, succeeds};
 use glam::{DMat3, DVec3};
 
 /// Blender's view of a BVH (see the oracle script for the fields).
@@ -88,24 +88,13 @@ fn blender_imports_the_bvh_and_the_glb_as_the_dance_choreo_wrote() {
             })
             .collect();
         // Joint world positions: Blender's bone heads against choreo's NPZ.
-        let (mut sum, mut worst, mut n) = (0.0, 0.0f64, 0usize);
+        let mut gaps = Gaps::default();
         for (t, bones) in rig.frames.iter().enumerate() {
             for (j, &c) in column.iter().enumerate() {
-                let ours = DVec3::from_array(npz.frame(t)[j].map(f64::from));
-                let e = DVec3::from_array(bones[c]).distance(ours);
-                (sum, worst, n) = (sum + e, worst.max(e), n + 1);
+                gaps.add(bones[c], npz.frame(t)[j]);
             }
         }
-        let mean = sum / n as f64;
-        eprintln!(
-            "dancer {dancer}: Blender vs NPZ mean {:.4} mm, max {:.4} mm",
-            mean * 1e3,
-            worst * 1e3
-        );
-        assert!(
-            mean < 0.01 && worst < 0.02,
-            "dancer {dancer}: {mean} / {worst} m"
-        );
+        gaps.assert_below(&format!("dancer {dancer}: Blender vs NPZ"), 0.01, 0.02);
         // The root bone faces where the pelvis faces (its rest pose faces +z).
         let mut facing = 0.0f64;
         for (t, r) in rig.root_rotation.iter().enumerate() {
@@ -197,7 +186,7 @@ fn the_mixamo_bvh_puts_every_mixamo_bone_on_its_joint_in_blender_and_in_choreo()
         .collect();
     let rig = blender_import(&d.join("m.bvh"), &d.join("blender_m.json"));
     assert_eq!(rig.frames.len(), npz.num_frames());
-    let (mut sum, mut worst, mut n) = (0.0, 0.0f64, 0usize);
+    let mut gaps = Gaps::default();
     for (name, j) in &bones {
         let c = rig
             .joints
@@ -205,18 +194,10 @@ fn the_mixamo_bvh_puts_every_mixamo_bone_on_its_joint_in_blender_and_in_choreo()
             .position(|b| b == name)
             .unwrap_or_else(|| panic!("no bone {name} in {:?}", rig.joints));
         for (t, frame) in rig.frames.iter().enumerate() {
-            let ours = DVec3::from_array(npz.frame(t)[*j].map(f64::from));
-            let e = DVec3::from_array(frame[c]).distance(ours);
-            (sum, worst, n) = (sum + e, worst.max(e), n + 1);
+            gaps.add(frame[c], npz.frame(t)[*j]);
         }
     }
-    let mean = sum / n as f64;
-    eprintln!(
-        "Mixamo BVH in Blender vs NPZ: mean {:.4} mm, max {:.4} mm",
-        mean * 1e3,
-        worst * 1e3
-    );
-    assert!(mean < 0.01 && worst < 0.02, "{mean} / {worst} m");
+    gaps.assert_below("Mixamo BVH in Blender vs NPZ", 0.01, 0.02);
     // choreo reads it back onto H36M (the Mixamo retargeting table) as the same dance.
     let back =
         choreo_motion::retarget::to_h36m(&choreo_motion::io::read(&d.join("m.bvh")).unwrap())

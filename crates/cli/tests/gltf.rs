@@ -11,7 +11,7 @@ mod common;
 use std::path::Path;
 use std::process::Command;
 
-use common::{repo, sample_song, succeeds};
+use common::{Gaps, repo, sample_song, succeeds};
 
 fn run(cmd: &mut Command, what: &str) -> Vec<u8> {
     let o = cmd
@@ -93,29 +93,18 @@ fn the_glb_validates_and_plays_back_as_the_dance() {
         let last = (npz.num_frames() - 1) as f64 / 24.0;
         assert!((played.times.last().copied().unwrap_or(0.0) - last).abs() < 1e-4);
         let sk = npz.skeleton();
-        let (mut sum, mut worst, mut n) = (0.0, 0.0f64, 0usize);
+        let mut gaps = Gaps::default();
         for (t, joints) in played.frames.iter().enumerate() {
             for j in 0..sk.len() {
                 let c = played.joints.iter().position(|n| n == sk.name(j)).unwrap();
-                let ours = npz.frame(t)[j];
-                let e = (0..3)
-                    .map(|k| (joints[c][k] - f64::from(ours[k])).powi(2))
-                    .sum::<f64>()
-                    .sqrt();
-                (sum, worst, n) = (sum + e, worst.max(e), n + 1);
+                gaps.add(joints[c], npz.frame(t)[j]);
             }
         }
         eprintln!(
-            "dancer {dancer}: GLB vs NPZ mean {:.4} mm, max {:.4} mm; body within {:.3} m of its bones",
-            sum / n as f64 * 1e3,
-            worst * 1e3,
+            "dancer {dancer}: body within {:.3} m of its bones",
             played.skin_reach_m
         );
-        let mean = sum / n as f64;
-        assert!(
-            mean < 1e-3 && worst < 2e-3,
-            "dancer {dancer}: {mean} / {worst} m"
-        );
+        gaps.assert_below(&format!("dancer {dancer}: GLB vs NPZ"), 1e-3, 2e-3);
         // A foot's end (15 cm) plus the body's radius: anything more is a skin off its bones.
         assert!(
             played.skin_reach_m < 0.25,
@@ -155,7 +144,7 @@ fn the_vrma_validates_and_a_vrm_reader_plays_it_as_the_dance() {
         assert_eq!(played.frames.len(), npz.num_frames());
         let last = (npz.num_frames() - 1) as f64 / 24.0;
         assert!((played.times.last().copied().unwrap_or(0.0) - last).abs() < 1e-4);
-        let (mut sum, mut worst, mut n) = (0.0, 0.0f64, 0usize);
+        let mut gaps = Gaps::default();
         for (t, bones) in played.frames.iter().enumerate() {
             let vrma = choreo_motion::io::vrma::VRM_BONES
                 .iter()
@@ -173,26 +162,15 @@ fn the_vrma_validates_and_a_vrm_reader_plays_it_as_the_dance() {
                     )
                 });
             for (bone, j) in vrma.chain(between) {
-                let at = bones[bone];
-                let ours = npz.frame(t)[j];
-                let e = (0..3)
-                    .map(|k| (at[k] - f64::from(ours[k])).powi(2))
-                    .sum::<f64>()
-                    .sqrt();
-                (sum, worst, n) = (sum + e, worst.max(e), n + 1);
+                gaps.add(bones[bone], npz.frame(t)[j]);
             }
         }
-        let mean = sum / n as f64;
-        eprintln!(
-            "dancer {dancer}: VRMA vs NPZ mean {:.2} mm, max {:.2} mm over {n} joints",
-            mean * 1e3,
-            worst * 1e3
+        assert_eq!(
+            gaps.n,
+            20 * npz.num_frames(),
+            "every VRM bone in every frame"
         );
-        assert!(n == 20 * npz.num_frames(), "every VRM bone in every frame");
-        assert!(
-            mean < 1e-4 && worst < 1e-3,
-            "dancer {dancer}: {mean} / {worst} m"
-        );
+        gaps.assert_below(&format!("dancer {dancer}: VRMA vs NPZ"), 1e-4, 1e-3);
     }
 }
 
@@ -256,24 +234,13 @@ fn the_vmd_poses_an_mmd_model_as_the_dance_with_leg_ik_off() {
     );
     // Every key, at 30 fps, up to the dance's last 24 fps frame.
     assert_eq!(played.frames.len(), (npz.num_frames() - 1) * 30 / 24 + 1);
-    let (mut sum, mut worst, mut n) = (0.0, 0.0f64, 0usize);
+    let mut gaps = Gaps::default();
     // Frames 5k at 30 fps are frames 4k at 24 fps.
     for (k, bones) in played.frames.iter().enumerate().step_by(5) {
         let ours = npz.frame(k / 5 * 4);
         for bone in &model {
-            let at = bones[bone.name];
-            let e = (0..3)
-                .map(|c| (at[c] - f64::from(ours[bone.joint][c])).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            (sum, worst, n) = (sum + e, worst.max(e), n + 1);
+            gaps.add(bones[bone.name], ours[bone.joint]);
         }
     }
-    let mean = sum / n as f64;
-    eprintln!(
-        "VMD vs NPZ mean {:.2} mm, max {:.2} mm over {n} bones",
-        mean * 1e3,
-        worst * 1e3
-    );
-    assert!(mean < 1e-4 && worst < 1e-3, "{mean} / {worst} m");
+    gaps.assert_below("VMD vs NPZ", 1e-4, 1e-3);
 }

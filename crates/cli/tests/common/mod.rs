@@ -42,3 +42,47 @@ pub fn succeeds(args: &[&str], cwd: &Path) -> Output {
     assert!(o.status.success(), "choreo {args:?}:\n{}", text(&o));
     o
 }
+
+/// Distances between where another program puts joints and where choreo's NPZ has them.
+#[derive(Debug, Default)]
+pub struct Gaps {
+    sum: f64,
+    /// The largest distance (metres).
+    pub worst: f64,
+    /// Points compared.
+    pub n: usize,
+}
+
+impl Gaps {
+    /// Adds the distance from `theirs` to choreo's `ours`.
+    pub fn add(&mut self, theirs: [f64; 3], ours: [f32; 3]) {
+        let e = (0..3)
+            .map(|k| (theirs[k] - f64::from(ours[k])).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        self.sum += e;
+        self.worst = self.worst.max(e);
+        self.n += 1;
+    }
+
+    /// The mean distance (metres).
+    pub fn mean(&self) -> f64 {
+        self.sum / self.n.max(1) as f64
+    }
+
+    /// Logs the gaps, then fails unless the mean and the largest are below the limits (metres).
+    pub fn assert_below(&self, what: &str, mean: f64, worst: f64) {
+        eprintln!(
+            "{what}: mean {:.4} mm, max {:.4} mm over {} points",
+            self.mean() * 1e3,
+            self.worst * 1e3,
+            self.n
+        );
+        assert!(
+            self.mean() < mean && self.worst < worst,
+            "{what}: mean {} m, max {} m",
+            self.mean(),
+            self.worst
+        );
+    }
+}
