@@ -9,7 +9,7 @@ use std::time::Instant;
 use choreo_data::prep::Preprocessing;
 use choreo_data::retime::{RetimeParams, beat_sync};
 use choreo_data::{Corpus, Split, Window};
-use choreo_eval::report::{Embedder, MusicGain, Report, Sample, Stage};
+use choreo_eval::report::{Embedder, MusicGain, OnsetGain, Report, Sample, Stage};
 use choreo_eval::shuffled_partner;
 use choreo_model::{GenerateRequest, Precision};
 use choreo_train::classifier::ClassifierConfig;
@@ -345,8 +345,14 @@ fn music_gain(dancer: &Dancer, windows: &[&Window]) -> Result<Option<MusicGain>,
     let n = seqs.len();
     let partners: Vec<_> = (0..n).map(|i| &seqs[shuffled_partner(i, n)]).collect();
     let gain = choreo_train::train::music_gain(ck, &seqs, &partners, ck.config.window, 16)?;
+    let onsets =
+        choreo_train::train::music_gain_at_onsets(ck, &seqs, &partners, ck.config.window, 16)?;
     Ok(gain.map(|(own, other)| MusicGain {
         with_own_music: f64::from(own),
         with_other_music: f64::from(other),
+        at_onsets: onsets.map(|(own, other)| OnsetGain {
+            with_own_music: f64::from(own),
+            with_other_music: f64::from(other),
+        }),
     }))
 }

@@ -81,8 +81,10 @@ pub struct Args {
     #[command(flatten)]
     bones: BoneArgs,
     /// Also measure whether the model listens: its teacher-forced loss on the split's windows
-    /// with their own music and with another window's music (about 30 s more). A gain near 0
-    /// means the music does not change what the model predicts.
+    /// with their own music and with another window's music (about 30 s more), over all
+    /// frames and over the onset frames alone (each window's 5 % largest loudness rises and
+    /// the 3 frames after each, where only the music announces what comes next). A gain near
+    /// 0 means the music does not change what the model predicts.
     #[arg(long)]
     music_gain: bool,
     /// Sampling runs with different seeds: with 2 or more the report adds the model metrics'
@@ -293,12 +295,18 @@ mod tests {
         run(listen).unwrap();
         let md4 = std::fs::read_to_string(&output).unwrap();
         assert!(md4.contains("music gain"), "{md4}");
+        assert!(md4.contains("At the onsets"), "{md4}");
         let listen_json: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(output.with_extension("json")).unwrap())
                 .unwrap();
         for key in ["with_own_music", "with_other_music"] {
-            let v = listen_json["music_gain"][key].as_f64().unwrap();
-            assert!(v.is_finite() && v > 0.0, "{key} = {v}");
+            for gain in [
+                &listen_json["music_gain"],
+                &listen_json["music_gain"]["at_onsets"],
+            ] {
+                let v = gain[key].as_f64().unwrap();
+                assert!(v.is_finite() && v > 0.0, "{key} = {v}");
+            }
         }
 
         // Two sampling seeds: the report adds the model's run-to-run spread.

@@ -167,6 +167,17 @@ impl Row {
 pub struct MusicGain {
     pub with_own_music: f64,
     pub with_other_music: f64,
+    /// The same on the onset frames only (the 5 % largest loudness rises of each window's own
+    /// music and the 3 frames after each), where only the music announces what comes next.
+    #[serde(default)]
+    pub at_onsets: Option<OnsetGain>,
+}
+
+/// [`MusicGain`] on the onset frames.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OnsetGain {
+    pub with_own_music: f64,
+    pub with_other_music: f64,
 }
 
 impl MusicGain {
@@ -669,6 +680,15 @@ impl Report {
                 g.with_other_music,
                 g.gain()
             ));
+            if let Some(o) = &g.at_onsets {
+                s.push_str(&format!(
+                    "At the onsets (each window's 5 % largest loudness rises and the 3 frames after \
+                     each): {:.4} with its own music, {:.4} with another's; music gain {:.4}.\n",
+                    o.with_own_music,
+                    o.with_other_music,
+                    o.with_other_music - o.with_own_music
+                ));
+            }
         }
         if self.ground_truth_dances <= crate::kinetic::KINETIC_DIMS {
             s.push_str(&format!(

@@ -331,10 +331,19 @@ pub fn music_gain(
             partners.len()
         )));
     }
+    let other = with_partner_music(ck, seqs, partners);
+    let net = Tsmt::from_weights(&ck.config, &ck.weights, &training_device())?.detached();
+    let window = window.min(ck.config.window);
+    let own = validation_loss(&net, seqs, window, batch_size)?;
+    let heard = validation_loss(&net, &other, window, batch_size)?;
+    Ok(own.zip(heard))
+}
+
+/// `seqs[i]`'s motion with `partners[i]`'s music (MFCC and beats), cut to the shorter.
+fn with_partner_music(ck: &Checkpoint, seqs: &[Sequence], partners: &[&Sequence]) -> Vec<Sequence> {
     let p = ck.config.pose_dims;
     let m = ck.config.mfcc_dims;
-    let other: Vec<Sequence> = seqs
-        .iter()
+    seqs.iter()
         .zip(partners)
         .map(|(own, heard)| {
             let t = own.frames().min(heard.frames());
@@ -344,11 +353,95 @@ pub fn music_gain(
                 beats: heard.beats[..t].to_vec(),
             }
         })
+        .collect()
+}
+
+/// Share of a sequence's frames that are the strongest onsets of [`onset_frames`].
+pub const ONSET_SHARE: f64 = 0.05;
+/// Frames after an onset that [`onset_frames`] marks too (the onset frame and three more).
+pub const ONSET_SPAN: usize = 4;
+
+/// The frames where the music says most about what comes next: each of the [`ONSET_SHARE`]
+/// largest rises of MFCC 0 (the loudness) from one frame to the next, and the
+/// [`ONSET_SPAN`]` - 1` frames after it. A motion that reacts to onsets (an accent, a hit)
+/// does so there, and only the music announces them.
+pub fn onset_frames(seq: &Sequence, mfcc_dims: usize) -> Vec<bool> {
+    let n = seq.frames();
+    let mut marked = vec![false; n];
+    if n < 2 || mfcc_dims == 0 {
+        return marked;
+    }
+    let loudness = |t: usize| seq.mfcc[t * mfcc_dims];
+    let mut rises: Vec<(f32, usize)> = (1..n)
+        .map(|t| (loudness(t) - loudness(t - 1), t))
+        .filter(|(r, _)| *r > 0.0)
         .collect();
+    rises.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    let count = ((n as f64 * ONSET_SHARE).ceil() as usize).min(rises.len());
+    for &(_, t) in &rises[..count] {
+        for f in marked.iter_mut().skip(t).take(ONSET_SPAN) {
+            *f = true;
+        }
+    }
+    marked
+}
+
+/// Mean teacher-forced loss (nats per coordinate) of `net` over the predicted frames of `seqs`
+/// that `select[i]` marks, windows as in [`validation_loss`]; `None` when none is marked.
+fn selected_frame_loss(
+    net: &Tsmt,
+    seqs: &[Sequence],
+    select: &[Vec<bool>],
+    window: usize,
+    batch_size: usize,
+) -> Result<Option<f32>, ModelError> {
+    let wins = windows(seqs, window, window);
+    let (mut total, mut count) = (0.0f64, 0usize);
+    for chunk in wins.chunks(batch_size.max(1)) {
+        let batch = make_batch(net.config(), seqs, chunk)?;
+        let losses = net.frame_losses(&batch)?;
+        let per = batch.frames - 1;
+        for (w, win) in chunk.iter().enumerate() {
+            for k in 1..batch.frames {
+                if select[win.seq].get(win.start + k).copied().unwrap_or(false) {
+                    total += f64::from(losses[w * per + k - 1]);
+                    count += 1;
+                }
+            }
+        }
+    }
+    Ok((count > 0).then(|| (total / count as f64) as f32))
+}
+
+/// [`music_gain`] on the [`onset_frames`] of each sequence's own music only: `(own, other)`.
+/// The whole-sequence gain averages over frames the pose history predicts anyway; at the
+/// onsets a model that listens has the most to gain.
+pub fn music_gain_at_onsets(
+    ck: &Checkpoint,
+    seqs: &[Sequence],
+    partners: &[&Sequence],
+    window: usize,
+    batch_size: usize,
+) -> Result<Option<(f32, f32)>, ModelError> {
+    let n = seqs.len();
+    if n < 2 {
+        return Ok(None);
+    }
+    if partners.len() != n {
+        return Err(ModelError::Input(format!(
+            "{} partner sequences for {n} sequences",
+            partners.len()
+        )));
+    }
+    let select: Vec<Vec<bool>> = seqs
+        .iter()
+        .map(|s| onset_frames(s, ck.config.mfcc_dims))
+        .collect();
+    let other = with_partner_music(ck, seqs, partners);
     let net = Tsmt::from_weights(&ck.config, &ck.weights, &training_device())?.detached();
     let window = window.min(ck.config.window);
-    let own = validation_loss(&net, seqs, window, batch_size)?;
-    let heard = validation_loss(&net, &other, window, batch_size)?;
+    let own = selected_frame_loss(&net, seqs, &select, window, batch_size)?;
+    let heard = selected_frame_loss(&net, &other, &select, window, batch_size)?;
     Ok(own.zip(heard))
 }
 
@@ -705,6 +798,62 @@ mod tests {
             "{ratios:?}"
         );
         assert!(batch.tokens.iter().all(|&t| (t as usize) < cfg.n_bins));
+    }
+
+    #[test]
+    fn onsets_are_the_largest_loudness_rises_and_the_frames_after_them() {
+        // 40 frames of flat loudness with a step up at frame 10 and a smaller one at 30.
+        let mut mfcc = vec![0.0f32; 40 * 26];
+        for t in 0..40 {
+            mfcc[t * 26] = if t >= 30 {
+                1.5
+            } else if t >= 10 {
+                1.0
+            } else {
+                0.0
+            };
+        }
+        let seq = Sequence {
+            tokens: vec![0; 40 * 48],
+            mfcc,
+            beats: vec![false; 40],
+        };
+        // 5 % of 40 frames: the two rises, each with three frames after it.
+        let marked: Vec<usize> = (0..40).filter(|&t| onset_frames(&seq, 26)[t]).collect();
+        assert_eq!(marked, [10, 11, 12, 13, 30, 31, 32, 33]);
+        let flat = Sequence {
+            mfcc: vec![0.0; 40 * 26],
+            ..seq
+        };
+        assert!(!onset_frames(&flat, 26).contains(&true));
+    }
+
+    #[test]
+    fn frame_losses_average_to_the_loss() {
+        let cfg = TsmtConfig::tiny();
+        let net = Tsmt::new(&cfg, 3, &training_device()).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (windows, frames) = (2, 12);
+        let p = cfg.pose_dims;
+        let batch = Batch {
+            batch: windows,
+            frames,
+            tokens: (0..windows * frames * p)
+                .map(|_| rng.random_range(0..cfg.n_bins as u16))
+                .collect(),
+            mfcc: (0..windows * frames * cfg.mfcc_dims)
+                .map(|_| rng.random_range(-1.0..1.0))
+                .collect(),
+            beats: (0..windows * frames)
+                .map(|_| rng.random_bool(0.2))
+                .collect(),
+            targets: None,
+        };
+        let per_frame = net.frame_losses(&batch).unwrap();
+        assert_eq!(per_frame.len(), windows * (frames - 1));
+        let mean = per_frame.iter().sum::<f32>() / per_frame.len() as f32;
+        let loss = net.loss(&batch).unwrap().into_scalar::<f32>();
+        assert!((mean - loss).abs() < 1e-4, "{mean} vs {loss}");
     }
 
     #[test]

@@ -393,11 +393,33 @@ impl Tsmt {
         self.loss_inner(batch, None)
     }
 
+    /// Cross-entropy of every predicted frame, the mean over its coordinates: `batch * (frames -
+    /// 1)` values, window-major (frame 1 of window 0 first).
+    pub fn frame_losses(&self, batch: &Batch) -> Result<Vec<f32>, ModelError> {
+        let logp = self.target_log_probs(batch, None)?;
+        let (bsz, t) = (batch.batch, batch.frames);
+        logp.mean_dim(2)
+            .reshape([bsz * (t - 1)])
+            .neg()
+            .into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| ModelError::Input(format!("frame losses: {e:?}")))
+    }
+
     pub(crate) fn loss_inner(
         &self,
         batch: &Batch,
         drop: Option<&mut DropoutRng>,
     ) -> Result<Tensor<1>, ModelError> {
+        Ok(self.target_log_probs(batch, drop)?.mean().neg())
+    }
+
+    /// Log-probability of each target token, `[batch, frames - 1, pose_dims, 1]`.
+    fn target_log_probs(
+        &self,
+        batch: &Batch,
+        drop: Option<&mut DropoutRng>,
+    ) -> Result<Tensor<4>, ModelError> {
         let logits = self.logits_inner(batch, drop)?;
         let (bsz, t, p) = (batch.batch, batch.frames, self.cfg.pose_dims);
         let mut targets = Vec::with_capacity(bsz * (t - 1) * p);
@@ -408,8 +430,7 @@ impl Tsmt {
         }
         let targets =
             Tensor::<4, Int>::from_data(TensorData::new(targets, [bsz, t - 1, p, 1]), &self.device);
-        let logp = log_softmax(logits, 3).gather(3, targets);
-        Ok(logp.mean().neg())
+        Ok(log_softmax(logits, 3).gather(3, targets))
     }
 
     fn check_batch(&self, b: &Batch) -> Result<(), ModelError> {
