@@ -62,6 +62,11 @@ pub struct TrainConfig {
     /// past then no longer tells how big the moves are, and the music (whose loudness set the
     /// corpus's amplitude) has to. 0 disables it.
     pub history_amplitude: f32,
+    /// How much more the loss weighs the onset frames of each training window (its 5 %
+    /// largest loudness rises and the 3 frames after each, where only the music announces what
+    /// comes next; `choreo_train::train::onset_frames`) than the others. 1 weighs every frame
+    /// the same, as the paper does.
+    pub onset_weight: f32,
 }
 
 impl Default for TrainConfig {
@@ -85,6 +90,7 @@ impl Default for TrainConfig {
             music_dropout: 0.0,
             history_noise: 0.0,
             history_amplitude: 0.0,
+            onset_weight: 1.0,
         }
     }
 }
@@ -131,6 +137,12 @@ impl TrainConfig {
             return bad(format!(
                 "history_amplitude {} must be in [0, 4] (a scale range of 1/(1+a) to 1+a)",
                 self.history_amplitude
+            ));
+        }
+        if !(self.onset_weight.is_finite() && (1.0..=1000.0).contains(&self.onset_weight)) {
+            return bad(format!(
+                "onset_weight {} must be in [1, 1000]",
+                self.onset_weight
             ));
         }
         Ok(())

@@ -366,12 +366,17 @@ pub const ONSET_SPAN: usize = 4;
 /// [`ONSET_SPAN`]` - 1` frames after it. A motion that reacts to onsets (an accent, a hit)
 /// does so there, and only the music announces them.
 pub fn onset_frames(seq: &Sequence, mfcc_dims: usize) -> Vec<bool> {
-    let n = seq.frames();
-    let mut marked = vec![false; n];
+    onset_mask(&seq.mfcc, seq.frames(), mfcc_dims)
+}
+
+/// [`onset_frames`] of `frames` frames of MFCC features (`frames * mfcc_dims`).
+fn onset_mask(mfcc: &[f32], frames: usize, mfcc_dims: usize) -> Vec<bool> {
+    let n = frames.min(mfcc.len() / mfcc_dims.max(1));
+    let mut marked = vec![false; frames];
     if n < 2 || mfcc_dims == 0 {
         return marked;
     }
-    let loudness = |t: usize| seq.mfcc[t * mfcc_dims];
+    let loudness = |t: usize| mfcc[t * mfcc_dims];
     let mut rises: Vec<(f32, usize)> = (1..n)
         .map(|t| (loudness(t) - loudness(t - 1), t))
         .filter(|(r, _)| *r > 0.0)
@@ -384,6 +389,18 @@ pub fn onset_frames(seq: &Sequence, mfcc_dims: usize) -> Vec<bool> {
         }
     }
     marked
+}
+
+/// Onset weighting: each predicted frame of `batch` weighs `weight` at the onsets of its
+/// window's own music ([`onset_frames`]) and 1 elsewhere.
+fn weigh_onsets(batch: &mut Batch, mfcc_dims: usize, weight: f32) {
+    let (t, m) = (batch.frames, mfcc_dims);
+    let mut weights = Vec::with_capacity(batch.batch * (t - 1));
+    for w in 0..batch.batch {
+        let mask = onset_mask(&batch.mfcc[w * t * m..(w + 1) * t * m], t, m);
+        weights.extend(mask[1..].iter().map(|&on| if on { weight } else { 1.0 }));
+    }
+    batch.frame_weights = Some(weights);
 }
 
 /// Mean teacher-forced loss (nats per coordinate) of `net` over the predicted frames of `seqs`
@@ -607,6 +624,10 @@ pub fn train(
                 make_batch(model, train, &chosen)?
             };
             let mut batch = batch;
+            // Weighed by the music as it is, before dropout silences some windows.
+            if cfg.onset_weight != 1.0 {
+                weigh_onsets(&mut batch, model.mfcc_dims, cfg.onset_weight);
+            }
             if cfg.music_dropout > 0.0 {
                 let mut rng = ChaCha8Rng::seed_from_u64(
                     cfg.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ state.global_step,
@@ -821,6 +842,23 @@ mod tests {
         // 5 % of 40 frames: the two rises, each with three frames after it.
         let marked: Vec<usize> = (0..40).filter(|&t| onset_frames(&seq, 26)[t]).collect();
         assert_eq!(marked, [10, 11, 12, 13, 30, 31, 32, 33]);
+        // In training, those frames weigh more in the loss (predicted frames start at 1).
+        let mut batch = make_batch(
+            &TsmtConfig::tiny(),
+            std::slice::from_ref(&seq),
+            &[Win {
+                seq: 0,
+                start: 0,
+                len: 40,
+            }],
+        )
+        .unwrap();
+        weigh_onsets(&mut batch, 26, 5.0);
+        let heavy: Vec<usize> = (0..39)
+            .filter(|&k| batch.frame_weights.as_ref().unwrap()[k] == 5.0)
+            .map(|k| k + 1)
+            .collect();
+        assert_eq!(heavy, marked);
         let flat = Sequence {
             mfcc: vec![0.0; 40 * 26],
             ..seq
@@ -848,12 +886,29 @@ mod tests {
                 .map(|_| rng.random_bool(0.2))
                 .collect(),
             targets: None,
+            frame_weights: None,
         };
         let per_frame = net.frame_losses(&batch).unwrap();
         assert_eq!(per_frame.len(), windows * (frames - 1));
         let mean = per_frame.iter().sum::<f32>() / per_frame.len() as f32;
         let loss = net.loss(&batch).unwrap().into_scalar::<f32>();
         assert!((mean - loss).abs() < 1e-4, "{mean} vs {loss}");
+        // Frame weights give the weighted mean of the same frame losses.
+        let weights: Vec<f32> = (0..per_frame.len())
+            .map(|i| 1.0 + (i % 3) as f32 * 4.0)
+            .collect();
+        let expected = per_frame
+            .iter()
+            .zip(&weights)
+            .map(|(l, w)| l * w)
+            .sum::<f32>()
+            / weights.iter().sum::<f32>();
+        let weighted = Batch {
+            frame_weights: Some(weights),
+            ..batch
+        };
+        let loss = net.loss(&weighted).unwrap().into_scalar::<f32>();
+        assert!((expected - loss).abs() < 1e-4, "{expected} vs {loss}");
     }
 
     #[test]

@@ -39,6 +39,9 @@ pub struct Batch {
     /// What the loss predicts when it differs from the input `tokens` (`history_noise`: the
     /// model reads a noisy past and predicts the clean next frame); `None`: `tokens`.
     pub targets: Option<Vec<u16>>,
+    /// Weight of each predicted frame in the loss, `batch * (frames - 1)` window-major (the
+    /// onset weighting of training); `None`: every frame weighs the same.
+    pub frame_weights: Option<Vec<f32>>,
 }
 
 impl Batch {
@@ -58,6 +61,7 @@ impl Batch {
             mfcc: Vec::with_capacity(parts.len() * frames * m),
             beats: Vec::with_capacity(parts.len() * frames),
             targets: None,
+            frame_weights: None,
         };
         for (seq, start) in parts {
             let end = start + frames;
@@ -100,6 +104,7 @@ impl Batch {
                 .map(|_| rng.random_bool(beat_p))
                 .collect(),
             targets: None,
+            frame_weights: None,
         }
     }
 }
@@ -411,7 +416,23 @@ impl Tsmt {
         batch: &Batch,
         drop: Option<&mut DropoutRng>,
     ) -> Result<Tensor<1>, ModelError> {
-        Ok(self.target_log_probs(batch, drop)?.mean().neg())
+        let logp = self.target_log_probs(batch, drop)?;
+        match &batch.frame_weights {
+            None => Ok(logp.mean().neg()),
+            Some(w) => {
+                let (bsz, t) = (batch.batch, batch.frames);
+                let total: f32 = w.iter().sum();
+                let w = Tensor::<4>::from_data(
+                    TensorData::new(w.clone(), [bsz, t - 1, 1, 1]),
+                    &self.device,
+                );
+                // The mean over coordinates, then the weighted mean over frames.
+                Ok((logp.mean_dim(2) * w)
+                    .sum()
+                    .div_scalar(total.max(1e-12))
+                    .neg())
+            }
+        }
     }
 
     /// Log-probability of each target token, `[batch, frames - 1, pose_dims, 1]`.
