@@ -338,19 +338,17 @@ fn ground_truth(windows: &[&Window]) -> Result<Vec<Sample>, ChoreoError> {
         .collect()
 }
 
-/// [`choreo_train::train::music_gain`] of the model on `windows`.
+/// [`choreo_train::train::listening`] of the model on `windows`.
 fn music_gain(dancer: &Dancer, windows: &[&Window]) -> Result<Option<MusicGain>, ChoreoError> {
     let seqs = sequences(dancer.preprocessing(), windows.iter().copied())?;
     let ck = dancer.checkpoint();
     let n = seqs.len();
     let partners: Vec<_> = (0..n).map(|i| &seqs[shuffled_partner(i, n)]).collect();
-    let gain = choreo_train::train::music_gain(ck, &seqs, &partners, ck.config.window, 16)?;
-    let onsets =
-        choreo_train::train::music_gain_at_onsets(ck, &seqs, &partners, ck.config.window, 16)?;
-    Ok(gain.map(|(own, other)| MusicGain {
-        with_own_music: f64::from(own),
-        with_other_music: f64::from(other),
-        at_onsets: onsets.map(|(own, other)| OnsetGain {
+    let heard = choreo_train::train::listening(ck, &seqs, &partners, ck.config.window, 16)?;
+    Ok(heard.map(|l| MusicGain {
+        with_own_music: f64::from(l.own),
+        with_other_music: f64::from(l.other),
+        at_onsets: l.at_onsets.map(|(own, other)| OnsetGain {
             with_own_music: f64::from(own),
             with_other_music: f64::from(other),
         }),

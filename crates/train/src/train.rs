@@ -309,36 +309,6 @@ pub fn validation_loss(
     Ok(Some((total / weight) as f32))
 }
 
-/// How much a model listens: its teacher-forced loss (nats per coordinate) on `seqs` with their
-/// own music and with the music of `partners` (`partners[i]`'s MFCC and beats replace those of
-/// `seqs[i]`, e.g. the shuffled-music control's pairing), as `(own, other)`. Near-equal losses
-/// mean the music does not change the model's next-frame predictions. Windows of at most
-/// `window` frames, `batch_size` at a time; `None` for fewer than two sequences.
-pub fn music_gain(
-    ck: &Checkpoint,
-    seqs: &[Sequence],
-    partners: &[&Sequence],
-    window: usize,
-    batch_size: usize,
-) -> Result<Option<(f32, f32)>, ModelError> {
-    let n = seqs.len();
-    if n < 2 {
-        return Ok(None);
-    }
-    if partners.len() != n {
-        return Err(ModelError::Input(format!(
-            "{} partner sequences for {n} sequences",
-            partners.len()
-        )));
-    }
-    let other = with_partner_music(ck, seqs, partners);
-    let net = Tsmt::from_weights(&ck.config, &ck.weights, &training_device())?.detached();
-    let window = window.min(ck.config.window);
-    let own = validation_loss(&net, seqs, window, batch_size)?;
-    let heard = validation_loss(&net, &other, window, batch_size)?;
-    Ok(own.zip(heard))
-}
-
 /// `seqs[i]`'s motion with `partners[i]`'s music (MFCC and beats), cut to the shorter.
 fn with_partner_music(ck: &Checkpoint, seqs: &[Sequence], partners: &[&Sequence]) -> Vec<Sequence> {
     let p = ck.config.pose_dims;
@@ -403,43 +373,64 @@ fn weigh_onsets(batch: &mut Batch, mfcc_dims: usize, weight: f32) {
     batch.frame_weights = Some(weights);
 }
 
-/// Mean teacher-forced loss (nats per coordinate) of `net` over the predicted frames of `seqs`
-/// that `select[i]` marks, windows as in [`validation_loss`]; `None` when none is marked.
-fn selected_frame_loss(
+/// Mean teacher-forced loss (nats per coordinate) of `net` over all predicted frames of `seqs`
+/// and over those `select[i]` marks, windows as in [`validation_loss`]; `None` where there is
+/// no such frame.
+fn frame_loss_means(
     net: &Tsmt,
     seqs: &[Sequence],
     select: &[Vec<bool>],
     window: usize,
     batch_size: usize,
-) -> Result<Option<f32>, ModelError> {
+) -> Result<(Option<f32>, Option<f32>), ModelError> {
     let wins = windows(seqs, window, window);
     let (mut total, mut count) = (0.0f64, 0usize);
+    let (mut picked, mut picked_count) = (0.0f64, 0usize);
     for chunk in wins.chunks(batch_size.max(1)) {
         let batch = make_batch(net.config(), seqs, chunk)?;
         let losses = net.frame_losses(&batch)?;
         let per = batch.frames - 1;
         for (w, win) in chunk.iter().enumerate() {
             for k in 1..batch.frames {
+                let loss = f64::from(losses[w * per + k - 1]);
+                total += loss;
+                count += 1;
                 if select[win.seq].get(win.start + k).copied().unwrap_or(false) {
-                    total += f64::from(losses[w * per + k - 1]);
-                    count += 1;
+                    picked += loss;
+                    picked_count += 1;
                 }
             }
         }
     }
-    Ok((count > 0).then(|| (total / count as f64) as f32))
+    let mean = |sum: f64, n: usize| (n > 0).then(|| (sum / n as f64) as f32);
+    Ok((mean(total, count), mean(picked, picked_count)))
 }
 
-/// [`music_gain`] on the [`onset_frames`] of each sequence's own music only: `(own, other)`.
-/// The whole-sequence gain averages over frames the pose history predicts anyway; at the
-/// onsets a model that listens has the most to gain.
-pub fn music_gain_at_onsets(
+/// How much a model listens ([`listening`]): teacher-forced losses (nats per coordinate).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Listening {
+    /// Over all predicted frames, with each sequence's own music.
+    pub own: f32,
+    /// The same with its partner's music.
+    pub other: f32,
+    /// `(own, other)` on the [`onset_frames`] of each sequence's own music only, where a model
+    /// that listens has the most to gain (the whole-sequence loss averages over frames the pose
+    /// history predicts anyway); `None` when no frame is an onset.
+    pub at_onsets: Option<(f32, f32)>,
+}
+
+/// How much a model listens: its teacher-forced loss on `seqs` with their own music and with
+/// the music of `partners` (`partners[i]`'s MFCC and beats replace those of `seqs[i]`, e.g. the
+/// shuffled-music control's pairing), over all frames and at the onsets. Near-equal losses mean
+/// the music does not change the model's next-frame predictions. Windows of at most `window`
+/// frames, `batch_size` at a time; `None` for fewer than two sequences.
+pub fn listening(
     ck: &Checkpoint,
     seqs: &[Sequence],
     partners: &[&Sequence],
     window: usize,
     batch_size: usize,
-) -> Result<Option<(f32, f32)>, ModelError> {
+) -> Result<Option<Listening>, ModelError> {
     let n = seqs.len();
     if n < 2 {
         return Ok(None);
@@ -457,9 +448,13 @@ pub fn music_gain_at_onsets(
     let other = with_partner_music(ck, seqs, partners);
     let net = Tsmt::from_weights(&ck.config, &ck.weights, &training_device())?.detached();
     let window = window.min(ck.config.window);
-    let own = selected_frame_loss(&net, seqs, &select, window, batch_size)?;
-    let heard = selected_frame_loss(&net, &other, &select, window, batch_size)?;
-    Ok(own.zip(heard))
+    let (own, own_onsets) = frame_loss_means(&net, seqs, &select, window, batch_size)?;
+    let (heard, heard_onsets) = frame_loss_means(&net, &other, &select, window, batch_size)?;
+    Ok(own.zip(heard).map(|(own, other)| Listening {
+        own,
+        other,
+        at_onsets: own_onsets.zip(heard_onsets),
+    }))
 }
 
 /// The device training runs on: burn's pure-Rust `flex` CPU backend with autodiff.

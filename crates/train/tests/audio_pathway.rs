@@ -3,7 +3,7 @@
 //! so the pose history cannot predict them.
 
 use choreo_model::{AudioFeatures, Checkpoint, Sampler, Sequence, TsmtConfig};
-use choreo_train::train::{TrainConfig, music_gain, train};
+use choreo_train::train::{TrainConfig, listening, train};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -86,9 +86,10 @@ fn a_beat_only_the_music_announces_is_learned_with_audio_and_not_without() {
         let held_out_set: Vec<Sequence> = (100..104).map(sequence).collect();
         // Each held-out sequence hears the music of the one half the set away.
         let partners: Vec<&Sequence> = (0..4).map(|i| &held_out_set[(i + 2) % 4]).collect();
-        let (own, other) = music_gain(&ck, &held_out_set, &partners, FRAMES, 4)
+        let heard = listening(&ck, &held_out_set, &partners, FRAMES, 4)
             .unwrap()
             .unwrap();
+        let (own, other) = (heard.own, heard.other);
         eprintln!("{name}: loss {own} with its own music, {other} with other music");
         (dir, hits, other - own)
     };
