@@ -197,7 +197,10 @@ fn scaled_history(batch: &mut Batch, pose_dims: usize, n_bins: usize, a: f32, rn
 /// parameter, matched by name. A parameter whose shape differs but whose width (columns) agrees
 /// takes the old leading rows and keeps its fresh remainder: the head's fusion layer reads
 /// `concat(pose, audio)`, so its pose rows carry over when the audio stream is resized or
-/// removed. Returns how many parameters were copied whole and in part.
+/// removed. The audio conv is the exception: its rows are the taps of frames `t - (k - 1) .. t`,
+/// oldest first, so a kernel of another length keeps the old taps at its newest end, where they
+/// read the frames they were trained on. Returns how many parameters were copied whole and in
+/// part.
 pub fn carry_over_weights(
     old: &Checkpoint,
     model: &TsmtConfig,
@@ -218,6 +221,11 @@ pub fn carry_over_weights(
         if o.shape == spec.shape {
             w.copy_from_slice(ow);
             whole += 1;
+        } else if spec.name == "audio.conv.weight" && o.shape[1] == spec.shape[1] {
+            let n = o.shape[0].min(spec.shape[0]) * spec.shape[1];
+            let (ol, nl) = (ow.len(), w.len());
+            w[nl - n..].copy_from_slice(&ow[ol - n..]);
+            part += 1;
         } else if o.shape[1] == spec.shape[1] {
             let n = o.shape[0].min(spec.shape[0]) * spec.shape[1];
             w[..n].copy_from_slice(&ow[..n]);
@@ -961,6 +969,39 @@ mod tests {
                 .unwrap();
             assert_eq!(&old.weights[i][..w.len()], &w[..], "{}", spec.name);
         }
+    }
+
+    #[test]
+    fn a_longer_audio_conv_keeps_the_old_taps_on_the_newest_frames() {
+        let short = TsmtConfig::tiny();
+        let long = TsmtConfig {
+            audio_conv_kernel: short.audio_conv_kernel + 5,
+            ..short.clone()
+        };
+        let old = Checkpoint::new(
+            short.clone(),
+            serde_json::json!({}),
+            choreo_model::layout::Layout::new(&short).init(1),
+        )
+        .unwrap();
+        let layout = choreo_model::layout::Layout::new(&long);
+        let mut w = layout.init(2);
+        let fresh = w.clone();
+        carry_over_weights(&old, &long, &mut w);
+        let conv = |l: &choreo_model::layout::Layout| {
+            l.specs
+                .iter()
+                .position(|s| s.name == "audio.conv.weight")
+                .unwrap()
+        };
+        let old_layout = choreo_model::layout::Layout::new(&short);
+        let (old_w, new_w) = (&old.weights[conv(&old_layout)], &w[conv(&layout)]);
+        // Rows are taps, oldest first: the five new taps (the oldest frames) stay fresh, and the
+        // old taps read the same frames relative to the predicted one as before.
+        let cut = 5 * short.audio_input_dim() * short.audio.d_model;
+        assert_eq!(new_w.len() - old_w.len(), cut);
+        assert_eq!(&new_w[cut..], &old_w[..]);
+        assert_eq!(&new_w[..cut], &fresh[conv(&layout)][..cut]);
     }
 
     #[test]
