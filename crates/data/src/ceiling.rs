@@ -13,13 +13,17 @@
 //!   for that bar (the tercile of its mean joint speed among its window's bars): a
 //!   nearest-centroid classifier on standardised features, trained on the training split's
 //!   bars and scored on the held-out split's. Chance is the held-out share of its most common
-//!   class. A corpus whose moves ignore the music scores chance here, whatever the model.
+//!   class. A corpus whose moves ignore the music scores chance here, whatever the model;
+//! - **a next-frame probe** ([`crate::next_frame_probe`]): the nats per coordinate that the music
+//!   adds to a linear prediction of the next frame from the pose history, the data-side
+//!   reference for a model's music gain.
 
 use std::fmt;
 
 use choreo_eval::music_following::{energy_following_of, groove_alignment, speed_envelope};
 use choreo_eval::shuffled_partner;
 
+use crate::next_frame_probe::{self, NextFrameProbe};
 use crate::speed_minima::mean_speed;
 use crate::{Corpus, DataError, Split, Window};
 
@@ -67,6 +71,9 @@ pub struct Ceiling {
     pub test: Following,
     /// Music -> energy class on held-out songs; None with too few bars.
     pub classifier: Option<BarClassifier>,
+    /// What the music adds to a linear next-frame prediction on held-out songs; None without
+    /// frames to fit or score.
+    pub next_frame: Option<NextFrameProbe>,
 }
 
 /// Measures `corpus` (see the module docs).
@@ -77,6 +84,7 @@ pub fn ceiling(corpus: &Corpus) -> Result<Ceiling, DataError> {
         train: following(&train)?,
         test: following(&test)?,
         classifier: classify(&train, &test)?,
+        next_frame: next_frame_probe::probe(&train, &test)?,
     })
 }
 
@@ -268,8 +276,20 @@ impl fmt::Display for Ceiling {
                 f,
                 "bar music -> energy class, held-out songs: accuracy {:.3} vs chance {:.3} ({} training bars, {} held-out bars)",
                 c.accuracy, c.chance, c.train_bars, c.test_bars
+            )?,
+            None => writeln!(f, "bar classifier: too few bars")?,
+        }
+        match &self.next_frame {
+            Some(p) => writeln!(
+                f,
+                "next-frame probe, held-out songs: its own music adds {:.4} nats per coordinate ({:.4} vertical) to a linear prediction from the last {} poses over another song's music, {:.1} % of the residual variance ({} frames)",
+                p.gain,
+                p.vertical_gain,
+                next_frame_probe::HISTORY + 1,
+                100.0 * p.variance_explained,
+                p.frames
             ),
-            None => writeln!(f, "bar classifier: too few bars"),
+            None => writeln!(f, "next-frame probe: too few frames"),
         }
     }
 }

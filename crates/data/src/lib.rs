@@ -48,6 +48,7 @@ pub mod expression;
 pub mod facing;
 pub mod graph;
 pub mod music;
+pub mod next_frame_probe;
 pub mod prep;
 pub mod retime;
 pub mod song_cues;

@@ -244,6 +244,15 @@ fn music_predicts_the_dance_energy_of_held_out_songs() {
     for (split, f) in [("train", matched.train), ("held-out", matched.test)] {
         assert!(f.groove_own > f.groove_shuffled + 0.1, "{split}: {f:?}");
     }
+    // The bounce and the accents are frame-level cues only the music gives: a linear
+    // next-frame probe gains from the music in the default corpus, more than in the control.
+    let probe = |c: &choreo_data::ceiling::Ceiling| c.next_frame.expect("enough frames");
+    assert!(
+        probe(&matched).gain > 0.001 && probe(&matched).gain > probe(&timing_only).gain,
+        "next-frame probe: matched {:?} vs timing-only {:?}",
+        probe(&matched),
+        probe(&timing_only)
+    );
     let t = timing_only.test;
     assert!(
         (t.groove_own - t.groove_shuffled).abs() < 0.1,
