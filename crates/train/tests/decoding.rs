@@ -108,6 +108,14 @@ fn every_variant_decodes_like_the_burn_forward() {
             audio_lookahead: 3,
             ..base.clone()
         },
+        // A conv that spans the predicted frame: taps on both sides of it (lookahead 5, 11
+        // taps), longer than the first frames of each window have behind them.
+        TsmtConfig {
+            head: HeadKind::Official { rank: 10 },
+            audio_lookahead: 5,
+            audio_conv_kernel: 11,
+            ..base.clone()
+        },
     ];
     for cfg in variants {
         let d = max_diff(&cfg, 60);
