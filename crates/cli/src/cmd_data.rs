@@ -30,8 +30,11 @@ pub enum Command {
     },
     /// How much the corpus's music says about its dance, before any training: energy
     /// following (loudness vs joint-speed envelopes, own vs shuffled music) and a held-out
-    /// classifier from bar-level music features to the dance's energy class. A corpus whose
-    /// moves ignore the music scores chance; no model trained on it can listen.
+    /// classifier from bar-level music features to the dance's energy class, and a next-frame
+    /// probe: the nats per coordinate that a frame's own music (against another song's) adds
+    /// to a linear prediction of its motion from the last poses, the reference for the music
+    /// gain of `choreo eval --music-gain`. A corpus whose moves ignore the music scores chance;
+    /// no model trained on it can listen.
     Ceiling {
         /// Corpus folder (with manifest.json).
         dir: PathBuf,
