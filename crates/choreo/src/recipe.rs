@@ -307,6 +307,7 @@ mod tests {
         for (config, copy) in [
             ("default-stage1.toml", "train-stage1.toml"),
             ("default-stage2.toml", "train-stage2.toml"),
+            ("default-stage3.toml", "train-stage3.toml"),
             ("default.toml", "train.toml"),
         ] {
             let a = std::fs::read_to_string(root.join("configs").join(config)).unwrap();
