@@ -2,7 +2,8 @@
 //! format is pinned to the SHA-256 of what the code wrote before the pipeline moved from the
 //! binary into the `choreo` library (retaken when the BVH root began to carry the pelvis's
 //! rotation, limbs lost their twist, feet got toes, every format was written from one rigid
-//! skeleton and its pelvis became rigid; VRMA and VMD pinned when they were added). A refactor
+//! skeleton and its pelvis became rigid, and when the default model became one that listens;
+//! VRMA and VMD pinned when they were added). A refactor
 //! that changes a single sample, a float's last bit or the file layout fails here.
 //!
 //! Floating-point sums differ in their last bits between instruction sets (FMA or not, 8 or 16
@@ -18,34 +19,34 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "dance.bvh",
         &[],
-        &["4561c729e65f759a87bbfe79e25d86e905b1fd698463aaf64b490f511285e212"],
+        &["2e1c1d733c8d424a671bff7e037bfa5ea1145ad9915b7add0da5e6a5f673b4c5"],
     ),
     (
         "dance.npz",
         &[],
-        &["6c16d8f41ae7d5e1666b5deb2b4845b551f960b83046b5636356262e0c0fbc42"],
+        &["5d0a6ab2f3db1a6c9457a072763b73215eb22a3f9f13751a35aeaf05c993bf60"],
     ),
     (
         "dance.json",
         &[],
-        &["00db856d46bfa02b4b8c71f2eaac6e10fc874e1f453c17f1127a436b5695de7d"],
+        &["818623ce51e7c74c5d4fb0523a1424425d7a2be341244a84e4a2c13c138ff82e"],
     ),
     (
         "dance.vrma",
         &[],
-        &["03b86593b70031dee48a82d02cc168ae7e02ef4b2c871f8cdb2670587d4549b6"],
+        &["f1099d5b9c1ca3077823f540ed3a8a8cadeb7e9a6efcb9c312cac4fb9c8d68e2"],
     ),
     (
         "dance.vmd",
         &[],
-        &["e129a18b0514c9e3511133ed01055eded7c78391e8650b6a13548984a2304cf0"],
+        &["2aa3a63fc38ca10e6283570fa3d301a8ff7c76afb5d787e0bda330007e81109b"],
     ),
     (
         "crowd.bvh",
         &["--dancers", "2", "--seconds", "10"],
         &[
-            "b669ff04e91e1b7ec651492d8b7d2927a322454bde5b7f41c9a2aaf32de09bb8",
-            "0dc32618988ce1fc501f27a76e9e2cf16ef915d9a3832e4a82a5fab1d0eedf72",
+            "52515b021ef5d4252462e91d971eb4c8fe9e93e0a12374817275f66de029f858",
+            "b95c583fd5ed162095d9337cd454dacf1ac31a050053ec2a8e774fb6e9f0a1fe",
         ],
     ),
 ];
