@@ -18,6 +18,7 @@ use nalgebra::{DMatrix, DVector};
 
 use choreo_eval::shuffled_partner;
 
+use crate::prep::mfcc_moments;
 use crate::{DataError, Window};
 
 /// Past poses the history features hold (besides the last one).
@@ -52,10 +53,13 @@ pub struct NextFrameProbe {
 /// Fits on `train` and scores on `test`; None when either has no frame to predict or the
 /// regression is degenerate.
 pub fn probe(train: &[&Window], test: &[&Window]) -> Result<Option<NextFrameProbe>, DataError> {
-    let Some((mean, sd)) = mfcc_moments(train) else {
+    let Some((mean, sd)) = mfcc_moments(train.iter().flat_map(|w| &w.mfcc)) else {
         return Ok(None);
     };
-    let z = Standardiser { mean, sd };
+    let z = Standardiser {
+        mean,
+        sd: sd.map(|s| s.max(1e-9)),
+    };
     let poses = |ws: &[&Window]| -> Result<Vec<Vec<[f32; POSE_DIMS]>>, DataError> {
         ws.iter()
             .map(|w| Ok(to_root_relative(&w.motion()?)?.1))
@@ -134,29 +138,6 @@ pub fn probe(train: &[&Window], test: &[&Window]) -> Result<Option<NextFrameProb
 struct Standardiser {
     mean: [f64; MFCC],
     sd: [f64; MFCC],
-}
-
-fn mfcc_moments(windows: &[&Window]) -> Option<([f64; MFCC], [f64; MFCC])> {
-    let n = windows.iter().map(|w| w.mfcc.len()).sum::<usize>();
-    if n == 0 {
-        return None;
-    }
-    let (mut mean, mut sq) = ([0.0; MFCC], [0.0; MFCC]);
-    for row in windows.iter().flat_map(|w| &w.mfcc) {
-        for (i, &v) in row.iter().enumerate() {
-            mean[i] += f64::from(v);
-            sq[i] += f64::from(v) * f64::from(v);
-        }
-    }
-    let mut sd = [0.0; MFCC];
-    for i in 0..MFCC {
-        mean[i] /= n as f64;
-        sd[i] = (sq[i] / n as f64 - mean[i] * mean[i])
-            .max(0.0)
-            .sqrt()
-            .max(1e-9);
-    }
-    Some((mean, sd))
 }
 
 /// Feature count: last pose, history offsets, the music and a constant.

@@ -68,15 +68,35 @@ pub struct Encoded {
     pub beats: Vec<bool>,
 }
 
+/// Per-dimension mean and standard deviation of MFCC + delta rows; None without a row.
+pub(crate) fn mfcc_moments<'a>(
+    rows: impl IntoIterator<Item = &'a [f32; 26]>,
+) -> Option<([f64; 26], [f64; 26])> {
+    let (mut sum, mut sq, mut n) = ([0f64; 26], [0f64; 26], 0usize);
+    for m in rows {
+        for k in 0..26 {
+            sum[k] += f64::from(m[k]);
+            sq[k] += f64::from(m[k]).powi(2);
+        }
+        n += 1;
+    }
+    if n == 0 {
+        return None;
+    }
+    let mean = sum.map(|s| s / n as f64);
+    let mut sd = [0f64; 26];
+    for k in 0..26 {
+        sd[k] = (sq[k] / n as f64 - mean[k] * mean[k]).max(0.0).sqrt();
+    }
+    Some((mean, sd))
+}
+
 impl Preprocessing {
     /// Fits the quantizer, MFCC statistics, floor clearance and seed poses on the training
     /// windows of `corpus`.
     pub fn fit(corpus: &Corpus) -> Result<Self, DataError> {
         let mut poses: Vec<f32> = Vec::new();
         let mut lows: Vec<f32> = Vec::new();
-        let mut sum = [0f64; 26];
-        let mut sq = [0f64; 26];
-        let mut n = 0usize;
         let mut seeds = Vec::new();
         let mut last_song = String::new();
         for w in corpus.windows(Split::Train) {
@@ -92,29 +112,16 @@ impl Preprocessing {
                 }
                 last_song.clone_from(&w.song);
             }
-            for m in &w.mfcc {
-                for k in 0..26 {
-                    sum[k] += f64::from(m[k]);
-                    sq[k] += f64::from(m[k]).powi(2);
-                }
-                n += 1;
-            }
         }
-        if n == 0 {
+        let Some((mean, sd)) = mfcc_moments(corpus.windows(Split::Train).flat_map(|w| &w.mfcc))
+        else {
             return Err(DataError::NoMoves(
                 "the corpus has no training window".into(),
             ));
-        }
+        };
         let quantizer = Quantizer::fit(&poses, POSE_DIMS, N_BINS, MARGIN)?;
-        let mean: Vec<f32> = sum.iter().map(|s| (s / n as f64) as f32).collect();
-        let std: Vec<f32> = sq
-            .iter()
-            .zip(&sum)
-            .map(|(q, s)| {
-                let m = s / n as f64;
-                ((q / n as f64 - m * m).max(0.0).sqrt() as f32).max(1e-3)
-            })
-            .collect();
+        let mean: Vec<f32> = mean.iter().map(|&m| m as f32).collect();
+        let std: Vec<f32> = sd.iter().map(|&s| (s as f32).max(1e-3)).collect();
         lows.sort_by(f32::total_cmp);
         let floor_clearance = lows[lows.len() / 2];
         Ok(Self {
