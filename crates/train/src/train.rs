@@ -208,8 +208,9 @@ pub fn carry_over_weights(
 ) -> (usize, usize) {
     let old_layout = choreo_model::layout::Layout::new(&old.config);
     let new_layout = choreo_model::layout::Layout::new(model);
+    let conv = new_layout.audio_conv.as_ref().map(|c| c.w);
     let (mut whole, mut part) = (0, 0);
-    for (spec, w) in new_layout.specs.iter().zip(weights.iter_mut()) {
+    for (i, (spec, w)) in new_layout.specs.iter().zip(weights.iter_mut()).enumerate() {
         let Some((o, ow)) = old_layout
             .specs
             .iter()
@@ -221,14 +222,14 @@ pub fn carry_over_weights(
         if o.shape == spec.shape {
             w.copy_from_slice(ow);
             whole += 1;
-        } else if spec.name == "audio.conv.weight" && o.shape[1] == spec.shape[1] {
-            let n = o.shape[0].min(spec.shape[0]) * spec.shape[1];
-            let (ol, nl) = (ow.len(), w.len());
-            w[nl - n..].copy_from_slice(&ow[ol - n..]);
-            part += 1;
         } else if o.shape[1] == spec.shape[1] {
             let n = o.shape[0].min(spec.shape[0]) * spec.shape[1];
-            w[..n].copy_from_slice(&ow[..n]);
+            if conv == Some(i) {
+                let (ol, nl) = (ow.len(), w.len());
+                w[nl - n..].copy_from_slice(&ow[ol - n..]);
+            } else {
+                w[..n].copy_from_slice(&ow[..n]);
+            }
             part += 1;
         }
     }
