@@ -84,6 +84,13 @@ impl QuantMat {
         &self.data[p * self.kp * PANEL..(p + 1) * self.kp * PANEL]
     }
 
+    /// The column sums of panel `p` (zero past `n`).
+    fn panel_colsum(&self, p: usize) -> &[i32; PANEL] {
+        self.colsum[p * PANEL..(p + 1) * PANEL]
+            .try_into()
+            .expect("colsum holds whole panels")
+    }
+
     /// Adds `row_scale * scale[c] * (acc[i] - 128 colsum[c])`, `c = c0 + i`, to `out[i]` (the
     /// slice of one output row from column `c0`).
     fn dequantize_into(&self, c0: usize, acc: &[i32], row_scale: f32, out: &mut [f32]) {
@@ -101,10 +108,16 @@ thread_local! {
     static SCRATCH: RefCell<(Vec<u8>, Vec<f32>)> = const { RefCell::new((Vec::new(), Vec::new())) };
 }
 
+/// Whether the CPU has AMX int8 tiles and this process may use them (see [`crate::cpu`]).
+#[cfg(target_arch = "x86_64")]
+pub(crate) fn amx_present() -> bool {
+    amx::available()
+}
+
 /// `out[m, n] += x[m, k] @ w`, with `w` quantized.
 pub(crate) fn matmul_int8(x: &[f32], m: usize, q: &QuantMat, out: &mut [f32]) {
     debug_assert!(x.len() >= m * q.k && out.len() >= m * q.n);
-    let batched = m > 1 && amx::available();
+    let batched = m > 1 && crate::cpu::has_amx();
     // AMX works on pairs of 16-row tiles, so a batch is read as a multiple of 32 rows. The
     // bytes past each row's k values and the rows past m are never cleared: they meet zero
     // weights or give outputs nobody reads.
@@ -172,7 +185,7 @@ fn rows_matmul(xq: &[u8], scales: &[f32], m: usize, q: &QuantMat, out: &mut [f32
         // One row: output panels are disjoint slices.
         let work = |(p, y): (usize, &mut [f32])| {
             let mut acc = [0i32; PANEL];
-            panel_dot(&xq[..kp], q.panel(p), &mut acc);
+            panel_dot(&xq[..kp], q.panel(p), q.panel_colsum(p), &mut acc);
             q.dequantize_into(p * PANEL, &acc, scales[0], y);
         };
         if q.k * n >= PARALLEL_WORK && rayon::current_num_threads() > 1 {
@@ -182,24 +195,57 @@ fn rows_matmul(xq: &[u8], scales: &[f32], m: usize, q: &QuantMat, out: &mut [f32
         }
         return;
     }
-    let mut acc = [0i32; PANEL];
-    for p in 0..n.div_ceil(PANEL) {
-        let (c0, c1) = (p * PANEL, ((p + 1) * PANEL).min(n));
-        for r in 0..m {
-            panel_dot(&xq[r * kp..(r + 1) * kp], q.panel(p), &mut acc);
-            q.dequantize_into(c0, &acc, scales[r], &mut out[r * n + c0..r * n + c1]);
+    // Several rows: each thread takes a block of rows through every panel.
+    let block = |(xq, (scales, out)): (&[u8], (&[f32], &mut [f32]))| {
+        let mut acc = [0i32; PANEL];
+        for p in 0..n.div_ceil(PANEL) {
+            let (c0, c1) = (p * PANEL, ((p + 1) * PANEL).min(n));
+            for (r, &s) in scales.iter().enumerate() {
+                panel_dot(
+                    &xq[r * kp..(r + 1) * kp],
+                    q.panel(p),
+                    q.panel_colsum(p),
+                    &mut acc,
+                );
+                q.dequantize_into(c0, &acc, s, &mut out[r * n + c0..r * n + c1]);
+            }
         }
+    };
+    let threads = rayon::current_num_threads();
+    let (xq, scales) = (&xq[..m * kp], &scales[..m]);
+    if m * q.k * n >= PARALLEL_WORK && threads > 1 {
+        let rows = m.div_ceil(threads);
+        xq.par_chunks(rows * kp)
+            .zip(scales.par_chunks(rows).zip(out.par_chunks_mut(rows * n)))
+            .for_each(block);
+    } else {
+        block((xq, (scales, out)));
     }
 }
 
-/// `acc[c] = sum_i x[i] * panel[i][c]` over one panel (`x`: `kp` offset bytes).
-fn panel_dot(x: &[u8], panel: &[i8], acc: &mut [i32; PANEL]) {
+/// `acc[c] = sum_i x[i] * panel[i][c]` over one panel (`x`: `kp` offset bytes; `colsum`: the
+/// panel's column sums, which the AVX2 kernel needs to undo its signed form).
+fn panel_dot(x: &[u8], panel: &[i8], colsum: &[i32; PANEL], acc: &mut [i32; PANEL]) {
     #[cfg(target_arch = "x86_64")]
-    if crate::cpu::has_avx512_vnni() {
-        // SAFETY: the CPU has AVX-512F + VNNI; the kernel checks the lengths it reads.
-        unsafe { panel_dot_vnni(x, panel, acc) };
+    {
+        if crate::cpu::has_avx512_vnni() {
+            // SAFETY: the CPU has AVX-512F + VNNI; the kernel checks the lengths it reads.
+            unsafe { panel_dot_vnni(x, panel, acc) };
+            return;
+        }
+        if crate::cpu::has_avx2_fma() {
+            // SAFETY: the CPU has AVX2; the kernel checks the lengths it reads.
+            unsafe { panel_dot_avx2(x, panel, colsum, acc) };
+            return;
+        }
+    }
+    #[cfg(target_arch = "aarch64")]
+    if crate::cpu::has_neon_dotprod() {
+        // SAFETY: the CPU has the dot-product extension; the kernel checks the lengths.
+        unsafe { panel_dot_neon(x, panel, colsum, acc) };
         return;
     }
+    let _ = colsum;
     panel_dot_portable(x, panel, acc)
 }
 
@@ -249,6 +295,111 @@ unsafe fn panel_dot_vnni(x: &[u8], panel: &[i8], acc: &mut [i32; PANEL]) {
             _mm512_storeu_si512(acc.as_mut_ptr().add(16 * j).cast(), sum);
         }
     }
+}
+
+/// [`panel_dot`] in AVX2, exact like the others. `vpmaddubsw` multiplies unsigned by signed
+/// bytes and saturates its 16-bit pair sums, which `u8` activations up to 255 would overflow.
+/// So the kernel works on the signed activations `s = x - 128` (in -127..=127, as the
+/// quantizer makes them): `|s|` times the weight with `s`'s sign keeps every pair sum within
+/// 2 x 127 x 127, `vpmaddwd` adds the pairs into i32 and `128 colsum` restores `sum x w`.
+///
+/// # Safety
+/// The CPU must support AVX2 ([`crate::cpu::has_avx2_fma`]). The lengths are checked here
+/// (`x.len() / 4` groups, all inside `panel`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn panel_dot_avx2(x: &[u8], panel: &[i8], colsum: &[i32; PANEL], acc: &mut [i32; PANEL]) {
+    use std::arch::x86_64::*;
+    let groups = x.len() / 4;
+    assert!(panel.len() >= groups * GROUP);
+    let mut a = [_mm256_setzero_si256(); PANEL / 8];
+    let (flip, ones) = (_mm256_set1_epi8(-128), _mm256_set1_epi16(1));
+    for g in 0..groups {
+        // SAFETY: group g's 4 bytes are within x, and its GROUP bytes within the panel.
+        unsafe {
+            let xb = _mm256_set1_epi32(x.as_ptr().add(4 * g).cast::<i32>().read_unaligned());
+            let signed = _mm256_xor_si256(xb, flip);
+            let magnitude = _mm256_abs_epi8(signed);
+            let w = panel.as_ptr().add(g * GROUP);
+            for (j, a) in a.iter_mut().enumerate() {
+                let wj = _mm256_loadu_si256(w.add(32 * j).cast());
+                let pairs = _mm256_maddubs_epi16(magnitude, _mm256_sign_epi8(wj, signed));
+                *a = _mm256_add_epi32(*a, _mm256_madd_epi16(pairs, ones));
+            }
+        }
+    }
+    for (j, a) in a.iter().enumerate() {
+        // SAFETY: acc and colsum hold 8 x 8 lanes.
+        unsafe {
+            let cs = _mm256_loadu_si256(colsum.as_ptr().add(8 * j).cast());
+            let sum = _mm256_add_epi32(*a, _mm256_slli_epi32::<7>(cs));
+            _mm256_storeu_si256(acc.as_mut_ptr().add(8 * j).cast(), sum);
+        }
+    }
+}
+
+/// [`panel_dot`] with the Arm dot-product extension (`sdot`, Apple silicon, Graviton 2 and
+/// later): signed by signed bytes, so like the AVX2 kernel it works on `s = x - 128` and adds
+/// `128 colsum` back. Each `sdot` adds 4 rows x 4 columns; 16 accumulators hold the panel.
+///
+/// # Safety
+/// The CPU must support `dotprod` ([`crate::cpu::has_neon_dotprod`]). The lengths are checked
+/// here (`x.len() / 4` groups, all inside `panel`).
+#[cfg(target_arch = "aarch64")]
+#[target_feature(enable = "neon,dotprod")]
+unsafe fn panel_dot_neon(x: &[u8], panel: &[i8], colsum: &[i32; PANEL], acc: &mut [i32; PANEL]) {
+    use std::arch::aarch64::*;
+    let groups = x.len() / 4;
+    assert!(panel.len() >= groups * GROUP);
+    let mut a = [vdupq_n_s32(0); PANEL / 4];
+    for g in 0..groups {
+        // SAFETY: group g's 4 bytes are within x, and its GROUP bytes within the panel.
+        unsafe {
+            let x4 = x.as_ptr().add(4 * g).cast::<u32>().read_unaligned() ^ 0x8080_8080;
+            let signed = vreinterpretq_s8_u32(vdupq_n_u32(x4));
+            let w = panel.as_ptr().add(g * GROUP);
+            for (j, a) in a.iter_mut().enumerate() {
+                *a = sdot(*a, vld1q_s8(w.add(16 * j)), signed);
+            }
+        }
+    }
+    for (j, a) in a.iter().enumerate() {
+        // SAFETY: acc and colsum hold 16 x 4 lanes.
+        unsafe {
+            let cs = vld1q_s32(colsum.as_ptr().add(4 * j));
+            vst1q_s32(
+                acc.as_mut_ptr().add(4 * j),
+                vaddq_s32(*a, vshlq_n_s32::<7>(cs)),
+            );
+        }
+    }
+}
+
+/// `acc[i] += sum_j a[4 i + j] b[4 i + j]`: one `sdot` (its intrinsic is not stable in Rust
+/// yet, so the instruction is written as inline assembly).
+///
+/// # Safety
+/// The CPU must support `dotprod`.
+#[cfg(target_arch = "aarch64")]
+#[inline(always)]
+unsafe fn sdot(
+    acc: std::arch::aarch64::int32x4_t,
+    a: std::arch::aarch64::int8x16_t,
+    b: std::arch::aarch64::int8x16_t,
+) -> std::arch::aarch64::int32x4_t {
+    let mut acc = acc;
+    // SAFETY: register-only arithmetic; the caller guarantees the extension.
+    unsafe {
+        std::arch::asm!(
+            ".arch_extension dotprod",
+            "sdot {acc:v}.4s, {a:v}.16b, {b:v}.16b",
+            acc = inout(vreg) acc,
+            a = in(vreg) a,
+            b = in(vreg) b,
+            options(pure, nomem, nostack),
+        );
+    }
+    acc
 }
 
 /// Batched products on Intel AMX tiles (`tdpbusd`: a 16 x 64 byte tile times a 64 x 16 byte
@@ -440,6 +591,7 @@ mod amx {
 mod amx {
     use super::QuantMat;
 
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     pub fn available() -> bool {
         false
     }
@@ -553,8 +705,20 @@ mod tests {
                 let mut got = [0i32; PANEL];
                 panel_dot_portable(x, panel, &mut got);
                 assert_eq!(&got, want, "portable, panel {p} row {row}");
-                panel_dot(x, panel, &mut got);
+                panel_dot(x, panel, q.panel_colsum(p), &mut got);
                 assert_eq!(&got, want, "dispatched one-row kernel, panel {p} row {row}");
+                #[cfg(target_arch = "x86_64")]
+                if is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU has AVX2.
+                    unsafe { panel_dot_avx2(x, panel, q.panel_colsum(p), &mut got) };
+                    assert_eq!(&got, want, "AVX2 kernel, panel {p} row {row}");
+                }
+                #[cfg(target_arch = "aarch64")]
+                if std::arch::is_aarch64_feature_detected!("dotprod") {
+                    // SAFETY: the CPU has the dot-product extension.
+                    unsafe { panel_dot_neon(x, panel, q.panel_colsum(p), &mut got) };
+                    assert_eq!(&got, want, "NEON sdot kernel, panel {p} row {row}");
+                }
             }
             #[cfg(all(target_arch = "x86_64", target_os = "linux"))]
             if amx::available() {

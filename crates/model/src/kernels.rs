@@ -263,13 +263,21 @@ multiversion! {
 }
 
 /// [`panel_impl`] over half-precision weights, with the CPU's conversion instruction where it
-/// has AVX-512 (the portable bit-twiddling conversion costs more than the bytes it saves).
-fn panel_f16(x: &[f32], panel: &[u16], y: &mut [f32]) {
+/// has AVX-512 or F16C (the portable bit-twiddling conversion costs more than the bytes it
+/// saves).
+pub(crate) fn panel_f16(x: &[f32], panel: &[u16], y: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
-    if has_avx512() && y.len() == PANEL && panel.len() >= x.len() * PANEL {
-        // SAFETY: the CPU has AVX-512F, and the lengths were checked for the raw loads.
-        unsafe { panel_f16_avx512(x, panel, y) };
-        return;
+    if y.len() == PANEL && panel.len() >= x.len() * PANEL {
+        if has_avx512() {
+            // SAFETY: the CPU has AVX-512F, and the lengths were checked for the raw loads.
+            unsafe { panel_f16_avx512(x, panel, y) };
+            return;
+        }
+        if crate::cpu::has_avx2_f16c() {
+            // SAFETY: the CPU has AVX2, FMA and F16C, and the lengths were checked.
+            unsafe { panel_f16_avx2(x, panel, y) };
+            return;
+        }
     }
     panel_f16_portable(x, panel, y)
 }
@@ -306,6 +314,36 @@ unsafe fn panel_f16_avx512(x: &[f32], panel: &[u16], y: &mut [f32]) {
         unsafe {
             let out = y.as_mut_ptr().add(j * 16);
             _mm512_storeu_ps(out, _mm512_add_ps(_mm512_loadu_ps(out), *a));
+        }
+    }
+}
+
+/// [`panel_f16_avx512`] in AVX2: eight 8-lane accumulators, weights widened by F16C's
+/// `vcvtph2ps`. The same multiply-adds in the same order, so it equals the AVX-512 kernel.
+///
+/// # Safety
+/// The CPU must support AVX2, FMA and F16C ([`crate::cpu::has_avx2_f16c`]); `y.len() == PANEL`
+/// and `panel.len() >= x.len() * PANEL`, since every load and store is unchecked.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma,f16c")]
+unsafe fn panel_f16_avx2(x: &[f32], panel: &[u16], y: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let mut acc = [_mm256_setzero_ps(); PANEL / 8];
+    for (i, &xi) in x.iter().enumerate() {
+        let xv = _mm256_set1_ps(xi);
+        // SAFETY: row i spans panel[i * PANEL .. (i + 1) * PANEL], within the checked length.
+        let row = unsafe { panel.as_ptr().add(i * PANEL) };
+        for (j, a) in acc.iter_mut().enumerate() {
+            // SAFETY: the 8 values from j * 8 lie inside row i (PANEL = 8 x 8 values).
+            let h = unsafe { _mm_loadu_si128(row.add(j * 8).cast()) };
+            *a = _mm256_fmadd_ps(xv, _mm256_cvtph_ps(h), *a);
+        }
+    }
+    for (j, a) in acc.iter().enumerate() {
+        // SAFETY: y holds PANEL = 8 x 8 values.
+        unsafe {
+            let out = y.as_mut_ptr().add(j * 8);
+            _mm256_storeu_ps(out, _mm256_add_ps(_mm256_loadu_ps(out), *a));
         }
     }
 }
@@ -443,6 +481,33 @@ mod tests {
                 // The half copy is really what was read.
                 assert!(out.iter().zip(&exact).any(|(a, b)| (a - b).abs() > 1e-5));
             }
+        }
+    }
+
+    #[test]
+    fn half_precision_kernels_agree_bit_for_bit() {
+        // The conversions are exact and every kernel fuses the same multiply-adds in the same
+        // order, so the F16C and AVX-512 kernels equal the FMA copy of the portable one.
+        let k = 200;
+        let x: Vec<f32> = (0..k).map(|i| (i as f32 * 0.43).sin()).collect();
+        let w: Vec<f32> = (0..k * PANEL).map(|i| (i as f32 * 0.029).cos()).collect();
+        let panel: Vec<u16> = w.iter().map(|&v| to_f16(v)).collect();
+        let mut dispatched = vec![0.5f32; PANEL];
+        panel_f16(&x, &panel, &mut dispatched);
+        let mut portable = vec![0.5f32; PANEL];
+        panel_f16_portable(&x, &panel, &mut portable);
+        #[cfg(target_arch = "x86_64")]
+        if crate::cpu::has_avx2_fma() {
+            assert_eq!(dispatched, portable);
+            if is_x86_feature_detected!("f16c") {
+                let mut f16c = vec![0.5f32; PANEL];
+                // SAFETY: the CPU has AVX2, FMA and F16C; the buffers are whole panels.
+                unsafe { panel_f16_avx2(&x, &panel, &mut f16c) };
+                assert_eq!(f16c, portable);
+            }
+        }
+        for (a, b) in dispatched.iter().zip(&portable) {
+            assert!((a - b).abs() <= 1e-4 * (1.0 + b.abs()));
         }
     }
 

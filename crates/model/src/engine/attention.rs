@@ -4,8 +4,9 @@
 //! One generic row ([`attend_row_impl`]) serves f32, f16 and int8 caches through [`Lane`] and is
 //! compiled per instruction set by [`multiversion!`]; it is the reference. Where the CPU has
 //! AVX-512 and the head width is a multiple of 16, f16 and int8 caches go to the hand-written
-//! kernels of [`super::attention_avx512`] instead, because the compiler does not turn the
-//! portable code's conversions into `vcvtph2ps` / `vpmovsxbd`. [`attend`] is the one place that
+//! kernels of [`super::attention_avx512`] instead (on AVX2 + F16C with a multiple of 8, to
+//! [`super::attention_avx2`]), because the compiler does not turn the portable code's
+//! conversions into `vcvtph2ps` / `vpmovsxbd`. [`attend`] is the one place that
 //! picks the kernel for a cache, so the decoder never names an ISA.
 
 use crate::cpu::{madd, multiversion};
@@ -127,7 +128,7 @@ multiversion! {
 }
 
 /// [`attend_row_impl`] over a half-precision cache, with the CPU's conversion instruction where
-/// it has AVX-512 and the head width is a multiple of 16.
+/// it has AVX-512 and the head width is a multiple of 16, or F16C and a multiple of 8.
 fn attend_row_f16(
     q: &[f32],
     kc: &[u16],
@@ -143,12 +144,17 @@ fn attend_row_f16(
             unsafe { super::attention_avx512::attend_row(q, kc, vc, None, shape, out, scores) };
             return;
         }
+        if crate::cpu::has_avx2_f16c() && shape.dk.is_multiple_of(8) {
+            // SAFETY: the CPU has AVX2, FMA and F16C; the kernel checks every length it reads.
+            unsafe { super::attention_avx2::attend_row(q, kc, vc, None, shape, out, scores) };
+            return;
+        }
     }
     attend_row_f16_portable(q, kc, vc, shape, out, scores)
 }
 
 /// [`attend_row_impl`] over an int8 cache, in AVX-512 where the CPU has it and the head width
-/// is a multiple of 16.
+/// is a multiple of 16, else in AVX2 where the head width is a multiple of 8.
 fn attend_row_i8(
     q: &[f32],
     kc: &[i8],
@@ -164,6 +170,13 @@ fn attend_row_i8(
             // SAFETY: the CPU has AVX-512F; the kernel checks every length it reads.
             unsafe {
                 super::attention_avx512::attend_row(q, kc, vc, Some(scales), shape, out, scores)
+            };
+            return;
+        }
+        if crate::cpu::has_avx2_f16c() && shape.dk.is_multiple_of(8) {
+            // SAFETY: the CPU has AVX2, FMA and F16C; the kernel checks every length it reads.
+            unsafe {
+                super::attention_avx2::attend_row(q, kc, vc, Some(scales), shape, out, scores)
             };
             return;
         }
@@ -197,5 +210,89 @@ multiversion! {
         scores: &mut [f32],
     ) {
         attend_row_impl::<FMA, i8>(q, kc, vc, Some(scales), shape, out, scores)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernels::to_f16;
+
+    /// A deterministic cache of `len` values in [-1, 1).
+    fn values(len: usize, seed: u64) -> Vec<f32> {
+        let mut s = seed;
+        (0..len)
+            .map(|_| {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+            })
+            .collect()
+    }
+
+    #[test]
+    fn fast_kernels_match_the_portable_row() {
+        // Head widths of 8 (AVX2 only), 16 and 40 (AVX2, with a partial group of lanes);
+        // lengths that end inside a key block and on one.
+        for (h, dk, cap, l) in [(2, 8, 32, 19), (3, 16, 48, 48), (1, 40, 64, 33)] {
+            let shape = AttnShape {
+                h,
+                dk,
+                cap,
+                l,
+                scale: 1.0 / (dk as f32).sqrt(),
+            };
+            let q: Vec<f32> = values(h * dk, 1).iter().map(|v| v * 2.0).collect();
+            let (k, v) = (values(h * cap * dk, 2), values(h * cap * dk, 3));
+            let close = |a: &[f32], b: &[f32], what: &str| {
+                for (i, (x, y)) in a.iter().zip(b).enumerate() {
+                    assert!(
+                        (x - y).abs() <= 1e-5,
+                        "{what} ({h},{dk},{l}) [{i}]: {x} vs {y}"
+                    );
+                }
+            };
+            let (k16, v16): (Vec<u16>, Vec<u16>) = (
+                k.iter().map(|&x| to_f16(x)).collect(),
+                v.iter().map(|&x| to_f16(x)).collect(),
+            );
+            let mut sc = vec![0.0; h * cap];
+            let (mut want, mut got) = (vec![0.0; h * dk], vec![0.0; h * dk]);
+            attend_row_f16_portable(&q, &k16, &v16, shape, &mut want, &mut sc);
+            attend_row_f16(&q, &k16, &v16, shape, &mut got, &mut sc);
+            close(&got, &want, "f16 dispatched");
+            let k8: Vec<i8> = k.iter().map(|&x| (x * 127.0).round() as i8).collect();
+            let v8: Vec<i8> = v.iter().map(|&x| (x * 127.0).round() as i8).collect();
+            let (ks, vs) = (values(h * cap, 4), values(h * cap, 5));
+            let ks: Vec<f32> = ks.iter().map(|s| (s.abs() + 0.5) / 127.0).collect();
+            let vs: Vec<f32> = vs.iter().map(|s| (s.abs() + 0.5) / 127.0).collect();
+            let scales = RowScales { k: &ks, v: &vs };
+            attend_row_i8_portable(&q, &k8, &v8, scales, shape, &mut want, &mut sc);
+            attend_row_i8(&q, &k8, &v8, scales, shape, &mut got, &mut sc);
+            close(&got, &want, "int8 dispatched");
+            #[cfg(target_arch = "x86_64")]
+            if crate::cpu::has_avx2_f16c() {
+                // SAFETY: the CPU has AVX2, FMA and F16C; dk is a multiple of 8.
+                unsafe {
+                    super::super::attention_avx2::attend_row(
+                        &q, &k16, &v16, None, shape, &mut got, &mut sc,
+                    );
+                    attend_row_f16_portable(&q, &k16, &v16, shape, &mut want, &mut sc);
+                    close(&got, &want, "f16 AVX2");
+                    super::super::attention_avx2::attend_row(
+                        &q,
+                        &k8,
+                        &v8,
+                        Some(scales),
+                        shape,
+                        &mut got,
+                        &mut sc,
+                    );
+                    attend_row_i8_portable(&q, &k8, &v8, scales, shape, &mut want, &mut sc);
+                    close(&got, &want, "int8 AVX2");
+                }
+            }
+        }
     }
 }

@@ -7,13 +7,15 @@
 //! the one way the decoder multiplies by them ([`Engine::linear`]). The rest, one concept a file:
 //! - [`window`]: which frames the context holds at frame t (the sliding-window policy);
 //! - [`kv_cache`]: per-layer keys and values in f32, f16 or int8, and how a pass stores them;
-//! - [`attention`]: one query against a cached sequence, portable, and `attention_avx512` for
-//!   f16 and int8 caches on CPUs with AVX-512;
+//! - [`attention`]: one query against a cached sequence, portable, and `attention_avx512` /
+//!   `attention_avx2` for f16 and int8 caches on CPUs with AVX-512 / AVX2;
 //! - [`stream`]: one transformer stream grown by passes of up to [`window::CHUNK`] positions;
 //! - [`decoder`]: the [`Decoder`](decoder::Decoder) that steps pose and audio streams frame by
 //!   frame and applies the output head.
 
 mod attention;
+#[cfg(target_arch = "x86_64")]
+mod attention_avx2;
 #[cfg(target_arch = "x86_64")]
 mod attention_avx512;
 pub(crate) mod decoder;
