@@ -12,7 +12,9 @@ use std::path::{Path, PathBuf};
 use choreo_audio::{BeatTracker, FeatureConfig, FileAnalysis, NormalizeConfig, SongFeatures};
 use choreo_data::prep::Preprocessing;
 use choreo_data::retime::{RetimeParams, beat_sync};
-use choreo_model::{BoneConstraint, Checkpoint, GenerateRequest, Precision, Sampler};
+use choreo_model::{
+    BoneConstraint, Checkpoint, GenerateRequest, PrecisionChoice, PrecisionPolicy, Sampler,
+};
 use choreo_motion::Motion;
 
 use crate::{ChoreoError, ModelSource};
@@ -255,12 +257,18 @@ pub struct Dancer {
     checkpoint: Checkpoint,
     prep: Preprocessing,
     sampler: Sampler,
+    precision: PrecisionChoice,
     dir: PathBuf,
 }
 
 impl Dancer {
-    /// Loads a model and builds its sampler in the given number format.
-    pub fn load(source: &ModelSource, precision: Precision) -> Result<Dancer, ChoreoError> {
+    /// Loads a model and builds its sampler in the given number format, or with
+    /// [`PrecisionPolicy::Auto`] in the fastest one for this CPU whose quality gates pass for
+    /// this model (see [`choreo_model::precision_choice`]).
+    pub fn load(
+        source: &ModelSource,
+        precision: impl Into<PrecisionPolicy>,
+    ) -> Result<Dancer, ChoreoError> {
         let dir = source.resolve()?;
         let checkpoint = Checkpoint::load(&dir).map_err(|source| ChoreoError::LoadModel {
             path: dir.clone(),
@@ -272,13 +280,20 @@ impl Dancer {
                 source,
             }
         })?;
-        let sampler = Sampler::with_precision(&checkpoint, precision)?;
+        let precision = choreo_model::precision_choice::choose(&checkpoint, precision.into())?;
+        let sampler = Sampler::with_precision(&checkpoint, precision.precision)?;
         Ok(Dancer {
             checkpoint,
             prep,
             sampler,
+            precision,
             dir,
         })
+    }
+
+    /// The sampler's number format, and why it was chosen.
+    pub fn precision(&self) -> &PrecisionChoice {
+        &self.precision
     }
 
     /// Frames per second of the model and of every dance it makes.

@@ -11,7 +11,7 @@ use choreo_data::retime::{RetimeParams, beat_sync};
 use choreo_data::{Corpus, Split, Window};
 use choreo_eval::report::{Embedder, MusicGain, OnsetGain, Report, Sample, Stage};
 use choreo_eval::shuffled_partner;
-use choreo_model::{GenerateRequest, Precision};
+use choreo_model::{GenerateRequest, Precision, PrecisionPolicy};
 use choreo_train::classifier::ClassifierConfig;
 
 use crate::style::{StyleSource, style_embedder};
@@ -46,7 +46,7 @@ pub struct EvalOptions {
     /// is scored against its own window's music.
     pub shuffle_music: bool,
     /// Number format of the sampler.
-    pub precision: Precision,
+    pub precision: PrecisionPolicy,
     /// Bone-length constraint (off by default: score the model's own samples).
     pub bones: BoneOptions,
     /// Also measure the music gain (teacher-forced loss with own vs other music).
@@ -74,7 +74,7 @@ impl EvalOptions {
             smooth: 0.0,
             beat_sync: false,
             shuffle_music: false,
-            precision: Precision::F32,
+            precision: Precision::F32.into(),
             bones: BoneOptions::OFF,
             music_gain: false,
             music_guidance: 1.0,
@@ -137,7 +137,11 @@ pub fn evaluate(
     let (embedder, source) = style_embedder(&corpus, opts.classifier.as_deref(), &cfg, &mut |p| {
         progress(EvalProgress::Classifier(p.step, cfg.steps))
     })?;
-    let mut notes = vec![provenance(opts, windows.len())];
+    let mut notes = vec![provenance(
+        opts,
+        dancer.precision().precision,
+        windows.len(),
+    )];
     notes.push(match source {
         StyleSource::Loaded => format!(
             "style classifier loaded from {}",
@@ -209,7 +213,7 @@ fn split_name(split: Split) -> &'static str {
 }
 
 /// The first note: what was evaluated, on what, and how.
-fn provenance(opts: &EvalOptions, windows: usize) -> String {
+fn provenance(opts: &EvalOptions, precision: Precision, windows: usize) -> String {
     let split = split_name(opts.split);
     let mut note = format!(
         "model {}, corpus {} ({split} split, {windows} windows), {} dance(s) per piece, seed {}, temperature {}",
@@ -225,7 +229,7 @@ fn provenance(opts: &EvalOptions, windows: usize) -> String {
     if opts.beat_sync {
         note += ", retimed to the beat";
     }
-    note += &format!(", {:?} sampler", opts.precision);
+    note += &format!(", {precision:?} sampler");
     if opts.bones.tolerance > 0.0 {
         note += &format!(
             ", bone constraint {} ({} redraws)",

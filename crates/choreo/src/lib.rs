@@ -41,7 +41,7 @@ mod sequences;
 #[cfg(feature = "train")]
 pub mod style;
 
-pub use choreo_model::Precision;
+pub use choreo_model::{Precision, PrecisionChoice, PrecisionPolicy};
 pub use dancer::{BoneOptions, DanceOptions, Dancer, Dances};
 pub use default_model::ModelSource;
 pub use error::ChoreoError;

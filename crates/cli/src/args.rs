@@ -1,23 +1,27 @@
 //! Arguments and progress bars shared by several subcommands.
 
 use choreo::output::Format;
-use choreo::{BoneOptions, Precision};
+use choreo::{BoneOptions, Precision, PrecisionPolicy};
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// `--precision` values.
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum PrecisionArg {
+    /// The fastest format for this CPU whose quality gates pass for the model.
+    Auto,
     F32,
     F16,
     Int8,
 }
 
-impl From<PrecisionArg> for Precision {
-    fn from(p: PrecisionArg) -> Self {
-        match p {
-            PrecisionArg::F32 => Precision::F32,
-            PrecisionArg::F16 => Precision::F16,
-            PrecisionArg::Int8 => Precision::Int8,
+impl PrecisionArg {
+    /// What to ask the library for, `dancers` being sampled together.
+    pub fn policy(self, dancers: usize) -> PrecisionPolicy {
+        match self {
+            PrecisionArg::Auto => PrecisionPolicy::Auto { dancers },
+            PrecisionArg::F32 => Precision::F32.into(),
+            PrecisionArg::F16 => Precision::F16.into(),
+            PrecisionArg::Int8 => Precision::Int8.into(),
         }
     }
 }

@@ -80,12 +80,15 @@ pub struct Args {
     rig: RigArg,
     /// Number format of the sampler. f32 reproduces the trained model exactly; f16 keeps the
     /// weights and the attention cache in half precision (f32 arithmetic), which halves the
-    /// memory read per frame, so large models sample up to ~2x faster, at about 1e-3 relative
-    /// error in the logits (a different dance for the same seed, of the same quality). int8
-    /// quantizes the weights, the activations of the matrix products and the attention cache
-    /// (exact integer sums, on AMX or AVX-512 VNNI where the CPU has them), the fastest, at
-    /// about 1e-2 relative error in the logits.
-    #[arg(long, value_enum, default_value_t = PrecisionArg::F32)]
+    /// memory read per frame, at about 1e-3 relative error in the logits (a different dance for
+    /// the same seed, of the same quality). int8 quantizes the weights, the activations of the
+    /// matrix products and the attention cache (exact integer sums, on AMX, AVX-512 VNNI or
+    /// AVX2), at about 1e-2 relative error in the logits. Which is fastest depends on the CPU
+    /// and the model: `auto` picks by a fixed rule per instruction set (`choreo bench model`
+    /// prints it), then checks the pick on a short dance against f32 and falls back to f32
+    /// where the model fails the check. The same CPU always gets the same pick, so `--seed`
+    /// still reproduces a dance; set CHOREO_SIMD=portable|avx2 to run slower kernels.
+    #[arg(long, value_enum, default_value_t = PrecisionArg::Auto)]
     precision: PrecisionArg,
     #[command(flatten)]
     bones: BoneArgs,
@@ -138,7 +141,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .model
         .clone()
         .map_or(ModelSource::Default, ModelSource::Dir);
-    let dancer = Dancer::load(&source, args.precision.into())?;
+    let dancer = Dancer::load(&source, args.precision.policy(opts.dancers))?;
 
     let bar = bar(
         1000,
@@ -203,10 +206,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (n, frames, fps) = (opts.dancers, dances.frames, dancer.fps());
     println!(
         "{n} dancer{} x {frames} frames at {fps} fps ({:.1} s), {beat_note}; {:.1} s wall \
-         (music {analysed_s:.1} s, sampling {sampled_s:.1} s)",
+         (music {analysed_s:.1} s, sampling {sampled_s:.1} s in {:?})",
         if n == 1 { "" } else { "s" },
         frames as f64 / fps,
-        started.elapsed().as_secs_f64()
+        started.elapsed().as_secs_f64(),
+        dancer.precision().precision
     );
     Ok(())
 }

@@ -37,7 +37,8 @@ pub struct BenchArgs {
     #[arg(long)]
     skip_train: bool,
     /// Number format of the sampler's weights and KV cache (see `choreo generate --help`).
-    #[arg(long, value_enum, default_value_t = PrecisionArg::F32)]
+    /// `auto` (the default) picks for each phase what `choreo generate` would pick.
+    #[arg(long, value_enum, default_value_t = PrecisionArg::Auto)]
     precision: PrecisionArg,
 }
 
@@ -58,7 +59,7 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
         config: config.clone(),
         frames: args.frames,
         dancers: args.dancers,
-        precision: args.precision.into(),
+        precision: args.precision.policy(args.dancers),
     };
     println!(
         "TSMT `{}` ({} threads, {:?} sampler){}",

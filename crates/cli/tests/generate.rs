@@ -68,6 +68,41 @@ fn reduced_precision_sampling_dances_too_and_is_reproducible() {
 }
 
 #[test]
+fn every_kernel_tier_dances_in_every_precision_and_auto_names_its_pick() {
+    // CHOREO_SIMD caps the kernels, so the portable and AVX2 ones run here whatever the CPU.
+    let dir = tempfile::tempdir().unwrap();
+    let song = sample_song();
+    let run = |tier: &str, precision: &str, out: &str| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_choreo"))
+            .args(["generate", song.to_str().unwrap(), "-o", out])
+            .args(["--seconds", "5", "--seed", "5", "--precision", precision])
+            .current_dir(dir.path())
+            .env_remove("CHOREO_MODEL")
+            .env("CHOREO_SIMD", tier)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{tier} {precision}: {}", text(&o));
+        text(&o)
+    };
+    let read = |f: &str| std::fs::read(dir.path().join(f)).unwrap();
+    for tier in ["portable", "avx2", "native"] {
+        for precision in ["f32", "f16", "int8"] {
+            let out = format!("{tier}-{precision}.bvh");
+            run(tier, precision, &out);
+            assert_standing_dance(&dir.path().join(&out), 120);
+        }
+        let out = format!("{tier}-auto.bvh");
+        let said = run(tier, "auto", &out);
+        let picked = ["F32", "F16", "Int8"]
+            .into_iter()
+            .find(|p| said.contains(&format!("in {p})")))
+            .unwrap_or_else(|| panic!("auto did not say what it sampled in: {said}"));
+        let named = format!("{tier}-{}.bvh", picked.to_lowercase());
+        assert_eq!(read(&out), read(&named), "{tier}: auto is {picked}");
+    }
+}
+
+#[test]
 fn the_bone_constraint_keeps_limbs_their_length() {
     // Raw samples (no smoothing, no retiming, no rigid fit) written as joint positions, so
     // bone lengths are the sampled ones.
@@ -101,7 +136,7 @@ fn dances_are_retimed_onto_the_beats_unless_asked_not_to() {
     let dir = tempfile::tempdir().unwrap();
     let song = sample_song();
     let run = |out: &str, extra: &[&str]| {
-        let mut args = vec!["--seconds", "20", "--seed", "5"];
+        let mut args = vec!["--seconds", "20", "--seed", "5", "--precision", "f32"];
         args.extend_from_slice(extra);
         let said = generate(dir.path(), out, &args);
         let motion = choreo_motion::io::read(&dir.path().join(out)).unwrap();

@@ -10,6 +10,7 @@ use std::time::Instant;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::precision_choice::{PrecisionPolicy, choose};
 use crate::{Checkpoint, GenerateRequest, ModelError, Precision, Sampler, TsmtConfig};
 
 /// What to measure.
@@ -21,8 +22,9 @@ pub struct BenchOptions {
     pub frames: usize,
     /// Dancers of the batched sampling run (64).
     pub dancers: usize,
-    /// Number format of the sampler's weights and KV cache.
-    pub precision: Precision,
+    /// Number format of the sampler's weights and KV cache (`Auto`: chosen for each phase,
+    /// one dancer and the batch, as `choreo generate` would).
+    pub precision: PrecisionPolicy,
 }
 
 impl Default for BenchOptions {
@@ -31,7 +33,7 @@ impl Default for BenchOptions {
             config: TsmtConfig::paper(),
             frames: 960,
             dancers: 64,
-            precision: Precision::F32,
+            precision: PrecisionPolicy::Auto { dancers: 64 },
         }
     }
 }
@@ -51,6 +53,71 @@ pub struct BenchReport {
     pub batch_frames_per_s: f64,
     /// Peak RSS of the batched phase, MiB.
     pub batch_peak_mib: f64,
+}
+
+/// Which kernels the products and the attention of `precision` run on this CPU, `dancers`
+/// sampled together: the same tests the dispatch makes.
+pub fn kernel_paths(precision: Precision, dancers: usize) -> String {
+    use crate::cpu::SimdTier;
+    let cpu = crate::cpu::cpu_report();
+    let has = |f: &str| cpu.features.contains(&f);
+    let tier = cpu.active;
+    let f16c = tier >= SimdTier::Avx2 && has("f16c");
+    let fma_copy = match tier {
+        SimdTier::Avx512 => "AVX-512 copy",
+        SimdTier::Avx2 => "AVX2 + FMA copy",
+        SimdTier::Neon => "NEON + FMA copy",
+        SimdTier::Portable => "portable copy",
+    };
+    let (products, attention) = match precision {
+        Precision::F32 => (
+            format!("one-row products: f32 panels ({fma_copy})"),
+            format!("attention: f32 cache ({fma_copy})"),
+        ),
+        Precision::F16 => {
+            let conv = if tier == SimdTier::Avx512 {
+                "AVX-512 vcvtph2ps"
+            } else if f16c {
+                "AVX2 F16C vcvtph2ps"
+            } else {
+                "portable conversion"
+            };
+            (
+                format!("one-row products: f16 panels ({conv})"),
+                format!("attention: f16 cache ({conv})"),
+            )
+        }
+        Precision::Int8 => {
+            let row = if tier == SimdTier::Avx512 && has("avx512vnni") {
+                "AVX-512 VNNI vpdpbusd"
+            } else if tier >= SimdTier::Avx2 {
+                "AVX2 vpmaddubsw + vpmaddwd"
+            } else if tier == SimdTier::Neon && has("dotprod") {
+                "NEON sdot"
+            } else {
+                "portable i32 loop"
+            };
+            let attention = if tier == SimdTier::Avx512 {
+                "AVX-512"
+            } else if f16c {
+                "AVX2"
+            } else {
+                "portable"
+            };
+            let products = if dancers > 1 && crate::cpu::has_amx() {
+                "products: AMX tdpbusd tiles".to_string()
+            } else {
+                format!("products: {row}")
+            };
+            (products, format!("attention: int8 cache ({attention})"))
+        }
+    };
+    let batched = if dancers > 1 && precision != Precision::Int8 {
+        "; batched products: gemm crate (f32)"
+    } else {
+        ""
+    };
+    format!("{products}{batched}; {attention}")
 }
 
 /// User + system CPU seconds of this process (`/proc/self/stat`, 100 ticks/s): less sensitive
@@ -112,7 +179,33 @@ pub fn run(opts: &BenchOptions, log: &mut dyn FnMut(&str)) -> Result<BenchReport
     let weights = crate::layout::Layout::new(cfg).init(0);
     let ck = Checkpoint::new(cfg.clone(), serde_json::json!({}), weights)?;
     let params = ck.num_params();
-    let sampler = Sampler::with_precision(&ck, opts.precision)?;
+    let cpu = crate::cpu::cpu_report();
+    log(&format!(
+        "CPU: {} (kernels: {}{})",
+        if cpu.features.is_empty() {
+            "no SIMD extension the kernels use".to_string()
+        } else {
+            cpu.features.join(" ")
+        },
+        cpu.active.name(),
+        match &cpu.ignored_env {
+            Some(v) => format!("; {}={v:?} not understood, ignored", crate::cpu::SIMD_ENV),
+            None if cpu.active < cpu.detected => format!(", capped by {}", crate::cpu::SIMD_ENV),
+            None => String::new(),
+        }
+    ));
+    let for_dancers = |dancers: usize| match opts.precision {
+        PrecisionPolicy::Auto { .. } => PrecisionPolicy::Auto { dancers },
+        fixed => fixed,
+    };
+    let one = choose(&ck, for_dancers(1))?;
+    log(&format!(
+        "one dancer in {:?} ({}): {}",
+        one.precision,
+        one.reason,
+        kernel_paths(one.precision, 1)
+    ));
+    let sampler = Sampler::with_precision(&ck, one.precision)?;
 
     // One dancer.
     reset_peak();
@@ -140,6 +233,19 @@ pub fn run(opts: &BenchOptions, log: &mut dyn FnMut(&str)) -> Result<BenchReport
     ));
 
     // Batched dancers.
+    let batch = choose(&ck, for_dancers(opts.dancers.max(1)))?;
+    log(&format!(
+        "{} dancers in {:?} ({}): {}",
+        opts.dancers.max(1),
+        batch.precision,
+        batch.reason,
+        kernel_paths(batch.precision, opts.dancers.max(1))
+    ));
+    let sampler = if batch.precision == one.precision {
+        sampler
+    } else {
+        Sampler::with_precision(&ck, batch.precision)?
+    };
     reset_peak();
     let req = random_request(cfg, opts.frames.max(2), opts.dancers.max(1));
     let c0 = cpu_seconds();

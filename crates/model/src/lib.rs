@@ -14,7 +14,9 @@
 //! - [`train_config`]: the training hyper-parameters a checkpoint records;
 //! - `engine` (window policy, KV cache, attention per ISA, stream pass, decoder) + `kernels` +
 //!   `int8`: the fused KV-cached decode step (f32, f16 or int8); `cpu`: which instruction sets
-//!   this CPU runs; `token_sampler`: per-coordinate draws;
+//!   this CPU runs ([`cpu_report`], capped by `CHOREO_SIMD`); `token_sampler`: per-coordinate
+//!   draws;
+//! - [`precision_choice`]: `--precision auto`, the fastest format whose quality gates pass;
 //! - [`sample`]: [`Sampler`], N dancers per song with a sliding window (`bones`: the optional
 //!   bone-length constraint);
 //! - [`bench`](mod@bench): the sampling figures behind `choreo bench model`.
@@ -51,6 +53,7 @@ mod error;
 mod int8;
 mod kernels;
 pub mod layout;
+pub mod precision_choice;
 pub mod sample;
 pub mod store;
 mod token_sampler;
@@ -59,7 +62,9 @@ pub mod train_config;
 pub use bones::BoneConstraint;
 pub use checkpoint::Checkpoint;
 pub use config::{AudioFeatures, HeadKind, StreamConfig, Streams, TsmtConfig};
+pub use cpu::{CpuReport, SIMD_ENV, SimdTier, cpu_report};
 pub use error::ModelError;
+pub use precision_choice::{PrecisionChoice, PrecisionPolicy};
 pub use sample::{GenerateRequest, Precision, Sampler};
 pub use train_config::TrainConfig;
 
