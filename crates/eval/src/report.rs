@@ -212,18 +212,22 @@ pub struct Report {
     pub notes: Vec<String>,
 }
 
-/// The model row's run-to-run spread: the sample standard deviation of each metric over
-/// `seeds` runs that differ only in the sampling seed.
+/// The model row's run-to-run spread: the mean and the sample standard deviation of each
+/// metric over `seeds` runs that differ only in the sampling seed (the model row itself is the
+/// first run).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SeedSpread {
     /// Runs measured.
     pub seeds: usize,
+    /// Per-metric mean over the runs (absent in reports written before it was kept).
+    #[serde(default)]
+    pub mean: Option<Row>,
     /// Per-metric standard deviation (n - 1), in the metric's own unit.
     pub sd: Row,
 }
 
-/// The field-wise sample standard deviation of `rows` (at least 2); a metric that is absent
-/// in any row is absent in the spread.
+/// The field-wise mean and sample standard deviation of `rows` (at least 2); a metric that is
+/// absent in any row is absent in both.
 pub fn seed_spread(rows: &[Row]) -> Result<SeedSpread, EvalError> {
     let invalid = |message: String| EvalError::Invalid {
         what: "seed spread".into(),
@@ -236,27 +240,30 @@ pub fn seed_spread(rows: &[Row]) -> Result<SeedSpread, EvalError> {
         .iter()
         .map(|r| serde_json::to_value(r).map_err(|e| invalid(e.to_string())))
         .collect::<Result<_, _>>()?;
-    let mut sd = serde_json::Map::new();
+    let (mut mean, mut sd) = (serde_json::Map::new(), serde_json::Map::new());
     if let Some(first) = values[0].as_object() {
         for key in first.keys() {
             let xs: Option<Vec<f64>> = values.iter().map(|v| v[key].as_f64()).collect();
-            let value = match xs {
+            let (m, d) = match xs {
                 Some(xs) => {
                     let n = xs.len() as f64;
-                    let mean = xs.iter().sum::<f64>() / n;
-                    let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
-                    serde_json::json!(var.sqrt())
+                    let m = xs.iter().sum::<f64>() / n;
+                    let var = xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+                    (serde_json::json!(m), serde_json::json!(var.sqrt()))
                 }
-                None => serde_json::Value::Null,
+                None => (serde_json::Value::Null, serde_json::Value::Null),
             };
-            sd.insert(key.clone(), value);
+            mean.insert(key.clone(), m);
+            sd.insert(key.clone(), d);
         }
     }
-    let sd: Row = serde_json::from_value(serde_json::Value::Object(sd))
-        .map_err(|e| invalid(e.to_string()))?;
+    let row = |map| -> Result<Row, EvalError> {
+        serde_json::from_value(serde_json::Value::Object(map)).map_err(|e| invalid(e.to_string()))
+    };
     Ok(SeedSpread {
         seeds: rows.len(),
-        sd,
+        mean: Some(row(mean)?),
+        sd: row(sd)?,
     })
 }
 
@@ -570,6 +577,9 @@ impl Report {
             ("Model".to_string(), &self.model),
         ];
         if let Some(spread) = &self.model_spread {
+            if let Some(mean) = &spread.mean {
+                rows.push((self.mean_name(), mean));
+            }
             rows.push((self.spread_name(), &spread.sd));
         }
         rows
@@ -578,6 +588,12 @@ impl Report {
     fn spread_name(&self) -> String {
         self.model_spread.as_ref().map_or(String::new(), |s| {
             format!("Model, sd over {} seeds", s.seeds)
+        })
+    }
+
+    fn mean_name(&self) -> String {
+        self.model_spread.as_ref().map_or(String::new(), |s| {
+            format!("Model, mean over {} seeds", s.seeds)
         })
     }
 
@@ -652,8 +668,11 @@ impl Report {
             rows.push(("Ground truth, shuffled music (control)", c));
         }
         rows.push(("Model", self.model.music_following()));
-        let spread_name = self.spread_name();
+        let (spread_name, mean_name) = (self.spread_name(), self.mean_name());
         if let Some(spread) = &self.model_spread {
+            if let Some(mean) = &spread.mean {
+                rows.push((mean_name.as_str(), mean.music_following()));
+            }
             rows.push((spread_name.as_str(), spread.sd.music_following()));
         }
         for (name, r) in rows {
@@ -812,10 +831,15 @@ mod tests {
         assert!((spread.sd.bas_fact - 0.2f64 / 2f64.sqrt()).abs() < 1e-12);
         assert_eq!(spread.sd.coherence, 0.0);
         assert!(spread.sd.fid.is_none());
+        let mean = spread.mean.clone().unwrap();
+        assert!((mean.bas_fact - 0.3).abs() < 1e-12);
+        assert_eq!(mean.coherence, r.model.coherence);
+        assert!(mean.fid.is_none());
         assert!(seed_spread(&[a]).is_err());
         let mut shown = r.clone();
         shown.model_spread = Some(spread);
         assert!(shown.to_markdown().contains("| Model, sd over 2 seeds |"));
+        assert!(shown.to_markdown().contains("| Model, mean over 2 seeds |"));
     }
 
     #[test]
