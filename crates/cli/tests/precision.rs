@@ -1,12 +1,13 @@
 //! The sampler's reduced precisions on the shipped default model and the CC0 sample song: f16
-//! and int8 must predict nearly the same next-frame distributions as f32. The history is a
+//! and int8 must predict nearly the same next-frame distributions as f32, and hear the music
+//! as f32 does. The history is a
 //! dance the f32 sampler made to the song, so the model sees the inputs it sees in use. Run it
 //! with `CHOREO_SIMD=portable` or `avx2` too: every kernel tier must pass.
 
 use std::path::Path;
 
 use choreo_data::prep::Preprocessing;
-use choreo_model::precision_choice::{QUALITY_GATES, agreement};
+use choreo_model::precision_choice::{QUALITY_GATES, Reference, check_quality};
 use choreo_model::{Checkpoint, GenerateRequest, Precision, Sampler, Sequence};
 
 const FRAMES: usize = 480;
@@ -22,7 +23,7 @@ fn reduced_precisions_predict_what_f32_predicts() {
     let mut beats = song.beat_flags();
     beats.resize(FRAMES, false);
     let mfcc = prep.normalise_mfcc(&mfcc26);
-    let reference = Sampler::with_precision(&ck, Precision::F32).unwrap();
+    let f32 = Sampler::with_precision(&ck, Precision::F32).unwrap();
     let request = GenerateRequest {
         seed_tokens: prep.seed_tokens(1),
         mfcc: mfcc.clone(),
@@ -35,26 +36,24 @@ fn reduced_precisions_predict_what_f32_predicts() {
         seed: 1,
         bones: None,
     };
-    let tokens = reference.generate(&request, &mut |_| {}).unwrap().remove(0);
+    let tokens = f32.generate(&request, &mut |_| {}).unwrap().remove(0);
     let seq = Sequence {
         tokens,
         mfcc,
         beats,
     };
-    let want = reference.teacher_forced_logits(&seq).unwrap();
-    let bins = ck.config.n_bins;
+    let reference = Reference::new(&ck, seq).unwrap();
     // The gates `--precision auto` holds every model to, here on a real song.
-    for (precision, max_kl, min_same) in QUALITY_GATES {
-        let got = Sampler::with_precision(&ck, precision)
-            .unwrap()
-            .teacher_forced_logits(&seq)
-            .unwrap();
-        let (kl, same) = agreement(&want, &got, bins);
+    for gate in QUALITY_GATES {
+        let precision = gate.precision;
+        let a = check_quality(&ck, precision, &reference).unwrap();
         eprintln!(
-            "{precision:?}: mean KL from f32 {kl:.2e} nats, most likely bin agrees {:.2} %",
-            same * 100.0
+            "{precision:?}: mean KL from f32 {:.2e} nats, most likely bin agrees {:.2} %, the \
+             music's effect on the logits agrees with f32's by a cosine of {:.4}",
+            a.kl,
+            a.argmax * 100.0,
+            a.music
         );
-        assert!(kl <= max_kl, "{precision:?}: mean KL {kl}");
-        assert!(same >= min_same, "{precision:?}: argmax agreement {same}");
+        assert!(gate.passes(&a), "{precision:?}: {a:?} fails {gate:?}");
     }
 }

@@ -5,17 +5,61 @@
 //! figures `choreo bench model` measured on each tier, never by timing at run time: a timing
 //! would make the same command pick different formats, and so sample different dances, from
 //! one run to the next. Quality is measured on the model itself ([`check_quality`]): a short
-//! dance sampled in f32 is decoded again in the candidate format, and the candidate is taken
-//! only if its next-frame distributions stay within [`QUALITY_GATES`] of f32's.
+//! dance sampled in f32 is decoded again in the candidate format, with its music and with
+//! silence, and the candidate is taken only if its next-frame distributions and the music's
+//! effect on them stay within [`QUALITY_GATES`] of f32's.
 
 use crate::cpu::{CpuReport, SimdTier, cpu_report};
 use crate::{Checkpoint, GenerateRequest, ModelError, Precision, Sampler, Sequence, TsmtConfig};
 
-/// The largest mean KL divergence from f32 (nats per coordinate) and the smallest share of
-/// coordinates whose most likely bin agrees with f32's, for each reduced format. The shipped
-/// model's precision test holds its formats to the same gates.
-pub const QUALITY_GATES: [(Precision, f64, f64); 2] =
-    [(Precision::F16, 1e-4, 0.99), (Precision::Int8, 2e-3, 0.9)];
+/// What a reduced format must keep of f32's predictions to be taken by `auto`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QualityGate {
+    pub precision: Precision,
+    /// Largest mean KL divergence from f32's next-frame distributions (nats per coordinate).
+    pub max_kl: f64,
+    /// Smallest share of coordinates whose most likely bin is f32's.
+    pub min_argmax: f64,
+    /// Smallest cosine between the music's effect on the logits (with the music minus with
+    /// silence) in this format and in f32 ([`music_effect_agreement`]): a format may predict
+    /// nearly the same frames and still blur what the music changes, which is small.
+    pub min_music: f64,
+}
+
+/// The gates of each reduced format. The shipped model's precision test holds its formats to
+/// the same gates on the sample song.
+pub const QUALITY_GATES: [QualityGate; 2] = [
+    QualityGate {
+        precision: Precision::F16,
+        max_kl: 1e-4,
+        min_argmax: 0.99,
+        min_music: 0.99,
+    },
+    QualityGate {
+        precision: Precision::Int8,
+        max_kl: 2e-3,
+        min_argmax: 0.9,
+        min_music: 0.95,
+    },
+];
+
+/// How closely a format follows f32 ([`check_quality`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Agreement {
+    /// Mean KL divergence from f32 (nats per coordinate).
+    pub kl: f64,
+    /// Share of coordinates whose most likely bin agrees.
+    pub argmax: f64,
+    /// Cosine between the music's effects on the logits.
+    pub music: f64,
+}
+
+impl QualityGate {
+    /// Whether `a` passes.
+    pub fn passes(&self, a: &Agreement) -> bool {
+        a.kl <= self.max_kl && a.argmax >= self.min_argmax && a.music >= self.min_music
+    }
+}
 
 /// Frames of the dance [`check_quality`] compares on (the first one is the seed frame).
 pub const CHECK_FRAMES: usize = 97;
@@ -96,32 +140,36 @@ pub fn choose(ck: &Checkpoint, policy: PrecisionPolicy) -> Result<PrecisionChoic
 fn choose_among(
     ck: &Checkpoint,
     order: &[Precision],
-    gates: &[(Precision, f64, f64)],
+    gates: &[QualityGate],
 ) -> Result<PrecisionChoice, ModelError> {
     let mut notes = Vec::new();
-    let mut reference: Option<(Sequence, Vec<Vec<f32>>)> = None;
+    let mut reference: Option<Reference> = None;
     for &precision in order {
         if precision == Precision::F32 {
             break;
         }
-        let Some(&(_, max_kl, min_same)) = gates.iter().find(|g| g.0 == precision) else {
+        let Some(gate) = gates.iter().find(|g| g.precision == precision) else {
             continue;
         };
         if reference.is_none() {
             reference = Some(check_sequence(ck)?);
         }
-        let Some((seq, want)) = reference.as_ref() else {
+        let Some(reference) = reference.as_ref() else {
             unreachable!("the reference was just made")
         };
-        match check_quality(ck, precision, seq, want) {
-            Ok((kl, same)) => {
+        match check_quality(ck, precision, reference) {
+            Ok(a) => {
                 let figures = format!(
-                    "{precision:?}: KL from f32 {kl:.1e} nats (gate {max_kl:.0e}), argmax \
-                     agreement {:.1} % (gate {:.0} %)",
-                    100.0 * same,
-                    100.0 * min_same
+                    "{precision:?}: KL from f32 {:.1e} nats (gate {:.0e}), argmax agreement \
+                     {:.1} % (gate {:.0} %), music's effect cosine {:.3} (gate {})",
+                    a.kl,
+                    gate.max_kl,
+                    100.0 * a.argmax,
+                    100.0 * gate.min_argmax,
+                    a.music,
+                    gate.min_music
                 );
-                if kl <= max_kl && same >= min_same {
+                if gate.passes(&a) {
                     notes.push(figures);
                     return Ok(PrecisionChoice {
                         precision,
@@ -142,21 +190,49 @@ fn choose_among(
     })
 }
 
-/// [`agreement`] of `precision`'s teacher-forced logits on `seq` with f32's (`want`).
+/// A sequence and f32's teacher-forced logits on it, with its music and with silence.
+pub struct Reference {
+    pub seq: Sequence,
+    pub with_music: Vec<Vec<f32>>,
+    pub silent: Vec<Vec<f32>>,
+}
+
+impl Reference {
+    /// f32's logits on `seq` and on `seq` silenced.
+    pub fn new(ck: &Checkpoint, seq: Sequence) -> Result<Reference, ModelError> {
+        let f32 = Sampler::with_precision(ck, Precision::F32)?;
+        Ok(Reference {
+            with_music: f32.teacher_forced_logits(&seq)?,
+            silent: f32.teacher_forced_logits(&silenced(&seq))?,
+            seq,
+        })
+    }
+}
+
+/// How closely `precision` follows f32 on `reference`: [`agreement`] of the logits with the
+/// music and [`music_effect_agreement`] of the music's effect.
 pub fn check_quality(
     ck: &Checkpoint,
     precision: Precision,
-    seq: &Sequence,
-    want: &[Vec<f32>],
-) -> Result<(f64, f64), ModelError> {
-    let got = Sampler::with_precision(ck, precision)?.teacher_forced_logits(seq)?;
-    Ok(agreement(want, &got, ck.config.n_bins))
+    reference: &Reference,
+) -> Result<Agreement, ModelError> {
+    let sampler = Sampler::with_precision(ck, precision)?;
+    let with_music = sampler.teacher_forced_logits(&reference.seq)?;
+    let silent = sampler.teacher_forced_logits(&silenced(&reference.seq))?;
+    let bins = ck.config.n_bins;
+    let (kl, argmax) = agreement(&reference.with_music, &with_music, bins);
+    let music = music_effect_agreement(
+        (&reference.with_music, &reference.silent),
+        (&with_music, &silent),
+        bins,
+    );
+    Ok(Agreement { kl, argmax, music })
 }
 
-/// A dance of [`CHECK_FRAMES`] frames sampled in f32 from the model's own seed frame, to
-/// music that exercises every input (normalised MFCC that wander over about one standard
-/// deviation, a beat every half second), and f32's teacher-forced logits on it.
-fn check_sequence(ck: &Checkpoint) -> Result<(Sequence, Vec<Vec<f32>>), ModelError> {
+/// A dance of [`CHECK_FRAMES`] frames sampled in f32 from a mid-range pose, to music that
+/// exercises every input (normalised MFCC that wander over about one standard deviation, a
+/// beat every half second), as a [`Reference`].
+fn check_sequence(ck: &Checkpoint) -> Result<Reference, ModelError> {
     let cfg = &ck.config;
     let frames = CHECK_FRAMES;
     let heard = frames + cfg.audio_lookahead;
@@ -186,8 +262,7 @@ fn check_sequence(ck: &Checkpoint) -> Result<(Sequence, Vec<Vec<f32>>), ModelErr
         mfcc: mfcc[..frames * cfg.mfcc_dims].to_vec(),
         beats: beats[..frames].to_vec(),
     };
-    let logits = reference.teacher_forced_logits(&seq)?;
-    Ok((seq, logits))
+    Reference::new(ck, seq)
 }
 
 /// Mean KL divergence (nats) of `other`'s per-coordinate softmax from `reference`'s, and the
@@ -218,6 +293,48 @@ pub fn agreement(reference: &[Vec<f32>], other: &[Vec<f32>], bins: usize) -> (f6
         return (0.0, 1.0);
     }
     (kl / rows as f64, same as f64 / rows as f64)
+}
+
+/// The music's effect on the logits, `with - without` per coordinate (each coordinate's row
+/// centred, since a softmax ignores a constant shift), as a cosine between `reference`'s
+/// effect and `other`'s: 1 where the reduced format hears the music exactly as f32 does.
+pub fn music_effect_agreement(
+    reference: (&[Vec<f32>], &[Vec<f32>]),
+    other: (&[Vec<f32>], &[Vec<f32>]),
+    bins: usize,
+) -> f64 {
+    let (mut dot, mut na, mut nb) = (0.0f64, 0.0f64, 0.0f64);
+    let rows = |with: &[Vec<f32>], without: &[Vec<f32>]| -> Vec<f64> {
+        let mut out = Vec::new();
+        for (w, o) in with.iter().zip(without) {
+            for (rw, ro) in w.chunks_exact(bins).zip(o.chunks_exact(bins)) {
+                let d: Vec<f64> = rw.iter().zip(ro).map(|(a, b)| f64::from(a - b)).collect();
+                let mean = d.iter().sum::<f64>() / d.len().max(1) as f64;
+                out.extend(d.iter().map(|v| v - mean));
+            }
+        }
+        out
+    };
+    let (a, b) = (rows(reference.0, reference.1), rows(other.0, other.1));
+    for (x, y) in a.iter().zip(&b) {
+        dot += x * y;
+        na += x * x;
+        nb += y * y;
+    }
+    if na == 0.0 || nb == 0.0 {
+        return if na == nb { 1.0 } else { 0.0 };
+    }
+    dot / (na.sqrt() * nb.sqrt())
+}
+
+/// `seq` with its music replaced by silence: the feature mean (zero normalised MFCC) and no
+/// beats, the input guidance uses for "no music".
+pub fn silenced(seq: &Sequence) -> Sequence {
+    Sequence {
+        tokens: seq.tokens.clone(),
+        mfcc: vec![0.0; seq.mfcc.len()],
+        beats: vec![false; seq.beats.len()],
+    }
 }
 
 #[cfg(test)]
@@ -282,7 +399,7 @@ mod tests {
         assert_eq!(open.precision, Int8, "{}", open.reason);
         assert!(open.reason.contains("Int8: KL from f32"), "{}", open.reason);
         // Gates no reduced format can pass: both are tried, both fail, f32 is left.
-        let shut = [(F16, -1.0, 1.0), (Int8, -1.0, 1.0)];
+        let shut = QUALITY_GATES.map(|g| QualityGate { max_kl: -1.0, ..g });
         let closed = choose_among(&ck, &[Int8, F16, F32], &shut).unwrap();
         assert_eq!(closed.precision, F32, "{}", closed.reason);
         assert_eq!(
@@ -292,9 +409,22 @@ mod tests {
             closed.reason
         );
         // The figures are real: f32 agrees with itself exactly, int8 only nearly.
-        let (seq, want) = check_sequence(&ck).unwrap();
-        assert_eq!(agreement(&want, &want, cfg.n_bins), (0.0, 1.0));
-        let (kl, same) = check_quality(&ck, Int8, &seq, &want).unwrap();
-        assert!(kl > 0.0 && kl < 2e-3 && same > 0.9, "{kl} {same}");
+        let reference = check_sequence(&ck).unwrap();
+        let f32 = check_quality(&ck, F32, &reference).unwrap();
+        assert_eq!((f32.kl, f32.argmax), (0.0, 1.0));
+        assert!((f32.music - 1.0).abs() < 1e-9, "{f32:?}");
+        let int8 = check_quality(&ck, Int8, &reference).unwrap();
+        assert!(
+            int8.kl > 0.0 && int8.kl < 2e-3 && int8.argmax > 0.9,
+            "{int8:?}"
+        );
+        assert!(int8.music > 0.5 && int8.music < 1.0, "{int8:?}");
+        // The music gate alone can refuse a format.
+        let deaf = QUALITY_GATES.map(|g| QualityGate {
+            min_music: 1.5,
+            ..g
+        });
+        let refused = choose_among(&ck, &[Int8, F32], &deaf).unwrap();
+        assert_eq!(refused.precision, F32, "{}", refused.reason);
     }
 }
