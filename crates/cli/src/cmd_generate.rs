@@ -95,8 +95,8 @@ pub struct Args {
     /// Classifier-free music guidance: each frame's logits become u + W * (m - u), with m the
     /// logits with the music and u those without it. 1 samples the model as trained; above 1
     /// the dance follows the music more than the model does by itself (EDGE uses 2), at twice
-    /// the sampling cost. It needs a model trained with `music_dropout`; the shipped model was
-    /// not, so the default is 1.
+    /// the sampling cost. It needs a model trained with `music_dropout`, as the shipped model
+    /// was; the default is 1 because guidance 2 roughens its raw samples (see its model card).
     #[arg(long, default_value_t = 1.0)]
     music_guidance: f32,
     /// Beat tracker: `librosa` (what the shipped model was trained with) or `learned` (choreo's
