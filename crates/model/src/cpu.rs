@@ -57,7 +57,7 @@ pub fn cpu_report() -> &'static CpuReport {
     REPORT.get_or_init(|| {
         let features = detected_features();
         let has = |f: &str| features.contains(&f);
-        let detected = if has("avx512f") {
+        let detected = if has("avx512f") && has("avx2") && has("fma") {
             SimdTier::Avx512
         } else if has("avx2") && has("fma") {
             SimdTier::Avx2
@@ -95,10 +95,41 @@ fn detected_features() -> Vec<&'static str> {
     }
     probe!("avx2", "fma", "f16c", "avx512f", "avx512vnni", "avxvnni");
     // AMX needs the kernel's permission too: reported where the int8 kernels may use it.
-    if crate::int8::amx_present() {
+    if amx_granted() {
         f.push("amx-int8");
     }
     f
+}
+
+/// Whether the CPU has AMX with int8 and Linux granted this process the tile state (asked
+/// once).
+#[cfg(all(target_arch = "x86_64", target_os = "linux"))]
+pub(crate) fn amx_granted() -> bool {
+    use std::sync::OnceLock;
+    static HAS: OnceLock<bool> = OnceLock::new();
+    *HAS.get_or_init(|| {
+        // CPUID leaf 7: EDX bit 24 is AMX-TILE, bit 25 AMX-INT8.
+        let leaf = std::arch::x86_64::__cpuid_count(7, 0);
+        if leaf.edx & (3 << 24) != 3 << 24 {
+            return false;
+        }
+        const ARCH_REQ_XCOMP_PERM: libc::c_long = 0x1023;
+        const XFEATURE_XTILEDATA: libc::c_long = 18;
+        // SAFETY: a plain system call with integer arguments.
+        unsafe {
+            libc::syscall(
+                libc::SYS_arch_prctl,
+                ARCH_REQ_XCOMP_PERM,
+                XFEATURE_XTILEDATA,
+            ) == 0
+        }
+    })
+}
+
+/// AMX tiles need Linux's permission; elsewhere they are not used.
+#[cfg(all(target_arch = "x86_64", not(target_os = "linux")))]
+pub(crate) fn amx_granted() -> bool {
+    false
 }
 
 #[cfg(target_arch = "aarch64")]

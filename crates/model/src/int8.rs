@@ -108,12 +108,6 @@ thread_local! {
     static SCRATCH: RefCell<(Vec<u8>, Vec<f32>)> = const { RefCell::new((Vec::new(), Vec::new())) };
 }
 
-/// Whether the CPU has AMX int8 tiles and this process may use them (see [`crate::cpu`]).
-#[cfg(target_arch = "x86_64")]
-pub(crate) fn amx_present() -> bool {
-    amx::available()
-}
-
 /// `out[m, n] += x[m, k] @ w`, with `w` quantized.
 pub(crate) fn matmul_int8(x: &[f32], m: usize, q: &QuantMat, out: &mut [f32]) {
     debug_assert!(x.len() >= m * q.k && out.len() >= m * q.n);
@@ -408,33 +402,10 @@ unsafe fn sdot(
 #[cfg(all(target_arch = "x86_64", target_os = "linux"))]
 mod amx {
     use std::arch::asm;
-    use std::sync::OnceLock;
 
     use rayon::prelude::*;
 
     use super::{GROUP, KBLOCK, PANEL, PARALLEL_WORK, QuantMat, TILE_ROWS};
-
-    /// Whether the CPU has AMX with int8 and Linux granted this process the tile state.
-    pub fn available() -> bool {
-        static HAS: OnceLock<bool> = OnceLock::new();
-        *HAS.get_or_init(|| {
-            // CPUID leaf 7: EDX bit 24 is AMX-TILE, bit 25 AMX-INT8.
-            let leaf = std::arch::x86_64::__cpuid_count(7, 0);
-            if leaf.edx & (3 << 24) != 3 << 24 {
-                return false;
-            }
-            const ARCH_REQ_XCOMP_PERM: libc::c_long = 0x1023;
-            const XFEATURE_XTILEDATA: libc::c_long = 18;
-            // SAFETY: a plain system call with integer arguments.
-            unsafe {
-                libc::syscall(
-                    libc::SYS_arch_prctl,
-                    ARCH_REQ_XCOMP_PERM,
-                    XFEATURE_XTILEDATA,
-                ) == 0
-            }
-        })
-    }
 
     /// Tile configuration (palette 1): eight tiles of 16 rows x 64 bytes. Tiles 0-3 accumulate
     /// a 2 x 2 block of i32 results, 4-5 hold activation rows, 6-7 weight columns.
@@ -484,9 +455,9 @@ mod amx {
     /// added to `out` (`rows` output rows).
     ///
     /// # Safety
-    /// [`available`] must have returned true on this thread's process (AMX present and the
-    /// tile state granted), and `xq` must hold 32 rows of `q.kp` bytes: the tile loads read
-    /// them through raw pointers. `scales` and `out` are indexed with bounds checks.
+    /// [`crate::cpu::amx_granted`] must have returned true in this process (AMX present and
+    /// the tile state granted), and `xq` must hold 32 rows of `q.kp` bytes: the tile loads
+    /// read them through raw pointers. `scales` and `out` are indexed with bounds checks.
     unsafe fn block(xq: &[u8], scales: &[f32], q: &QuantMat, out: &mut [f32], rows: usize) {
         let (kp, n) = (q.kp, q.n);
         let cfg = config();
@@ -579,7 +550,7 @@ mod amx {
             colsum: vec![0; PANEL],
         };
         let mut out = vec![0.0f32; 2 * TILE_ROWS * PANEL];
-        // SAFETY: tests call this only where `available()`; xq holds 32 rows of kp bytes.
+        // SAFETY: tests call this only where `cpu::amx_granted()`; xq holds 32 rows of kp bytes.
         unsafe { block(xq, &[1.0; 2 * TILE_ROWS], &ones, &mut out, 2 * TILE_ROWS) };
         out.chunks_exact(PANEL)
             .map(|r| std::array::from_fn(|c| r[c] as i32))
@@ -590,11 +561,6 @@ mod amx {
 #[cfg(not(all(target_arch = "x86_64", target_os = "linux")))]
 mod amx {
     use super::QuantMat;
-
-    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-    pub fn available() -> bool {
-        false
-    }
 
     pub fn matmul(_: &[u8], _: &[f32], _: usize, _: &QuantMat, _: &mut [f32]) {
         unreachable!("AMX is never reported available here")
@@ -721,7 +687,7 @@ mod tests {
                 }
             }
             #[cfg(all(target_arch = "x86_64", target_os = "linux"))]
-            if amx::available() {
+            if crate::cpu::amx_granted() {
                 assert_eq!(amx::panel_sums(&xq, &q, p), reference, "AMX, panel {p}");
             }
         }
