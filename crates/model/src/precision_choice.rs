@@ -88,10 +88,11 @@ pub struct PrecisionChoice {
 }
 
 /// The formats to try, fastest first, for a decode step of `cfg` with `dancers` sampled
-/// together on a CPU of `cpu`'s tier. The rule, from `choreo bench model` on each tier (paper
-/// and shipped sizes, one and 64 dancers, every format):
-/// - AMX int8 tiles or AVX-512 VNNI: int8, then f16, then f32;
-/// - AVX-512 without VNNI: f16 (its conversion is one instruction), then f32;
+/// together on a CPU of `cpu`'s tier. The rule, from `choreo bench model` (paper and shipped
+/// sizes, one and 64 dancers, every format) where a CPU of the tier was at hand:
+/// - AMX int8 tiles or AVX-512 VNNI: int8, then f16, then f32 (measured on an AVX-512 + AMX
+///   Xeon, where int8 was the fastest);
+/// - AVX-512 without VNNI: f16 (its conversion is one instruction), then f32; not measured;
 /// - AVX2 + FMA: int8, f16, f32. The int8 kernels (`vpmaddubsw`) and the int8 cache read a
 ///   quarter of f32's bytes: on a 2-core AVX2 EPYC the paper-size model samples one dancer in
 ///   0.35 ms per frame against f32's 1.2, and 64 dancers at 4,900 frames/s against 3,000; the
