@@ -15,10 +15,10 @@ pub enum PrecisionArg {
 }
 
 impl PrecisionArg {
-    /// What to ask the library for, `dancers` being sampled together.
-    pub fn policy(self, dancers: usize) -> PrecisionPolicy {
+    /// What to ask the library for.
+    pub fn policy(self) -> PrecisionPolicy {
         match self {
-            PrecisionArg::Auto => PrecisionPolicy::Auto { dancers },
+            PrecisionArg::Auto => PrecisionPolicy::Auto,
             PrecisionArg::F32 => Precision::F32.into(),
             PrecisionArg::F16 => Precision::F16.into(),
             PrecisionArg::Int8 => Precision::Int8.into(),

@@ -116,7 +116,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         smooth: args.smooth,
         beat_sync: args.beat_sync,
         shuffle_music: args.shuffle_music,
-        precision: args.precision.policy(args.dancers),
+        precision: args.precision.policy(),
         bones: args.bones.options(0.0),
         music_gain: args.music_gain,
         music_guidance: args.music_guidance,

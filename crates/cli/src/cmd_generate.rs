@@ -141,7 +141,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .model
         .clone()
         .map_or(ModelSource::Default, ModelSource::Dir);
-    let dancer = Dancer::load(&source, args.precision.policy(opts.dancers))?;
+    let dancer = Dancer::load(&source, args.precision.policy())?;
 
     let bar = bar(
         1000,

@@ -37,7 +37,7 @@ pub struct BenchArgs {
     #[arg(long)]
     skip_train: bool,
     /// Number format of the sampler's weights and KV cache (see `choreo generate --help`).
-    /// `auto` (the default) picks for each phase what `choreo generate` would pick.
+    /// `auto` (the default) picks what `choreo generate` would pick.
     #[arg(long, value_enum, default_value_t = PrecisionArg::Auto)]
     precision: PrecisionArg,
 }
@@ -59,7 +59,7 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
         config: config.clone(),
         frames: args.frames,
         dancers: args.dancers,
-        precision: args.precision.policy(args.dancers),
+        precision: args.precision.policy(),
     };
     println!(
         "TSMT `{}` ({} threads, {:?} sampler){}",

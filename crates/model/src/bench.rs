@@ -22,8 +22,8 @@ pub struct BenchOptions {
     pub frames: usize,
     /// Dancers of the batched sampling run (64).
     pub dancers: usize,
-    /// Number format of the sampler's weights and KV cache (`Auto`: chosen for each phase,
-    /// one dancer and the batch, as `choreo generate` would).
+    /// Number format of the sampler's weights and KV cache (`Auto`: as `choreo generate`
+    /// would choose it).
     pub precision: PrecisionPolicy,
 }
 
@@ -33,7 +33,7 @@ impl Default for BenchOptions {
             config: TsmtConfig::paper(),
             frames: 960,
             dancers: 64,
-            precision: PrecisionPolicy::Auto { dancers: 64 },
+            precision: PrecisionPolicy::Auto,
         }
     }
 }
@@ -194,18 +194,16 @@ pub fn run(opts: &BenchOptions, log: &mut dyn FnMut(&str)) -> Result<BenchReport
             None => String::new(),
         }
     ));
-    let for_dancers = |dancers: usize| match opts.precision {
-        PrecisionPolicy::Auto { .. } => PrecisionPolicy::Auto { dancers },
-        fixed => fixed,
-    };
-    let one = choose(&ck, for_dancers(1))?;
+    let choice = choose(&ck, opts.precision)?;
     log(&format!(
-        "one dancer in {:?} ({}): {}",
-        one.precision,
-        one.reason,
-        kernel_paths(one.precision, 1)
+        "sampling in {:?} ({})",
+        choice.precision, choice.reason
     ));
-    let sampler = Sampler::with_precision(&ck, one.precision)?;
+    log(&format!(
+        "kernels for one dancer: {}",
+        kernel_paths(choice.precision, 1)
+    ));
+    let sampler = Sampler::with_precision(&ck, choice.precision)?;
 
     // One dancer.
     reset_peak();
@@ -233,19 +231,11 @@ pub fn run(opts: &BenchOptions, log: &mut dyn FnMut(&str)) -> Result<BenchReport
     ));
 
     // Batched dancers.
-    let batch = choose(&ck, for_dancers(opts.dancers.max(1)))?;
     log(&format!(
-        "{} dancers in {:?} ({}): {}",
+        "kernels for {} dancers: {}",
         opts.dancers.max(1),
-        batch.precision,
-        batch.reason,
-        kernel_paths(batch.precision, opts.dancers.max(1))
+        kernel_paths(choice.precision, opts.dancers.max(1))
     ));
-    let sampler = if batch.precision == one.precision {
-        sampler
-    } else {
-        Sampler::with_precision(&ck, batch.precision)?
-    };
     reset_peak();
     let req = random_request(cfg, opts.frames.max(2), opts.dancers.max(1));
     let c0 = cpu_seconds();

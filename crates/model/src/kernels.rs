@@ -265,7 +265,7 @@ multiversion! {
 /// [`panel_impl`] over half-precision weights, with the CPU's conversion instruction where it
 /// has AVX-512 or F16C (the portable bit-twiddling conversion costs more than the bytes it
 /// saves).
-pub(crate) fn panel_f16(x: &[f32], panel: &[u16], y: &mut [f32]) {
+fn panel_f16(x: &[f32], panel: &[u16], y: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     if y.len() == PANEL && panel.len() >= x.len() * PANEL {
         if has_avx512() {

@@ -10,7 +10,7 @@
 //! effect on them stay within [`QUALITY_GATES`] of f32's.
 
 use crate::cpu::{CpuReport, SimdTier, cpu_report};
-use crate::{Checkpoint, GenerateRequest, ModelError, Precision, Sampler, Sequence, TsmtConfig};
+use crate::{Checkpoint, GenerateRequest, ModelError, Precision, Sampler, Sequence};
 
 /// What a reduced format must keep of f32's predictions to be taken by `auto`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -69,8 +69,8 @@ pub const CHECK_FRAMES: usize = 97;
 pub enum PrecisionPolicy {
     /// This format, whatever the CPU.
     Fixed(Precision),
-    /// The fastest format for this CPU and `dancers` sampled together that passes the gates.
-    Auto { dancers: usize },
+    /// The fastest format for this CPU that passes the gates.
+    Auto,
 }
 
 impl From<Precision> for PrecisionPolicy {
@@ -87,8 +87,7 @@ pub struct PrecisionChoice {
     pub reason: String,
 }
 
-/// The formats to try, fastest first, for a decode step of `cfg` with `dancers` sampled
-/// together on a CPU of `cpu`'s tier. The rule, from `choreo bench model` (paper and shipped
+/// The formats to try, fastest first, on a CPU of `cpu`'s tier. The rule, from `choreo bench model` (paper and shipped
 /// sizes, one and 64 dancers, every format) where a CPU of the tier was at hand:
 /// - AMX int8 tiles or AVX-512 VNNI: int8, then f16, then f32 (measured on an AVX-512 + AMX
 ///   Xeon, where int8 was the fastest);
@@ -102,11 +101,10 @@ pub struct PrecisionChoice {
 /// - the portable kernels: f32 only, since their int8 sums and f16 conversions are slower
 ///   than f32 (int8 seven times slower for one dancer of the paper-size model).
 ///
-/// `cfg` and `dancers` do not change the order on any tier measured so far; they are part of
-/// the rule so a tier where they do can say so.
-pub fn speed_order(cpu: &CpuReport, cfg: &TsmtConfig, dancers: usize) -> Vec<Precision> {
+/// Neither the model's size nor the number of dancers changed the order on a tier measured so
+/// far, so the rule does not read them.
+pub fn speed_order(cpu: &CpuReport) -> Vec<Precision> {
     use Precision::*;
-    let _ = (cfg, dancers);
     let has = |f: &str| cpu.features.contains(&f);
     match cpu.active {
         SimdTier::Avx512 if has("amx-int8") || has("avx512vnni") => vec![Int8, F16, F32],
@@ -126,9 +124,9 @@ pub fn choose(ck: &Checkpoint, policy: PrecisionPolicy) -> Result<PrecisionChoic
             precision,
             reason: "asked for".into(),
         }),
-        PrecisionPolicy::Auto { dancers } => {
+        PrecisionPolicy::Auto => {
             let cpu = cpu_report();
-            let order = speed_order(cpu, &ck.config, dancers.max(1));
+            let order = speed_order(cpu);
             let mut choice = choose_among(ck, &order, &QUALITY_GATES)?;
             choice.reason = format!("{} kernels; {}", cpu.active.name(), choice.reason);
             Ok(choice)
@@ -341,6 +339,7 @@ pub fn silenced(seq: &Sequence) -> Sequence {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::TsmtConfig;
     use crate::layout::Layout;
 
     fn report(active: SimdTier, features: &[&'static str]) -> CpuReport {
@@ -355,9 +354,7 @@ mod tests {
     #[test]
     fn the_rule_follows_the_tier() {
         use Precision::*;
-        let paper = TsmtConfig::paper();
-        let order =
-            |tier, features: &[&'static str]| speed_order(&report(tier, features), &paper, 1);
+        let order = |tier, features: &[&'static str]| speed_order(&report(tier, features));
         assert_eq!(order(SimdTier::Portable, &[]), [F32]);
         assert_eq!(
             order(SimdTier::Avx2, &["avx2", "fma", "f16c"]),
