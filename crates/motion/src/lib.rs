@@ -34,11 +34,13 @@
 
 #![forbid(unsafe_code)]
 
+pub mod contact;
 pub mod convert;
 mod error;
 pub mod filter;
 pub mod io;
 mod motion;
+pub mod path;
 pub mod pose;
 pub mod quantize;
 pub mod resample;

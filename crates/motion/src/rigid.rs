@@ -74,22 +74,28 @@ pub fn knees_forward(motion: &Motion) -> Result<(Motion, usize), MotionError> {
         };
         let mut turned = 0;
         for (hip, knee, ankle) in [(RHIP, RKNEE, RANKLE), (LHIP, LKNEE, LANKLE)] {
-            let (h, k, a) = (v(f, hip), v(f, knee), v(f, ankle));
-            let (Some(thigh), Some(shin), Some(axis)) = (
-                (k - h).try_normalize(),
-                (a - k).try_normalize(),
-                (a - h).try_normalize(),
-            ) else {
-                continue;
-            };
-            let hinge = thigh.cross(shin);
-            if hinge.length() > MIN_BEND_SIN && hinge.normalize().dot(left) < BACKWARDS_COS {
-                let across = (k - h) - axis * (k - h).dot(axis);
-                f[knee] = (k - 2.0 * across).to_array();
+            if let Some(k) = knee_turned_forward(v(f, hip), v(f, knee), v(f, ankle), left) {
+                f[knee] = k.to_array();
                 turned += 1;
             }
         }
         turned
+    })
+}
+
+/// Where a knee at `k` between hip `h` and ankle `a` goes when it bends backwards against the
+/// pelvis's left axis `left` (unit): turned half a turn about the hip-ankle line. `None` when
+/// it bends forwards, or too little to tell.
+pub(crate) fn knee_turned_forward(h: Vec3, k: Vec3, a: Vec3, left: Vec3) -> Option<Vec3> {
+    let (thigh, shin, axis) = (
+        (k - h).try_normalize()?,
+        (a - k).try_normalize()?,
+        (a - h).try_normalize()?,
+    );
+    let hinge = thigh.cross(shin);
+    (hinge.length() > MIN_BEND_SIN && hinge.normalize().dot(left) < BACKWARDS_COS).then(|| {
+        let across = (k - h) - axis * (k - h).dot(axis);
+        k - 2.0 * across
     })
 }
 

@@ -1,9 +1,10 @@
-//! A motion file at a glance: skeleton, joints, frames, frame rate, duration, bounding box and
-//! bone lengths (what `choreo motion info` prints, as text or JSON).
+//! A motion file at a glance: skeleton, joints, frames, frame rate, duration, bounding box,
+//! bone lengths and what its feet do (what `choreo motion info` prints, as text or JSON).
 
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+use crate::contact::{FootStats, foot_stats};
 use crate::{Motion, retarget};
 
 /// One joint of a [`MotionSummary`].
@@ -34,6 +35,9 @@ pub struct MotionSummary {
     pub bbox_max_m: [f32; 3],
     /// Every joint in skeleton order.
     pub joints: Vec<JointSummary>,
+    /// Foot skating, root travel and jumps ([`crate::contact`]), on the H36M skeleton (after
+    /// retargeting where the skeleton is not H36M); `None` where it cannot be retargeted.
+    pub feet: Option<FootStats>,
 }
 
 /// How the skeleton relates to the canonical H36M layout.
@@ -84,6 +88,7 @@ impl MotionSummary {
             bbox_min_m: lo,
             bbox_max_m: hi,
             joints,
+            feet: feet(motion),
         }
     }
 
@@ -115,6 +120,11 @@ impl MotionSummary {
             "bbox_min_m": self.bbox_min_m,
             "bbox_max_m": self.bbox_max_m,
             "joint_list": joint_list,
+            "feet": self.feet.map(|s| serde_json::json!({
+                "foot_skating_m_per_s": s.foot_skating,
+                "root_travel_m_per_min": s.root_travel_per_min,
+                "jumps_per_min": s.jumps_per_min,
+            })),
         })
     }
 
@@ -138,8 +148,27 @@ impl fmt::Display for MotionSummary {
             f,
             "bbox:     x {:.3}..{:.3}  y {:.3}..{:.3}  z {:.3}..{:.3} m (y up)",
             lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]
-        )
+        )?;
+        if let Some(s) = self.feet {
+            writeln!(
+                f,
+                "feet:     planted feet slide at {:.3} m/s, the root travels {:.1} m/min, {:.1} jumps/min",
+                s.foot_skating, s.root_travel_per_min, s.jumps_per_min
+            )?;
+        }
+        Ok(())
     }
+}
+
+fn feet(motion: &Motion) -> Option<FootStats> {
+    if motion.num_frames() < 2 {
+        return None;
+    }
+    if motion.skeleton().is_h36m() {
+        return foot_stats(motion).ok();
+    }
+    retarget::table_for(motion.skeleton())?;
+    foot_stats(&retarget::to_h36m(motion).ok()?).ok()
 }
 
 /// See [`MotionSummary::joint_table`].
