@@ -12,6 +12,7 @@
 //! | kinetic features (FID_k, Div_k) | [`kinetic`] | AIST++ / fairmotion |
 //! | 32 geometric features (FID_g, Div_g) | [`geometric`] | Müller et al. 2005, AIST++ |
 //! | PFC | [`pfc`] | EDGE (Tseng et al. 2023) |
+//! | foot skating, root travel, jumps | `choreo_motion::contact::foot_stats` | (choreo: planted feet and the global path) |
 //! | bone-length drift | [`bones`] | (choreo: checks the sampler's bone constraint) |
 //! | the paper's table, Markdown + JSON | [`report`] | |
 //!

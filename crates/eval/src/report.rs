@@ -28,6 +28,8 @@ use crate::diversity::{
     intra_sequence_diversity, mean_pairwise_distance, normalize_by_reference, same_music_diversity,
 };
 use crate::motion_beats::{BEAT_TOLERANCE_FRAMES, beat_prf, motion_beats};
+use choreo_motion::contact::{FootStats, foot_stats};
+
 use crate::{EvalError, bas, bones, fid, geometric, kinetic, music_following, pfc, plausibility};
 
 /// One dance to evaluate: its motion (H36M), its music's beat times (seconds) and loudness,
@@ -137,6 +139,16 @@ pub struct Row {
     /// 0 in reports written before it existed.
     #[serde(default)]
     pub groove_alignment: f64,
+    /// Mean foot skating, m/s (`choreo_motion::contact::foot_stats`); 0 in reports written
+    /// before it existed.
+    #[serde(default)]
+    pub foot_skating: f64,
+    /// Mean root travel, metres per minute.
+    #[serde(default)]
+    pub root_travel_per_min: f64,
+    /// Mean jumps per minute.
+    #[serde(default)]
+    pub jumps_per_min: f64,
 }
 
 /// The music-dependent scores of a set of dances, each the mean over dances: the columns of
@@ -286,6 +298,7 @@ struct PerDance {
     music: MotionSide,
     /// The music-dependent scores against the dance's own music.
     own: MusicFollowing,
+    feet: FootStats,
 }
 
 /// The motion's side of every music-dependent score: its FACT and Bailando motion beats, its
@@ -354,6 +367,10 @@ fn measure(
                 geometric: geometric::geometric_features(m)?,
                 music,
                 own,
+                feet: foot_stats(m).map_err(|e| EvalError::Invalid {
+                    what: "foot contacts".into(),
+                    message: e.to_string(),
+                })?,
             })
         })()
         .map_err(|e| in_sample(set, i, &s.key, e))?;
@@ -459,6 +476,9 @@ fn row(
         bone_drift: mean(per.iter().map(|d| d.bone_drift)),
         energy_following: mean(per.iter().map(|d| d.own.energy_following)),
         groove_alignment: mean(per.iter().map(|d| d.own.groove_alignment)),
+        foot_skating: mean(per.iter().map(|d| d.feet.foot_skating)),
+        root_travel_per_min: mean(per.iter().map(|d| d.feet.root_travel_per_min)),
+        jumps_per_min: mean(per.iter().map(|d| d.feet.jumps_per_min)),
     })
 }
 
@@ -659,6 +679,23 @@ impl Report {
              beats, BAS (Bailando) music beats against motion beats (σ = 3 frames @ 60 fps). \
              FID_k/FID_g/Div use features z-scored by the ground truth. PFC ×10⁴ (EDGE). Bone \
              drift: mean |bone length / its median over the dance − 1| (0 for rigid bones).\n",
+        );
+        s.push_str("\n## Feet and path\n\n");
+        s.push_str("| | Foot skating (m/s)↓ | Root travel (m/min) | Jumps per min |\n");
+        s.push_str("|---|---|---|---|\n");
+        for (name, r) in self.rows() {
+            s.push_str(&format!(
+                "| {name} | {} | {} | {} |\n",
+                cell(Some(r.foot_skating)),
+                cell(Some(r.root_travel_per_min)),
+                cell(Some(r.jumps_per_min)),
+            ));
+        }
+        s.push_str(
+            "\nFoot skating: mean horizontal speed of an ankle while it is within 4 cm of the \
+             floor (hysteresis to 7 cm), so feet brushing the floor mid-swing count too. Root \
+             travel: the pelvis's horizontal path length. Jumps: spans of 0.125 s or more with \
+             both ankles over 10 cm above the floor.\n",
         );
         s.push_str("\n## Music following\n\n");
         s.push_str("| | BAS (FACT)↑ | BAS (Bailando)↑ | Energy following↑ | Groove alignment↑ |\n");
