@@ -4,8 +4,10 @@
 //! -> the model's preprocessing (MFCC standardisation, a real seed pose) ->
 //! [`choreo_model::Sampler`] (KV-cached autoregressive sampling, all dancers in one batch,
 //! joints redrawn where a bone stretches past the tolerance) -> tokens decoded to poses, root
-//! height from floor contact, dancers spaced on a grid -> Hodrick-Prescott smoothing ->
-//! retiming onto the beats (`choreo_data::retime`).
+//! height from floor contact, dancers on their places of the [`crate::formation`] ->
+//! Hodrick-Prescott smoothing -> retiming onto the beats (`choreo_data::retime`) -> one rigid
+//! skeleton -> the root moved along the path the planted feet imply, those feet held still,
+//! within the formation's radius (`choreo_motion::path`).
 
 use std::path::{Path, PathBuf};
 
@@ -16,6 +18,7 @@ use choreo_model::{
     BoneConstraint, Checkpoint, GenerateRequest, PrecisionChoice, PrecisionPolicy, Sampler,
 };
 use choreo_motion::Motion;
+use choreo_motion::path::PathParams;
 
 use crate::{ChoreoError, ModelSource};
 
@@ -53,8 +56,14 @@ pub struct DanceOptions {
     pub rigid: bool,
     /// The bone-length constraint of the sampler.
     pub bones: BoneOptions,
-    /// Distance between neighbouring dancers on the floor grid, metres (1.5).
+    /// Distance between neighbouring dancers on the floor grid, metres (1.5; at least
+    /// [`crate::formation::MIN_DISTANCE_M`] for several dancers).
     pub spacing_m: f32,
+    /// A stage `[width, depth]` in metres that every dancer stays on (None: the floor is open;
+    /// see [`crate::formation`]).
+    pub stage: Option<[f32; 2]>,
+    /// How each dancer moves across the floor (anchored on its planted feet).
+    pub path: PathMode,
     /// Classifier-free music guidance weight (1: off, the model as trained; see
     /// [`choreo_model::Sampler::generate_guided`]). Above 1 the dance follows the music more
     /// than the model does by itself; it needs a model trained with `music_dropout`.
@@ -74,9 +83,33 @@ impl Default for DanceOptions {
             rigid: true,
             bones: BoneOptions::default(),
             spacing_m: 1.5,
+            stage: None,
+            path: PathMode::Anchored,
             music_guidance: 1.0,
         }
     }
+}
+
+/// `motion` moved along the path its planted feet imply (`choreo_motion::path`). Applied to an
+/// already anchored motion it finds the same path, so it can run again after a step that moves
+/// the feet a little.
+pub(crate) fn anchor(motion: &Motion, params: &PathParams) -> Result<Motion, ChoreoError> {
+    Ok(choreo_motion::path::anchor_path(motion, params)
+        .map_err(choreo_data::DataError::from)?
+        .0)
+}
+
+/// How a dancer's root moves over the floor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum PathMode {
+    /// Moved by what keeps its planted feet still, and those feet held by inverse kinematics
+    /// ([`choreo_motion::path::anchor_path`]): the dancer travels, turns and steps as its feet
+    /// say, and a standing foot does not slide.
+    #[default]
+    Anchored,
+    /// On one spot, as the model samples it: the root keeps its grid place and planted feet
+    /// slide with the body.
+    Fixed,
 }
 
 /// The sampler's bone-length constraint: a sampled joint whose bone to its parent is longer or
@@ -195,6 +228,7 @@ impl DanceOptions {
                 format!("must be a non-negative distance (got {})", self.spacing_m),
             ));
         }
+        crate::formation::formation(self.dancers, self.spacing_m, self.stage)?;
         Ok(())
     }
 }
@@ -394,7 +428,11 @@ impl Dancer {
             .generate_guided(&request, opts.music_guidance, &mut |done| {
                 progress(done, frames)
             })?;
-        let cols = (opts.dancers as f64).sqrt().ceil() as usize;
+        let formation = crate::formation::formation(opts.dancers, opts.spacing_m, opts.stage)?;
+        let path = PathParams {
+            radius_m: formation.radius_m,
+            ..PathParams::default()
+        };
         let mut dances = Dances {
             motions: Vec::with_capacity(tokens.len()),
             frames,
@@ -402,12 +440,16 @@ impl Dancer {
             anchored: 0,
         };
         for (d, tok) in tokens.iter().enumerate() {
-            let (row, col) = (d / cols, d % cols);
-            let x = (col as f32 - (cols - 1) as f32 / 2.0) * opts.spacing_m;
-            let z = -(row as f32) * opts.spacing_m;
+            let [x, z] = formation.places[d];
             let mut motion = self.prep.decode(tok, x, z)?;
             if opts.smooth > 0.0 {
                 motion = choreo_motion::filter::hp_filter_motion(&motion, opts.smooth);
+            }
+            let anchored = opts.path == PathMode::Anchored;
+            if anchored {
+                // Before the retiming, so the motion beats it moves onto the music are those
+                // of the travelling body (what the beat scores and an audience see).
+                motion = anchor(&motion, &PathParams::default())?;
             }
             if opts.beat_sync {
                 let (synced, info) = beat_sync(&motion, &song.beat_times, &RetimeParams::default())
@@ -428,6 +470,11 @@ impl Dancer {
                     .and_then(|(m, _)| choreo_motion::rigid::limit_flexion(&m))
                     .map_err(choreo_data::DataError::from)?;
                 motion = self.prep.lift_to_floor(fitted.0)?;
+            }
+            if anchored {
+                // Again, within the formation's radius: the warp and the rigid fit move the
+                // feet a little.
+                motion = anchor(&motion, &path)?;
             }
             dances.motions.push(motion);
         }

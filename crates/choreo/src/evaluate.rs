@@ -8,6 +8,9 @@ use std::time::Instant;
 
 use choreo_data::prep::Preprocessing;
 use choreo_data::retime::{RetimeParams, beat_sync};
+use choreo_motion::path::PathParams;
+
+use crate::dancer::anchor;
 use choreo_data::{Corpus, Split, Window};
 use choreo_eval::report::{Embedder, MusicGain, OnsetGain, Report, Sample, Stage};
 use choreo_eval::shuffled_partner;
@@ -15,7 +18,7 @@ use choreo_model::{GenerateRequest, Precision, PrecisionPolicy};
 use choreo_train::classifier::ClassifierConfig;
 
 use crate::style::{StyleSource, style_embedder};
-use crate::{BoneOptions, ChoreoError, Dancer, ModelSource, sequences};
+use crate::{BoneOptions, ChoreoError, Dancer, ModelSource, PathMode, sequences};
 
 /// What to evaluate and how.
 #[derive(Clone, Debug)]
@@ -42,6 +45,9 @@ pub struct EvalOptions {
     pub smooth: f64,
     /// Retime each dance onto the beats of the music it heard, after smoothing.
     pub beat_sync: bool,
+    /// The root path of each dance, after retiming ([`PathMode::Fixed`]: the samples' own
+    /// fixed root; [`PathMode::Anchored`]: as `choreo generate` makes it, without a radius).
+    pub path: PathMode,
     /// Control: each dance hears the music of another window (its [`shuffled_partner`]) but
     /// is scored against its own window's music.
     pub shuffle_music: bool,
@@ -73,6 +79,7 @@ impl EvalOptions {
             classifier_steps: 600,
             smooth: 0.0,
             beat_sync: false,
+            path: PathMode::Fixed,
             shuffle_music: false,
             precision: Precision::F32.into(),
             bones: BoneOptions::OFF,
@@ -229,6 +236,9 @@ fn provenance(opts: &EvalOptions, precision: Precision, windows: usize) -> Strin
     if opts.beat_sync {
         note += ", retimed to the beat";
     }
+    if opts.path == PathMode::Anchored {
+        note += ", root path anchored on the planted feet";
+    }
     note += &format!(", {precision:?} sampler");
     if opts.bones.tolerance > 0.0 {
         note += &format!(
@@ -310,8 +320,16 @@ fn generate_all(
             if opts.smooth > 0.0 {
                 motion = choreo_motion::filter::hp_filter_motion(&motion, opts.smooth);
             }
+            let anchored = opts.path == PathMode::Anchored;
+            if anchored {
+                // Before the retiming, so its motion beats are those of the travelling body.
+                motion = anchor(&motion, &PathParams::default())?;
+            }
             if opts.beat_sync {
                 motion = beat_sync(&motion, &heard_beats, &RetimeParams::default())?.0;
+                if anchored {
+                    motion = anchor(&motion, &PathParams::default())?;
+                }
             }
             generated.push(Sample {
                 key: key.clone(),

@@ -33,6 +33,7 @@ mod default_model;
 mod error;
 #[cfg(feature = "train")]
 pub mod evaluate;
+pub mod formation;
 pub mod output;
 pub mod preview;
 #[cfg(feature = "train")]
@@ -42,7 +43,7 @@ mod sequences;
 pub mod style;
 
 pub use choreo_model::{Precision, PrecisionChoice, PrecisionPolicy};
-pub use dancer::{BoneOptions, DanceOptions, Dancer, Dances};
+pub use dancer::{BoneOptions, DanceOptions, Dancer, Dances, PathMode};
 pub use default_model::ModelSource;
 pub use error::ChoreoError;
 pub use sequences::sequences;

@@ -69,6 +69,11 @@ pub struct Args {
     /// as `choreo generate` does by default (`choreo_data::retime`); applied after `--smooth`.
     #[arg(long)]
     beat_sync: bool,
+    /// Root path of each generated dance, applied after `--beat-sync`: `fixed` scores the
+    /// samples on their one spot; `anchored` moves the root as `choreo generate` does (by what
+    /// keeps the planted feet still, those feet held by inverse kinematics).
+    #[arg(long, value_enum, default_value_t = crate::cmd_generate::PathArg::Fixed)]
+    path: crate::cmd_generate::PathArg,
     /// Control run: each dance is generated to the music of another held-out window (half the
     /// split away) but scored against the music of its own window, so beat alignment that does
     /// not depend on the music shows up as the level to beat.
@@ -115,6 +120,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         classifier_steps: args.classifier_steps,
         smooth: args.smooth,
         beat_sync: args.beat_sync,
+        path: args.path.into(),
         shuffle_music: args.shuffle_music,
         precision: args.precision.policy(),
         bones: args.bones.options(0.0),
@@ -215,6 +221,7 @@ mod tests {
             classifier_steps,
             smooth: 0.0,
             beat_sync: false,
+            path: crate::cmd_generate::PathArg::Fixed,
             shuffle_music: false,
             precision: PrecisionArg::F32,
             bones: BoneArgs {

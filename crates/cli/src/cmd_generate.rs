@@ -104,10 +104,56 @@ pub struct Args {
     /// The beats feed the model and the retiming onto the music.
     #[arg(long, value_enum, default_value_t = crate::cmd_audio::Tracker::Librosa)]
     beats: crate::cmd_audio::Tracker,
+    /// How each dancer crosses the floor. `anchored`: the root moves by what keeps the planted
+    /// feet still (a foot within 4 cm of the floor is planted), and each planted foot is held
+    /// on its spot by inverse kinematics on the leg, so the dancer steps, travels and turns
+    /// with its feet instead of sliding them. `fixed`: every dancer stays on its grid place,
+    /// as the model samples it (a standing foot then slides with the body).
+    #[arg(long, value_enum, default_value_t = PathArg::Anchored)]
+    path: PathArg,
+    /// Metres between neighbouring dancers on the floor grid (at least 0.6). Each dancer's
+    /// root stays within (spacing - 0.6) / 2 of its place, so no two come closer than 0.6 m.
+    #[arg(long, default_value_t = 1.5)]
+    spacing: f32,
+    /// A stage WIDTHxDEPTH in metres (e.g. 6x4) that every dancer stays on, 0.3 m inside its
+    /// edges; the grid shrinks to fit it, and a stage too small for the crowd is an error.
+    #[arg(long, value_parser = parse_stage)]
+    stage: Option<[f32; 2]>,
     /// Also draw the dance with the song into this file (.mp4, .gif or .png; see `choreo
     /// render --help`, which draws it the same way from the written dance files).
     #[arg(long)]
     preview: Option<PathBuf>,
+}
+
+/// `--stage WIDTHxDEPTH`, metres.
+fn parse_stage(s: &str) -> Result<[f32; 2], String> {
+    let (w, d) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("`{s}` is not WIDTHxDEPTH in metres (e.g. 6x4)"))?;
+    let side = |v: &str| {
+        v.trim()
+            .parse::<f32>()
+            .ok()
+            .filter(|v| v.is_finite() && *v > 0.0)
+            .ok_or_else(|| format!("`{v}` in `{s}` is not a positive number of metres"))
+    };
+    Ok([side(w)?, side(d)?])
+}
+
+/// `--path`.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum PathArg {
+    Anchored,
+    Fixed,
+}
+
+impl From<PathArg> for choreo::PathMode {
+    fn from(p: PathArg) -> Self {
+        match p {
+            PathArg::Anchored => choreo::PathMode::Anchored,
+            PathArg::Fixed => choreo::PathMode::Fixed,
+        }
+    }
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -123,7 +169,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         rigid: !args.no_rigid,
         bones: args.bones.options(choreo::BoneOptions::default().tolerance),
         music_guidance: args.music_guidance,
-        ..DanceOptions::default()
+        path: args.path.into(),
+        spacing_m: args.spacing,
+        stage: args.stage,
     };
     opts.validate()?;
     let outputs = dancer_paths(&args.out, args.format.map(Format::from), opts.dancers)?;

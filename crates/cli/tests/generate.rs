@@ -186,6 +186,116 @@ fn several_dancers_in_npz() {
     assert_ne!(a.positions()[17 * 50 + 13], c.positions()[17 * 50 + 13]);
 }
 
+/// Horizontal root positions `[x, z]` of every frame of a dance file.
+fn root_path(path: &Path) -> Vec<[f32; 2]> {
+    let m = choreo_motion::retarget::to_h36m(&choreo_motion::io::read(path).unwrap()).unwrap();
+    m.frames().map(|f| [f[0][0], f[0][2]]).collect()
+}
+
+#[test]
+fn dancers_travel_on_their_planted_feet_and_keep_their_distance() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = ["--dancers", "3", "--seconds", "20", "--seed", "5"];
+    generate(dir.path(), "d.npz", &args);
+    generate(dir.path(), "d.bvh", &args);
+    let mut fixed_args = args.to_vec();
+    fixed_args.extend(["--path", "fixed"]);
+    generate(dir.path(), "f.npz", &fixed_args);
+    let paths: Vec<_> = ["01", "02", "03"]
+        .map(|d| root_path(&dir.path().join(format!("d_{d}.npz"))))
+        .into();
+    for (d, path) in paths.iter().enumerate() {
+        let name = format!("d_0{}.npz", d + 1);
+        let stats = |f: &str| {
+            choreo_motion::contact::foot_stats(
+                &choreo_motion::io::read(&dir.path().join(f)).unwrap(),
+            )
+            .unwrap()
+        };
+        let (anchored, fixed) = (stats(&name), stats(&format!("f_0{}.npz", d + 1)));
+        // On one spot a standing foot slides with the body; anchored, it stays put while
+        // the dancer travels.
+        assert!(
+            fixed.foot_skating > 0.2 && fixed.root_travel_per_min == 0.0,
+            "{fixed:?}"
+        );
+        assert!(
+            anchored.foot_skating < fixed.foot_skating / 5.0 && anchored.root_travel_per_min > 3.0,
+            "{name}: {anchored:?} vs fixed {fixed:?}"
+        );
+        // The BVH root carries the same path.
+        let bvh = root_path(&dir.path().join(format!("d_0{}.bvh", d + 1)));
+        let worst = bvh
+            .iter()
+            .zip(path)
+            .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
+            .fold(0f32, f32::max);
+        assert!(worst < 1e-3, "{name}: BVH root off by {worst} m");
+    }
+    // No two dancers ever come closer than the formation's minimum.
+    for (a, pa) in paths.iter().enumerate() {
+        for pb in &paths[a + 1..] {
+            for (t, (p, q)) in pa.iter().zip(pb).enumerate() {
+                let gap = (p[0] - q[0]).hypot(p[1] - q[1]);
+                assert!(
+                    gap >= choreo::formation::MIN_DISTANCE_M,
+                    "frame {t}: {gap} m"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn a_stage_keeps_every_dancer_on_it_or_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    generate(
+        dir.path(),
+        "s.npz",
+        &["--dancers", "4", "--seconds", "12", "--stage", "2.5x2"],
+    );
+    let mut lo = [f32::INFINITY; 2];
+    let mut hi = [f32::NEG_INFINITY; 2];
+    for d in 1..=4 {
+        for p in root_path(&dir.path().join(format!("s_0{d}.npz"))) {
+            for c in 0..2 {
+                lo[c] = lo[c].min(p[c]);
+                hi[c] = hi[c].max(p[c]);
+            }
+        }
+    }
+    let margin = choreo::formation::STAGE_MARGIN_M;
+    assert!(
+        hi[0] - lo[0] <= 2.5 - 2.0 * margin + 1e-4,
+        "x {lo:?}..{hi:?}"
+    );
+    assert!(
+        hi[1] - lo[1] <= 2.0 - 2.0 * margin + 1e-4,
+        "z {lo:?}..{hi:?}"
+    );
+    let song = sample_song();
+    let out = choreo(
+        &[
+            "generate",
+            song.to_str().unwrap(),
+            "-o",
+            "x.bvh",
+            "--dancers",
+            "16",
+            "--stage",
+            "1.5x1.5",
+        ],
+        dir.path(),
+    );
+    assert!(!out.status.success());
+    assert!(
+        text(&out).contains("stage of 1.5 x 1.5 m cannot hold 16 dancers"),
+        "{}",
+        text(&out)
+    );
+    assert!(!dir.path().join("x_01.bvh").exists());
+}
+
 /// Every output format of one dance holds the same joints (one rigid skeleton: a bone keeps
 /// its length in every frame), whether read from BVH rotations or NPZ/JSON positions, no knee
 /// bends backwards, no joint folds flat and no joint is under the floor.
@@ -329,6 +439,23 @@ fn bad_arguments_are_explained() {
         (
             vec!["generate", s, "-o", "x.bvh", "--bone-tolerance", "-0.1"],
             "--bone-tolerance",
+        ),
+        (
+            vec![
+                "generate",
+                s,
+                "-o",
+                "x.bvh",
+                "--dancers",
+                "2",
+                "--spacing",
+                "0.3",
+            ],
+            "spacing must be at least 0.6 m",
+        ),
+        (
+            vec!["generate", s, "-o", "x.bvh", "--stage", "4 by 3"],
+            "WIDTHxDEPTH",
         ),
     ] {
         let out = choreo(&args, dir.path());

@@ -3,7 +3,8 @@
 //! binary into the `choreo` library (retaken when the BVH root began to carry the pelvis's
 //! rotation, limbs lost their twist, feet got toes, every format was written from one rigid
 //! skeleton and its pelvis became rigid, and when the default model became one that listens;
-//! VRMA and VMD pinned when they were added), and so is the default, `--precision auto`. A
+//! VRMA and VMD pinned when they were added), with `--path fixed` since the root path became
+//! anchored on the feet; the defaults, `--precision auto` and the anchored path, are pinned too. A
 //! refactor that changes a single sample, a float's last bit or the file layout fails here.
 //!
 //! Floating-point sums differ in their last bits between instruction sets (FMA or not, 8 or 16
@@ -18,55 +19,79 @@ use std::process::Command;
 const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "dance.bvh",
-        &["--precision", "f32"],
+        &["--precision", "f32", "--path", "fixed"],
         &["2e1c1d733c8d424a671bff7e037bfa5ea1145ad9915b7add0da5e6a5f673b4c5"],
     ),
     (
         "dance.npz",
-        &["--precision", "f32"],
+        &["--precision", "f32", "--path", "fixed"],
         &["5d0a6ab2f3db1a6c9457a072763b73215eb22a3f9f13751a35aeaf05c993bf60"],
     ),
     (
         "dance.json",
-        &["--precision", "f32"],
+        &["--precision", "f32", "--path", "fixed"],
         &["818623ce51e7c74c5d4fb0523a1424425d7a2be341244a84e4a2c13c138ff82e"],
     ),
     (
         "dance.vrma",
-        &["--precision", "f32"],
+        &["--precision", "f32", "--path", "fixed"],
         &["f1099d5b9c1ca3077823f540ed3a8a8cadeb7e9a6efcb9c312cac4fb9c8d68e2"],
     ),
     (
         "dance.vmd",
-        &["--precision", "f32"],
+        &["--precision", "f32", "--path", "fixed"],
         &["2aa3a63fc38ca10e6283570fa3d301a8ff7c76afb5d787e0bda330007e81109b"],
     ),
     (
         "crowd.bvh",
-        &["--dancers", "2", "--seconds", "10", "--precision", "f32"],
+        &[
+            "--dancers",
+            "2",
+            "--seconds",
+            "10",
+            "--precision",
+            "f32",
+            "--path",
+            "fixed",
+        ],
         &[
             "52515b021ef5d4252462e91d971eb4c8fe9e93e0a12374817275f66de029f858",
             "b95c583fd5ed162095d9337cd454dacf1ac31a050053ec2a8e774fb6e9f0a1fe",
         ],
     ),
-    // What users get: `--precision auto`, which on this tier samples in int8 (the AVX2
-    // kernels), pinned when auto became the default.
+    // `--precision auto`, which on this tier samples in int8 (the AVX2 kernels), pinned when
+    // auto became the default, on one spot.
     (
-        "auto.bvh",
-        &[],
+        "int8.bvh",
+        &["--precision", "int8", "--path", "fixed"],
         &["aba71fbb16544687a945dbf7765f717e4872f51dc8c563b5a4d09eeb9b187f63"],
     ),
     (
-        "int8.bvh",
-        &["--precision", "int8"],
-        &["aba71fbb16544687a945dbf7765f717e4872f51dc8c563b5a4d09eeb9b187f63"],
+        "fixed-crowd.bvh",
+        &["--dancers", "2", "--seconds", "10", "--path", "fixed"],
+        &[
+            "dde8d7cceafcfd3e2e9ed733dd5a77ac64704673952808fd652b205cc77454b1",
+            "4004fb6a90d3648e4f9b287eb09aaf1f86ca10c44b2401b782580019789ad1dc",
+        ],
+    ),
+    // What users get: auto precision and the root path anchored on the planted feet, pinned
+    // when the anchored path became the default.
+    (
+        "auto.bvh",
+        &[],
+        &["2cf7524b54218f089ad3873bb2a869caf20308f3f217fb521737c301bdf7e843"],
+    ),
+    (
+        "anchored.npz",
+        &["--precision", "f32"],
+        &["7c85b6e8a775e122c25b33157b64c06eb943fd845999071ef939bda374308941"],
     ),
     (
         "auto-crowd.bvh",
         &["--dancers", "2", "--seconds", "10"],
         &[
-            "dde8d7cceafcfd3e2e9ed733dd5a77ac64704673952808fd652b205cc77454b1",
-            "4004fb6a90d3648e4f9b287eb09aaf1f86ca10c44b2401b782580019789ad1dc",
+            "f71d05dd7c4d1ec065615ea7ca12b49c78b611d40c0419c895236ce76f38c98a",
+            "6430945a04c3faae8712ea68b3e6a3d96d81b9364e3dd9cd22fb5f54bdf2a6ce",
         ],
     ),
 ];
