@@ -1,5 +1,5 @@
-//! The global path of a dance sampled on one spot, inferred from its feet, and feet that stay
-//! planted.
+//! The global path of a dance sampled on one spot, inferred from its feet, feet that stay
+//! planted, and jumps that keep their flight.
 //!
 //! The model predicts joints relative to the root, so a sampled dance has no horizontal root
 //! motion: when the body sways over a standing foot, that foot slides instead. A foot on the
@@ -14,6 +14,9 @@
 //!   each planted foot is then held at its mean position over its contact by two-bone inverse
 //!   kinematics (hip fixed, knee in the leg's own bending plane, bone lengths kept), blended in
 //!   and out over [`PathParams::blend_frames`] frames around the contact.
+//!
+//! [`keep_flight`] does the vertical part: a root height set from the floor under the lowest
+//! joint never leaves the floor, so a fast take-off is continued on a parabola under gravity.
 //!
 //! The same inference on captured mocap, whose root path is known, measures it: see
 //! [`trajectory_error`].
@@ -241,6 +244,49 @@ fn two_bone_ik(hip: Vec3, knee: Vec3, ankle: Vec3, goal: Vec3, forward: Vec3) ->
     (knee, hip + dir * reach)
 }
 
+/// Gravity, m/s².
+pub const GRAVITY: f32 = 9.81;
+
+/// The slowest upward root speed, m/s, that takes off into a flight in [`keep_flight`]: a
+/// launch at 0.5 m/s peaks 1.3 cm up.
+pub const MIN_TAKEOFF_M_PER_S: f32 = 0.5;
+
+/// `motion` with its jumps kept in the air. A root height set from the floor under the lowest
+/// joint drops as soon as the legs tuck in the air, so a sampled jump never leaves the floor.
+/// Once the root rises at [`MIN_TAKEOFF_M_PER_S`] or faster and the floor would then pull it
+/// down faster than gravity can (feet push, they cannot pull), the pelvis (standing in for the
+/// centre of mass) flies instead: up from the take-off on a parabola and down onto the floor
+/// wherever the floor height meets it again. A body that drops from rest is left alone, even
+/// faster than free fall: holding it in the air would make it float. Nothing is lowered.
+/// Returns the motion and the frames it lifted.
+pub fn keep_flight(motion: &Motion) -> Result<(Motion, usize), MotionError> {
+    let n = motion.num_frames();
+    let joints = motion.num_joints();
+    let dt = 1.0 / motion.fps().get() as f32;
+    let fall = GRAVITY * dt * dt;
+    let takeoff = MIN_TAKEOFF_M_PER_S * dt;
+    let mut height: Vec<f32> = motion.frames().map(|f| f[HIP][1]).collect();
+    let (mut lifted, mut flying) = (0, false);
+    for t in 2..n {
+        let rise = height[t - 1] - height[t - 2];
+        let free = height[t - 1] + rise - fall;
+        flying = free > height[t] && (flying || rise >= takeoff);
+        if flying {
+            height[t] = free;
+            lifted += 1;
+        }
+    }
+    let mut positions = motion.positions().to_vec();
+    for (t, frame) in positions.chunks_exact_mut(joints).enumerate() {
+        let up = height[t] - motion.frame(t)[HIP][1];
+        frame.iter_mut().for_each(|p| p[1] += up);
+    }
+    Ok((
+        Motion::new(motion.fps(), motion.skeleton().clone(), positions)?,
+        lifted,
+    ))
+}
+
 /// Root trajectory error of a path inference on captured motion whose root path is known.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrajectoryError {
@@ -464,6 +510,58 @@ mod tests {
                 assert!((before - after).abs() < 1e-4, "frame {t} bone {a}-{b}");
             }
         }
+    }
+
+    /// The rest pose with its root at each of `heights` (the whole body moved up and down).
+    fn bobbing(heights: &[f32]) -> Motion {
+        let base = rest();
+        let positions = heights
+            .iter()
+            .flat_map(|&h| {
+                base.iter()
+                    .map(move |p| (*p + Vec3::Y * (h - 0.95)).to_array())
+            })
+            .collect();
+        Motion::new(Fps::new(24.0).unwrap(), Skeleton::h36m(), positions).unwrap()
+    }
+
+    #[test]
+    fn a_take_off_flies_a_parabola_and_a_drop_from_rest_is_left_alone() {
+        // The floor-placed root rises at 2.4 m/s for 3 frames, then falls back at once (the
+        // legs tuck): it flies instead, up to v^2 / 2g above the take-off, and lands.
+        let mut h = vec![0.95; 40];
+        for (k, v) in h.iter_mut().enumerate().skip(5).take(3) {
+            *v = 0.95 + 0.1 * (k - 4) as f32;
+        }
+        let (flown, lifted) = keep_flight(&bobbing(&h)).unwrap();
+        let root: Vec<f32> = flown.frames().map(|f| f[HIP][1]).collect();
+        let peak = root.iter().copied().fold(f32::MIN, f32::max);
+        let (v, dt) = (0.1 * 24.0, 1.0 / 24.0);
+        let expected = 1.25 + v * v / (2.0 * GRAVITY);
+        // Stepped frame by frame, the parabola peaks about half a frame's rise (5 cm) lower.
+        assert!(
+            (peak - (expected - 0.05)).abs() < 0.01,
+            "peak {peak}, expected {expected}"
+        );
+        assert!(lifted > 8 && lifted < 15, "{lifted} frames in the air");
+        assert!((root[39] - 0.95).abs() < 1e-6, "it lands");
+        for t in 9..20 {
+            let accel = (root[t + 1] - 2.0 * root[t] + root[t - 1]) / (dt * dt);
+            assert!(
+                accel >= -GRAVITY - 1e-2 || root[t + 1] == 0.95,
+                "frame {t}: {accel}"
+            );
+        }
+        assert!(
+            root.iter().zip(&h).all(|(a, b)| a >= b),
+            "nothing is lowered"
+        );
+        // From rest the body drops 30 cm in one frame: no flight, no floating.
+        let mut drop = vec![0.95; 20];
+        drop[10..].iter_mut().for_each(|v| *v = 0.65);
+        let (same, lifted) = keep_flight(&bobbing(&drop)).unwrap();
+        assert_eq!(lifted, 0);
+        assert_eq!(same.positions(), bobbing(&drop).positions());
     }
 
     #[test]
