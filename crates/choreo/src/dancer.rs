@@ -6,8 +6,8 @@
 //! joints redrawn where a bone stretches past the tolerance) -> tokens decoded to poses, root
 //! height from floor contact, dancers on their places of the [`crate::formation`] ->
 //! Hodrick-Prescott smoothing -> retiming onto the beats (`choreo_data::retime`) -> one rigid
-//! skeleton -> the root moved along the path the planted feet imply, those feet held still,
-//! within the formation's radius (`choreo_motion::path`).
+//! skeleton -> jumps kept in the air -> the root moved along the path the planted feet imply,
+//! those feet held still, within the formation's radius (`choreo_motion::path`).
 
 use std::path::{Path, PathBuf};
 
@@ -104,7 +104,8 @@ pub(crate) fn anchor(motion: &Motion, params: &PathParams) -> Result<Motion, Cho
 pub enum PathMode {
     /// Moved by what keeps its planted feet still, and those feet held by inverse kinematics
     /// ([`choreo_motion::path::anchor_path`]): the dancer travels, turns and steps as its feet
-    /// say, and a standing foot does not slide.
+    /// say, a standing foot does not slide, and a fast take-off keeps its flight
+    /// ([`choreo_motion::path::keep_flight`]).
     #[default]
     Anchored,
     /// On one spot, as the model samples it: the root keeps its grid place and planted feet
@@ -472,8 +473,11 @@ impl Dancer {
                 motion = self.prep.lift_to_floor(fitted.0)?;
             }
             if anchored {
-                // Again, within the formation's radius: the warp and the rigid fit move the
-                // feet a little.
+                // Jumps keep their flight; then the path again, within the formation's
+                // radius: the warp and the rigid fit move the feet a little.
+                motion = choreo_motion::path::keep_flight(&motion)
+                    .map_err(choreo_data::DataError::from)?
+                    .0;
                 motion = anchor(&motion, &path)?;
             }
             dances.motions.push(motion);

@@ -327,9 +327,13 @@ fn generate_all(
             }
             if opts.beat_sync {
                 motion = beat_sync(&motion, &heard_beats, &RetimeParams::default())?.0;
-                if anchored {
-                    motion = anchor(&motion, &PathParams::default())?;
-                }
+            }
+            if anchored {
+                // As `choreo generate` does: jumps keep their flight, then the path again.
+                motion = choreo_motion::path::keep_flight(&motion)
+                    .map_err(choreo_data::DataError::from)?
+                    .0;
+                motion = anchor(&motion, &PathParams::default())?;
             }
             generated.push(Sample {
                 key: key.clone(),

@@ -107,8 +107,10 @@ pub struct Args {
     /// How each dancer crosses the floor. `anchored`: the root moves by what keeps the planted
     /// feet still (a foot within 4 cm of the floor is planted), and each planted foot is held
     /// on its spot by inverse kinematics on the leg, so the dancer steps, travels and turns
-    /// with its feet instead of sliding them. `fixed`: every dancer stays on its grid place,
-    /// as the model samples it (a standing foot then slides with the body).
+    /// with its feet instead of sliding them; a body that takes off fast enough flies a
+    /// parabola under gravity before it lands. `fixed`: every dancer stays on its grid place,
+    /// as the model samples it (a standing foot then slides with the body, and no jump leaves
+    /// the floor).
     #[arg(long, value_enum, default_value_t = PathArg::Anchored)]
     path: PathArg,
     /// Metres between neighbouring dancers on the floor grid (at least 0.6). Each dancer's

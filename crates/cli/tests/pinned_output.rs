@@ -79,12 +79,12 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "auto.bvh",
         &[],
-        &["2cf7524b54218f089ad3873bb2a869caf20308f3f217fb521737c301bdf7e843"],
+        &["9cb81d53f0e90a31e4bd2cc3487c7677dd6dedb3f1f0803a2fcf06aa0364ba2e"],
     ),
     (
         "anchored.npz",
         &["--precision", "f32"],
-        &["7c85b6e8a775e122c25b33157b64c06eb943fd845999071ef939bda374308941"],
+        &["ecb74be38ad1c8d2f12b9729a99ba71df5b22a3828a1f0cd8d7cd43d986f42b2"],
     ),
     (
         "auto-crowd.bvh",
