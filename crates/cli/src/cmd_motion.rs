@@ -17,12 +17,16 @@ pub enum Command {
     /// Convert between motion formats, optionally retargeting, smoothing and resampling.
     ///
     /// Steps run in the paper's order: read -> retarget (--skeleton h36m) -> Hodrick-Prescott
-    /// filter (--hp-lambda) -> cubic resampling (--fps) -> write. The output format comes from
+    /// filter (--hp-lambda) -> cubic resampling (--fps) -> the root path anchored on the feet
+    /// (--anchor-feet) -> write. The output format comes from
     /// OUT's extension (.bvh, .json, .npy, .npz, .glb; .vrma and .vmd from an H36M skeleton);
     /// the write is atomic.
     ///
     /// Example (the training-data preparation of the paper):
     /// `choreo motion convert 01_01.bvh 01_01.npz --skeleton h36m --hp-lambda 1 --fps 24`
+    ///
+    /// Feet that slide in another model's dance: `choreo motion convert dance.npz fixed.npz
+    /// --skeleton h36m --anchor-feet`
     Convert(ConvertArgs),
 }
 
@@ -63,6 +67,13 @@ pub struct ConvertArgs {
     /// Output skeleton.
     #[arg(long, value_enum, default_value = "source")]
     pub skeleton: SkeletonChoice,
+    /// Last, move the root along the path the planted feet imply (a foot within 4 cm of the
+    /// floor does not slide, so the body moves over it), hold those feet still by inverse
+    /// kinematics and keep fast take-offs in the air: what `choreo generate` does to its
+    /// dances, for a dance made on one spot by any other tool. Needs `--skeleton h36m` (or an
+    /// H36M input). `choreo motion info` prints how fast planted feet slide, before and after.
+    #[arg(long)]
+    pub anchor_feet: bool,
 }
 
 pub fn run(cmd: Command) -> anyhow::Result<()> {
@@ -103,6 +114,7 @@ fn convert(args: ConvertArgs) -> anyhow::Result<()> {
         to_h36m: args.skeleton == SkeletonChoice::H36m,
         hp_lambda: args.hp_lambda,
         fps,
+        anchor_feet: args.anchor_feet,
     };
     let bar = indicatif::ProgressBar::new(opts.num_steps() as u64);
     bar.set_style(indicatif::ProgressStyle::with_template(
@@ -132,6 +144,7 @@ mod tests {
             fps,
             hp_lambda,
             skeleton: SkeletonChoice::Source,
+            anchor_feet: false,
         };
         let err = convert(args(Some(-1.0), None)).unwrap_err();
         assert!(

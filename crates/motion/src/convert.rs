@@ -1,11 +1,17 @@
 //! The paper's data preparation as one call: read -> retarget to H36M -> Hodrick-Prescott
-//! filter -> cubic resampling -> write (what `choreo motion convert` runs).
+//! filter -> cubic resampling -> (optionally) the root path anchored on the planted feet ->
+//! write (what `choreo motion convert` runs).
 //!
 //! ```no_run
 //! use std::path::Path;
 //! use choreo_motion::Fps;
 //! use choreo_motion::convert::{ConvertOptions, convert};
-//! let opts = ConvertOptions { to_h36m: true, hp_lambda: Some(1.0), fps: Some(Fps::new(24.0)?) };
+//! let opts = ConvertOptions {
+//!     to_h36m: true,
+//!     hp_lambda: Some(1.0),
+//!     fps: Some(Fps::new(24.0)?),
+//!     ..ConvertOptions::default()
+//! };
 //! let report = convert(Path::new("01_01.bvh"), Path::new("01_01.npz"), &opts, &mut |_| {})?;
 //! println!("{report}");
 //! # Ok::<(), Box<dyn std::error::Error>>(())
@@ -14,7 +20,7 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use crate::{Fps, Motion, MotionError, filter, io, resample, retarget};
+use crate::{Fps, Motion, MotionError, filter, io, path, resample, retarget};
 
 /// Which steps [`convert`] runs between reading and writing. [`Default`]: none (a plain format
 /// conversion).
@@ -27,6 +33,10 @@ pub struct ConvertOptions {
     pub hp_lambda: Option<f64>,
     /// Resample to this frame rate ([`resample::resample`], Catmull-Rom; the paper uses 24).
     pub fps: Option<Fps>,
+    /// Move the root along the path the planted feet imply, hold those feet still and keep
+    /// jumps in the air ([`path::keep_flight`], [`path::anchor_path`]): what `choreo generate`
+    /// does to a dance sampled on one spot. Needs the H36M skeleton.
+    pub anchor_feet: bool,
 }
 
 impl ConvertOptions {
@@ -35,6 +45,7 @@ impl ConvertOptions {
         2 + usize::from(self.to_h36m)
             + usize::from(self.hp_lambda.is_some())
             + usize::from(self.fps.is_some())
+            + usize::from(self.anchor_feet)
     }
 }
 
@@ -45,6 +56,7 @@ pub enum ConvertStep<'a> {
     Retarget,
     Filter { lambda: f64 },
     Resample { fps: Fps },
+    Anchor,
     Write(&'a Path),
 }
 
@@ -55,6 +67,7 @@ impl fmt::Display for ConvertStep<'_> {
             Self::Retarget => write!(f, "retargeting to H36M"),
             Self::Filter { lambda } => write!(f, "Hodrick-Prescott filter, lambda {lambda}"),
             Self::Resample { fps } => write!(f, "resampling to {} fps", fps.get()),
+            Self::Anchor => write!(f, "anchoring the root path on the planted feet"),
             Self::Write(p) => write!(f, "writing {}", p.display()),
         }
     }
@@ -79,6 +92,8 @@ pub enum ConvertError {
     },
     #[error("retargeting")]
     Retarget(#[source] MotionError),
+    #[error("anchoring the root path on the feet")]
+    Anchor(#[source] MotionError),
     #[error("writing {}", path.display())]
     Write {
         path: PathBuf,
@@ -185,6 +200,13 @@ pub fn convert(
         .map_err(limit)?;
         m = resample::resample(&m, fps);
     }
+    if opts.anchor_feet {
+        on_step(ConvertStep::Anchor);
+        m = path::keep_flight(&m)
+            .and_then(|(m, _)| path::anchor_path(&m, &path::PathParams::default()))
+            .map_err(ConvertError::Anchor)?
+            .0;
+    }
     on_step(ConvertStep::Write(output));
     io::write(output, &m).map_err(|source| ConvertError::Write {
         path: output.to_path_buf(),
@@ -223,6 +245,7 @@ mod tests {
             to_h36m: true,
             hp_lambda: Some(1.0),
             fps: Some(Fps::new(24.0).unwrap()),
+            anchor_feet: false,
         };
         let mut steps = Vec::new();
         let report = convert(&input, &output, &opts, &mut |s| steps.push(s.to_string())).unwrap();
@@ -246,5 +269,49 @@ mod tests {
         };
         let err = convert(&output, &output, &bad, &mut |_| {}).unwrap_err();
         assert!(err.to_string().contains("hp_lambda"), "{err}");
+        // Anchoring needs H36M joints: the CMU skeleton as it is is refused, by step.
+        let anchor = ConvertOptions {
+            anchor_feet: true,
+            ..ConvertOptions::default()
+        };
+        let err = convert(&input, &dir.path().join("a.npz"), &anchor, &mut |_| {}).unwrap_err();
+        assert!(matches!(err, ConvertError::Anchor(_)), "{err:?}");
+    }
+
+    #[test]
+    fn anchoring_a_dance_put_on_one_spot_stops_its_feet_sliding() {
+        let dir = tempfile::tempdir().unwrap();
+        let spot = dir.path().join("spot.npz");
+        let m =
+            retarget::to_h36m(&io::read(&choreo_testdata::path("bvh/01_03.bvh")).unwrap()).unwrap();
+        let m = resample::resample(&m, Fps::new(24.0).unwrap());
+        let start = m.frame(0)[0];
+        let j = m.num_joints();
+        let mut pos = m.positions().to_vec();
+        for t in 0..m.num_frames() {
+            let r = m.frame(t)[0];
+            for p in &mut pos[t * j..(t + 1) * j] {
+                p[0] += start[0] - r[0];
+                p[2] += start[2] - r[2];
+            }
+        }
+        io::write(
+            &spot,
+            &Motion::new(m.fps(), m.skeleton().clone(), pos).unwrap(),
+        )
+        .unwrap();
+        let out = dir.path().join("anchored.npz");
+        let opts = ConvertOptions {
+            anchor_feet: true,
+            ..ConvertOptions::default()
+        };
+        convert(&spot, &out, &opts, &mut |_| {}).unwrap();
+        let stats = |p: &Path| crate::contact::foot_stats(&io::read(p).unwrap()).unwrap();
+        let (before, after) = (stats(&spot), stats(&out));
+        assert!(before.root_travel_per_min < 1e-3, "{before:?}");
+        assert!(
+            after.foot_skating < before.foot_skating / 5.0 && after.root_travel_per_min > 10.0,
+            "{before:?} -> {after:?}"
+        );
     }
 }
