@@ -12,7 +12,7 @@ use choreo_motion::path::PathParams;
 
 use crate::dancer::anchor;
 use choreo_data::{Corpus, Split, Window};
-use choreo_eval::report::{Embedder, MusicGain, OnsetGain, Report, Sample, Stage};
+use choreo_eval::report::{Embedder, MusicGain, OnsetGain, Reference, Report, Sample, Stage};
 use choreo_eval::shuffled_partner;
 use choreo_model::{GenerateRequest, Precision, PrecisionPolicy};
 use choreo_train::classifier::ClassifierConfig;
@@ -166,15 +166,15 @@ pub fn evaluate(
 
     let t_eval = Instant::now();
     let total = ground_truth.len() + generated.len();
-    let mut report = choreo_eval::report::evaluate(
-        &ground_truth,
-        &generated,
-        embedder.as_ref().map(|e| e as &dyn Embedder),
-        &mut |stage, done, _| match stage {
-            Stage::Motions => progress(EvalProgress::Scoring(done, total)),
-            Stage::Classifier => progress(EvalProgress::StyleFeatures),
-        },
-    )?;
+    let embedder = embedder.as_ref().map(|e| e as &dyn Embedder);
+    let mut scoring = |stage, done, _| match stage {
+        Stage::Motions => progress(EvalProgress::Scoring(done, total)),
+        Stage::Classifier => progress(EvalProgress::StyleFeatures),
+    };
+    // The ground truth is scored once, for every sampling run.
+    let reference = Reference::new(&ground_truth, embedder, &mut scoring)?;
+    let mut done = ground_truth.len();
+    let mut report = reference.report(&generated, embedder, &mut scoring, &mut done, total)?;
     let eval_s = t_eval.elapsed().as_secs_f64();
     notes.push(format!(
         "generation {gen_s:.1} s; metrics {eval_s:.1} s for {} + {} dances",
@@ -190,13 +190,14 @@ pub fn evaluate(
                 ..opts.clone()
             };
             let generated = generate_all(&other, &dancer, &windows, progress)?;
-            let r = choreo_eval::report::evaluate(
-                &ground_truth,
+            let mut done = 0;
+            rows.push(reference.model_row(
                 &generated,
-                embedder.as_ref().map(|e| e as &dyn Embedder),
+                embedder,
                 &mut |_, _, _| {},
-            )?;
-            rows.push(r.model);
+                &mut done,
+                0,
+            )?);
         }
         report.model_spread = Some(choreo_eval::report::seed_spread(&rows)?);
         notes.push(format!(

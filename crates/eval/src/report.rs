@@ -528,57 +528,141 @@ pub fn evaluate(
     embedder: Option<&dyn Embedder>,
     progress: &mut dyn FnMut(Stage, usize, usize),
 ) -> Result<Report, EvalError> {
-    for (set, s) in [("ground truth", ground_truth), ("generated", generated)] {
-        if s.len() < 2 {
-            return Err(EvalError::TooFew {
-                what: format!("{set} dances"),
-                needed: 2,
-                got: s.len(),
-            });
-        }
-    }
+    check_count("generated", generated)?;
     let total = ground_truth.len() + generated.len();
     let mut done = 0;
-    let gt = measure("ground-truth", ground_truth, progress, &mut done, total)?;
-    let gen_per = measure("generated", generated, progress, &mut done, total)?;
-    let embedded = match embedder {
-        Some(e) => {
-            progress(Stage::Classifier, 0, 2);
-            let gt_e = embed_set(e, ground_truth)?;
-            progress(Stage::Classifier, 1, 2);
-            let gen_e = embed_set(e, generated)?;
-            progress(Stage::Classifier, 2, 2);
-            Some((gt_e, gen_e))
-        }
-        None => None,
-    };
-    let gt_row = row(
-        ground_truth,
-        &gt,
-        ground_truth,
-        &gt,
-        embedded.as_ref().map(|(g, _)| (g, g)),
-    )?;
-    let model_row = row(
-        generated,
-        &gen_per,
-        ground_truth,
-        &gt,
-        embedded.as_ref().map(|(g, m)| (m, g)),
-    )?;
-    let shuffled = shuffled_control(ground_truth, &gt)?;
-    Ok(Report {
-        ground_truth: gt_row,
-        model: model_row,
-        generated_dances: generated.len(),
-        ground_truth_dances: ground_truth.len(),
-        seconds_per_dance: mean(generated.iter().map(|s| s.motion.duration_seconds())),
-        classifier: embedder.and_then(|e| e.accuracy()),
-        music_gain: None,
-        ground_truth_shuffled: Some(shuffled),
-        model_spread: None,
-        notes: Vec::new(),
-    })
+    let reference = Reference::score(ground_truth, embedder, progress, &mut done, total)?;
+    reference.report(generated, embedder, progress, &mut done, total)
+}
+
+/// The ground truth, scored once: every generated set is compared with it, so a report over
+/// several sampling runs scores it once, not once per run.
+pub struct Reference<'a> {
+    samples: &'a [Sample],
+    per: Vec<PerDance>,
+    embedded: Option<Embedded>,
+    /// The ground truth's own row.
+    pub row: Row,
+    /// The shuffled-music control.
+    pub shuffled: MusicFollowing,
+}
+
+impl<'a> Reference<'a> {
+    /// Scores `ground_truth` (≥ 2 dances); `progress(stage, done, total)` after each dance.
+    pub fn new(
+        ground_truth: &'a [Sample],
+        embedder: Option<&dyn Embedder>,
+        progress: &mut dyn FnMut(Stage, usize, usize),
+    ) -> Result<Self, EvalError> {
+        let mut done = 0;
+        Self::score(
+            ground_truth,
+            embedder,
+            progress,
+            &mut done,
+            ground_truth.len(),
+        )
+    }
+
+    /// The whole report of `generated` (≥ 2 dances) against this ground truth, as
+    /// [`evaluate`] makes it; `done` and `total` carry on the progress count.
+    pub fn report(
+        &self,
+        generated: &[Sample],
+        embedder: Option<&dyn Embedder>,
+        progress: &mut dyn FnMut(Stage, usize, usize),
+        done: &mut usize,
+        total: usize,
+    ) -> Result<Report, EvalError> {
+        let model = self.model_row(generated, embedder, progress, done, total)?;
+        Ok(Report {
+            ground_truth: self.row.clone(),
+            model,
+            generated_dances: generated.len(),
+            ground_truth_dances: self.samples.len(),
+            seconds_per_dance: mean(generated.iter().map(|s| s.motion.duration_seconds())),
+            classifier: embedder.and_then(|e| e.accuracy()),
+            music_gain: None,
+            ground_truth_shuffled: Some(self.shuffled),
+            model_spread: None,
+            notes: Vec::new(),
+        })
+    }
+
+    fn score(
+        ground_truth: &'a [Sample],
+        embedder: Option<&dyn Embedder>,
+        progress: &mut dyn FnMut(Stage, usize, usize),
+        done: &mut usize,
+        total: usize,
+    ) -> Result<Self, EvalError> {
+        check_count("ground truth", ground_truth)?;
+        let per = measure("ground-truth", ground_truth, progress, done, total)?;
+        let embedded = match embedder {
+            Some(e) => {
+                progress(Stage::Classifier, 0, 2);
+                let gt_e = embed_set(e, ground_truth)?;
+                progress(Stage::Classifier, 1, 2);
+                Some(gt_e)
+            }
+            None => None,
+        };
+        let row = row(
+            ground_truth,
+            &per,
+            ground_truth,
+            &per,
+            embedded.as_ref().map(|g| (g, g)),
+        )?;
+        let shuffled = shuffled_control(ground_truth, &per)?;
+        Ok(Self {
+            samples: ground_truth,
+            per,
+            embedded,
+            row,
+            shuffled,
+        })
+    }
+
+    /// The model row of `generated` (≥ 2 dances) against this ground truth; `embedder` must be
+    /// the one the reference was scored with.
+    pub fn model_row(
+        &self,
+        generated: &[Sample],
+        embedder: Option<&dyn Embedder>,
+        progress: &mut dyn FnMut(Stage, usize, usize),
+        done: &mut usize,
+        total: usize,
+    ) -> Result<Row, EvalError> {
+        check_count("generated", generated)?;
+        let per = measure("generated", generated, progress, done, total)?;
+        let embedded = match (embedder, &self.embedded) {
+            (Some(e), Some(gt)) => {
+                let gen_e = embed_set(e, generated)?;
+                progress(Stage::Classifier, 2, 2);
+                Some((gen_e, gt))
+            }
+            _ => None,
+        };
+        row(
+            generated,
+            &per,
+            self.samples,
+            &self.per,
+            embedded.as_ref().map(|(m, g)| (m, *g)),
+        )
+    }
+}
+
+fn check_count(set: &str, samples: &[Sample]) -> Result<(), EvalError> {
+    if samples.len() < 2 {
+        return Err(EvalError::TooFew {
+            what: format!("{set} dances"),
+            needed: 2,
+            got: samples.len(),
+        });
+    }
+    Ok(())
 }
 
 fn cell(v: Option<f64>) -> String {
@@ -897,6 +981,21 @@ mod tests {
         assert!(g.a_seq_d.unwrap() > 0.0 && g.i_seq_d.unwrap() > 0.0);
         assert!(g.s_music_d.is_none(), "one dance per song");
         assert_eq!(progress_calls, 24 + 3);
+    }
+
+    #[test]
+    fn a_reference_scored_once_gives_every_run_the_row_evaluate_gives() {
+        let gt = set(10, 1, dance_at);
+        let generated = set(10, 2, noise);
+        let whole = evaluate(&gt, &generated, Some(&Stats), &mut |_, _, _| {}).unwrap();
+        let reference = Reference::new(&gt, Some(&Stats), &mut |_, _, _| {}).unwrap();
+        let mut done = 0;
+        let row = reference
+            .model_row(&generated, Some(&Stats), &mut |_, _, _| {}, &mut done, 0)
+            .unwrap();
+        assert_eq!(row, whole.model);
+        assert_eq!(reference.row, whole.ground_truth);
+        assert_eq!(done, generated.len());
     }
 
     #[test]
