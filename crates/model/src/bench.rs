@@ -55,19 +55,31 @@ pub struct BenchReport {
     pub batch_peak_mib: f64,
 }
 
-/// Which kernels the products and the attention of `precision` run on this CPU, `dancers`
-/// sampled together: the same tests the dispatch makes.
-pub fn kernel_paths(precision: Precision, dancers: usize) -> String {
+/// Which kernels the products and the attention of `precision` run on this CPU for a model of
+/// `cfg`, `dancers` sampled together: read from the selections the dispatch itself makes.
+pub fn kernel_paths(cfg: &TsmtConfig, precision: Precision, dancers: usize) -> String {
     use crate::cpu::SimdTier;
-    let cpu = crate::cpu::cpu_report();
-    let has = |f: &str| cpu.features.contains(&f);
-    let tier = cpu.active;
-    let f16c = tier >= SimdTier::Avx2 && has("f16c");
-    let fma_copy = match tier {
+    use crate::engine::CacheKernel;
+    use crate::int8::{DotKernel, amx_batched};
+    use crate::kernels::F16Kernel;
+    let fma_copy = match crate::cpu::cpu_report().active {
         SimdTier::Avx512 => "AVX-512 copy",
         SimdTier::Avx2 => "AVX2 + FMA copy",
         SimdTier::Neon => "NEON + FMA copy",
         SimdTier::Portable => "portable copy",
+    };
+    let heads = |kernel: &dyn Fn(usize) -> &'static str| {
+        let (pose, audio) = (cfg.pose.d_head, cfg.audio.d_head);
+        if kernel(pose) == kernel(audio) {
+            kernel(pose).to_string()
+        } else {
+            format!("pose heads {}, audio heads {}", kernel(pose), kernel(audio))
+        }
+    };
+    let cache = |dk: usize| match CacheKernel::select(dk) {
+        CacheKernel::Avx512 => "AVX-512",
+        CacheKernel::Avx2 => "AVX2 + F16C",
+        CacheKernel::Portable => "portable",
     };
     let (products, attention) = match precision {
         Precision::F32 => (
@@ -75,41 +87,32 @@ pub fn kernel_paths(precision: Precision, dancers: usize) -> String {
             format!("attention: f32 cache ({fma_copy})"),
         ),
         Precision::F16 => {
-            let conv = if tier == SimdTier::Avx512 {
-                "AVX-512 vcvtph2ps"
-            } else if f16c {
-                "AVX2 F16C vcvtph2ps"
-            } else {
-                "portable conversion"
+            let conv = match F16Kernel::select() {
+                F16Kernel::Avx512 => "AVX-512 vcvtph2ps",
+                F16Kernel::F16c => "AVX2 F16C vcvtph2ps",
+                F16Kernel::Portable => "portable conversion",
             };
             (
                 format!("one-row products: f16 panels ({conv})"),
-                format!("attention: f16 cache ({conv})"),
+                format!("attention: f16 cache ({})", heads(&cache)),
             )
         }
         Precision::Int8 => {
-            let row = if tier == SimdTier::Avx512 && has("avx512vnni") {
-                "AVX-512 VNNI vpdpbusd"
-            } else if tier >= SimdTier::Avx2 {
-                "AVX2 vpmaddubsw + vpmaddwd"
-            } else if tier == SimdTier::Neon && has("dotprod") {
-                "NEON sdot"
-            } else {
-                "portable i32 loop"
-            };
-            let attention = if tier == SimdTier::Avx512 {
-                "AVX-512"
-            } else if f16c {
-                "AVX2"
-            } else {
-                "portable"
-            };
-            let products = if dancers > 1 && crate::cpu::has_amx() {
+            let products = if amx_batched(dancers) {
                 "products: AMX tdpbusd tiles".to_string()
             } else {
+                let row = match DotKernel::select() {
+                    DotKernel::Vnni => "AVX-512 VNNI vpdpbusd",
+                    DotKernel::Avx2 => "AVX2 vpmaddubsw + vpmaddwd",
+                    DotKernel::NeonSdot => "NEON sdot",
+                    DotKernel::Portable => "portable i32 loop",
+                };
                 format!("products: {row}")
             };
-            (products, format!("attention: int8 cache ({attention})"))
+            (
+                products,
+                format!("attention: int8 cache ({})", heads(&cache)),
+            )
         }
     };
     let batched = if dancers > 1 && precision != Precision::Int8 {
@@ -201,7 +204,7 @@ pub fn run(opts: &BenchOptions, log: &mut dyn FnMut(&str)) -> Result<BenchReport
     ));
     log(&format!(
         "kernels for one dancer: {}",
-        kernel_paths(choice.precision, 1)
+        kernel_paths(cfg, choice.precision, 1)
     ));
     let sampler = Sampler::with_precision(&ck, choice.precision)?;
 
@@ -234,7 +237,7 @@ pub fn run(opts: &BenchOptions, log: &mut dyn FnMut(&str)) -> Result<BenchReport
     log(&format!(
         "kernels for {} dancers: {}",
         opts.dancers.max(1),
-        kernel_paths(choice.precision, opts.dancers.max(1))
+        kernel_paths(cfg, choice.precision, opts.dancers.max(1))
     ));
     reset_peak();
     let req = random_request(cfg, opts.frames.max(2), opts.dancers.max(1));
@@ -260,4 +263,33 @@ pub fn run(opts: &BenchOptions, log: &mut dyn FnMut(&str)) -> Result<BenchReport
         batch_frames_per_s,
         batch_peak_mib,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kernel_paths_name_what_the_dispatch_runs_for_each_head_width() {
+        let paper = TsmtConfig::paper();
+        let mut odd = paper.clone();
+        odd.audio.d_head = 12; // not a multiple of 8: the cache kernels fall back to portable
+        let both = kernel_paths(&paper, Precision::Int8, 1);
+        let split = kernel_paths(&odd, Precision::Int8, 1);
+        match crate::engine::CacheKernel::select(paper.pose.d_head) {
+            crate::engine::CacheKernel::Portable => assert_eq!(both, split, "{both}"),
+            _ => {
+                assert!(
+                    !both.contains("portable") && !both.contains("heads"),
+                    "{both}"
+                );
+                assert!(split.contains("audio heads portable"), "{split}");
+            }
+        }
+        let f32_paths = kernel_paths(&paper, Precision::F32, 64);
+        assert!(
+            f32_paths.contains("f32 cache") && f32_paths.contains("gemm"),
+            "{f32_paths}"
+        );
+    }
 }

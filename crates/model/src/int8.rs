@@ -111,7 +111,7 @@ thread_local! {
 /// `out[m, n] += x[m, k] @ w`, with `w` quantized.
 pub(crate) fn matmul_int8(x: &[f32], m: usize, q: &QuantMat, out: &mut [f32]) {
     debug_assert!(x.len() >= m * q.k && out.len() >= m * q.n);
-    let batched = m > 1 && crate::cpu::has_amx();
+    let batched = amx_batched(m);
     // AMX works on pairs of 16-row tiles, so a batch is read as a multiple of 32 rows. The
     // bytes past each row's k values and the rows past m are never cleared: they meet zero
     // weights or give outputs nobody reads.
@@ -217,30 +217,63 @@ fn rows_matmul(xq: &[u8], scales: &[f32], m: usize, q: &QuantMat, out: &mut [f32
     }
 }
 
+/// The kernel of one-row int8 panel products: the one choice both [`panel_dot`] and
+/// `choreo bench` read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum DotKernel {
+    /// AVX-512 VNNI `vpdpbusd`.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    Vnni,
+    /// AVX2 `vpmaddubsw` + `vpmaddwd` on the signed form.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    Avx2,
+    /// NEON `sdot` on the signed form.
+    #[cfg_attr(not(target_arch = "aarch64"), allow(dead_code))]
+    NeonSdot,
+    Portable,
+}
+
+impl DotKernel {
+    #[inline]
+    pub(crate) fn select() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if crate::cpu::has_avx512_vnni() {
+                return Self::Vnni;
+            }
+            if crate::cpu::has_avx2_fma() {
+                return Self::Avx2;
+            }
+        }
+        #[cfg(target_arch = "aarch64")]
+        if crate::cpu::has_neon_dotprod() {
+            return Self::NeonSdot;
+        }
+        Self::Portable
+    }
+}
+
+/// Whether a product of `m` rows runs on AMX tiles (else row by row on [`DotKernel`]).
+#[inline]
+pub(crate) fn amx_batched(m: usize) -> bool {
+    m > 1 && crate::cpu::has_amx()
+}
+
 /// `acc[c] = sum_i x[i] * panel[i][c]` over one panel (`x`: `kp` offset bytes; `colsum`: the
-/// panel's column sums, which the AVX2 kernel needs to undo its signed form).
+/// panel's column sums, which the AVX2 and NEON kernels need to undo their signed form).
 fn panel_dot(x: &[u8], panel: &[i8], colsum: &[i32; PANEL], acc: &mut [i32; PANEL]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if crate::cpu::has_avx512_vnni() {
-            // SAFETY: the CPU has AVX-512F + VNNI; the kernel checks the lengths it reads.
-            unsafe { panel_dot_vnni(x, panel, acc) };
-            return;
-        }
-        if crate::cpu::has_avx2_fma() {
-            // SAFETY: the CPU has AVX2; the kernel checks the lengths it reads.
-            unsafe { panel_dot_avx2(x, panel, colsum, acc) };
-            return;
-        }
-    }
-    #[cfg(target_arch = "aarch64")]
-    if crate::cpu::has_neon_dotprod() {
+    match DotKernel::select() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX-512F + VNNI; the kernel checks the lengths it reads.
+        DotKernel::Vnni => unsafe { panel_dot_vnni(x, panel, acc) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX2; the kernel checks the lengths it reads.
+        DotKernel::Avx2 => unsafe { panel_dot_avx2(x, panel, colsum, acc) },
+        #[cfg(target_arch = "aarch64")]
         // SAFETY: the CPU has the dot-product extension; the kernel checks the lengths.
-        unsafe { panel_dot_neon(x, panel, colsum, acc) };
-        return;
+        DotKernel::NeonSdot => unsafe { panel_dot_neon(x, panel, colsum, acc) },
+        _ => panel_dot_portable(x, panel, acc),
     }
-    let _ = colsum;
-    panel_dot_portable(x, panel, acc)
 }
 
 /// [`panel_dot`] in plain Rust: the reference the fast kernels must equal bit for bit.

@@ -262,24 +262,49 @@ multiversion! {
     }
 }
 
-/// [`panel_impl`] over half-precision weights, with the CPU's conversion instruction where it
-/// has AVX-512 or F16C (the portable bit-twiddling conversion costs more than the bytes it
-/// saves).
-fn panel_f16(x: &[f32], panel: &[u16], y: &mut [f32]) {
-    #[cfg(target_arch = "x86_64")]
-    if y.len() == PANEL && panel.len() >= x.len() * PANEL {
-        if has_avx512() {
-            // SAFETY: the CPU has AVX-512F, and the lengths were checked for the raw loads.
-            unsafe { panel_f16_avx512(x, panel, y) };
-            return;
+/// The kernel of one-row f16 panel products: the one choice both [`panel_f16`] and `choreo
+/// bench` read. The portable bit-twiddling conversion costs more than the bytes it saves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum F16Kernel {
+    /// AVX-512F `vcvtph2ps`.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    Avx512,
+    /// AVX2 + FMA + F16C `vcvtph2ps`.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    F16c,
+    Portable,
+}
+
+impl F16Kernel {
+    #[inline]
+    pub(crate) fn select() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if has_avx512() {
+                return Self::Avx512;
+            }
+            if crate::cpu::has_avx2_f16c() {
+                return Self::F16c;
+            }
         }
-        if crate::cpu::has_avx2_f16c() {
-            // SAFETY: the CPU has AVX2, FMA and F16C, and the lengths were checked.
-            unsafe { panel_f16_avx2(x, panel, y) };
-            return;
-        }
+        Self::Portable
     }
-    panel_f16_portable(x, panel, y)
+}
+
+/// [`panel_impl`] over half-precision weights, in the [`F16Kernel`] the CPU has (full panels).
+fn panel_f16(x: &[f32], panel: &[u16], y: &mut [f32]) {
+    // The fast kernels read whole panels.
+    #[cfg(target_arch = "x86_64")]
+    let full = y.len() == PANEL && panel.len() >= x.len() * PANEL;
+    match F16Kernel::select() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX-512F, and the lengths were checked for the raw loads.
+        F16Kernel::Avx512 if full => unsafe { panel_f16_avx512(x, panel, y) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX2, FMA and F16C, and the lengths were checked.
+        F16Kernel::F16c if full => unsafe { panel_f16_avx2(x, panel, y) },
+        _ => panel_f16_portable(x, panel, y),
+    }
 }
 
 multiversion! {

@@ -127,8 +127,38 @@ multiversion! {
     }
 }
 
-/// [`attend_row_impl`] over a half-precision cache, with the CPU's conversion instruction where
-/// it has AVX-512 and the head width is a multiple of 16, or F16C and a multiple of 8.
+/// The kernel that attends over a half-precision or int8 cache with heads `dk` wide: the
+/// one choice both the dispatch below and `choreo bench` read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum CacheKernel {
+    /// AVX-512F, for head widths that are a multiple of 16.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    Avx512,
+    /// AVX2 + FMA + F16C, for head widths that are a multiple of 8.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    Avx2,
+    Portable,
+}
+
+impl CacheKernel {
+    #[inline]
+    pub(crate) fn select(dk: usize) -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if crate::cpu::has_avx512() && dk.is_multiple_of(16) {
+                return Self::Avx512;
+            }
+            if crate::cpu::has_avx2_f16c() && dk.is_multiple_of(8) {
+                return Self::Avx2;
+            }
+        }
+        let _ = dk;
+        Self::Portable
+    }
+}
+
+/// [`attend_row_impl`] over a half-precision cache, with the CPU's conversion instruction
+/// ([`CacheKernel`]).
 fn attend_row_f16(
     q: &[f32],
     kc: &[u16],
@@ -137,24 +167,22 @@ fn attend_row_f16(
     out: &mut [f32],
     scores: &mut [f32],
 ) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if crate::cpu::has_avx512() && shape.dk.is_multiple_of(16) {
-            // SAFETY: the CPU has AVX-512F; the kernel checks every length it reads.
-            unsafe { super::attention_avx512::attend_row(q, kc, vc, None, shape, out, scores) };
-            return;
-        }
-        if crate::cpu::has_avx2_f16c() && shape.dk.is_multiple_of(8) {
-            // SAFETY: the CPU has AVX2, FMA and F16C; the kernel checks every length it reads.
-            unsafe { super::attention_avx2::attend_row(q, kc, vc, None, shape, out, scores) };
-            return;
-        }
+    match CacheKernel::select(shape.dk) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX-512F; the kernel checks every length it reads.
+        CacheKernel::Avx512 => unsafe {
+            super::attention_avx512::attend_row(q, kc, vc, None, shape, out, scores)
+        },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX2, FMA and F16C; the kernel checks every length it reads.
+        CacheKernel::Avx2 => unsafe {
+            super::attention_avx2::attend_row(q, kc, vc, None, shape, out, scores)
+        },
+        _ => attend_row_f16_portable(q, kc, vc, shape, out, scores),
     }
-    attend_row_f16_portable(q, kc, vc, shape, out, scores)
 }
 
-/// [`attend_row_impl`] over an int8 cache, in AVX-512 where the CPU has it and the head width
-/// is a multiple of 16, else in AVX2 where the head width is a multiple of 8.
+/// [`attend_row_impl`] over an int8 cache, in the [`CacheKernel`] the CPU and head width allow.
 fn attend_row_i8(
     q: &[f32],
     kc: &[i8],
@@ -164,24 +192,19 @@ fn attend_row_i8(
     out: &mut [f32],
     scores: &mut [f32],
 ) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if crate::cpu::has_avx512() && shape.dk.is_multiple_of(16) {
-            // SAFETY: the CPU has AVX-512F; the kernel checks every length it reads.
-            unsafe {
-                super::attention_avx512::attend_row(q, kc, vc, Some(scales), shape, out, scores)
-            };
-            return;
-        }
-        if crate::cpu::has_avx2_f16c() && shape.dk.is_multiple_of(8) {
-            // SAFETY: the CPU has AVX2, FMA and F16C; the kernel checks every length it reads.
-            unsafe {
-                super::attention_avx2::attend_row(q, kc, vc, Some(scales), shape, out, scores)
-            };
-            return;
-        }
+    match CacheKernel::select(shape.dk) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX-512F; the kernel checks every length it reads.
+        CacheKernel::Avx512 => unsafe {
+            super::attention_avx512::attend_row(q, kc, vc, Some(scales), shape, out, scores)
+        },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX2, FMA and F16C; the kernel checks every length it reads.
+        CacheKernel::Avx2 => unsafe {
+            super::attention_avx2::attend_row(q, kc, vc, Some(scales), shape, out, scores)
+        },
+        _ => attend_row_i8_portable(q, kc, vc, scales, shape, out, scores),
     }
-    attend_row_i8_portable(q, kc, vc, scales, shape, out, scores)
 }
 
 multiversion! {

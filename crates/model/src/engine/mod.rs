@@ -14,6 +14,7 @@
 //!   frame and applies the output head.
 
 mod attention;
+pub(crate) use attention::CacheKernel;
 #[cfg(target_arch = "x86_64")]
 mod attention_avx2;
 #[cfg(target_arch = "x86_64")]
