@@ -665,6 +665,20 @@ fn check_count(set: &str, samples: &[Sample]) -> Result<(), EvalError> {
     Ok(())
 }
 
+/// A Markdown table: a blank corner, then `columns`; one row per `(name, cells)`.
+fn push_table(
+    s: &mut String,
+    columns: &[&str],
+    rows: impl Iterator<Item = (String, Vec<Option<f64>>)>,
+) {
+    s.push_str(&format!("| | {} |\n", columns.join(" | ")));
+    s.push_str(&format!("|---|{}\n", "---|".repeat(columns.len())));
+    for (name, cells) in rows {
+        let cells: Vec<String> = cells.into_iter().map(cell).collect();
+        s.push_str(&format!("| {name} | {} |\n", cells.join(" | ")));
+    }
+}
+
 fn cell(v: Option<f64>) -> String {
     match v {
         Some(x) if x.is_finite() => format!("{x:.4}"),
@@ -708,40 +722,61 @@ impl Report {
             self.generated_dances, self.ground_truth_dances, self.seconds_per_dance
         ));
         s.push_str("## Paper metrics (Li et al. 2020, \"Learning to Generate Diverse Dance Motions with Transformer\", §5.1)\n\n");
-        s.push_str("| | Coherence↑ | Authenticity↑ | Beat P↑ | Beat R↑ | Beat F↑ | FID↓ | A-seq-D↑ | I-seq-D↑ | S-music-D↑ |\n");
-        s.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
-        for (name, r) in self.rows() {
-            s.push_str(&format!(
-                "| {name} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
-                cell(Some(r.coherence)),
-                cell(Some(r.authenticity)),
-                cell(Some(r.beat_precision)),
-                cell(Some(r.beat_recall)),
-                cell(Some(r.beat_f)),
-                cell(r.fid),
-                cell(r.a_seq_d),
-                cell(r.i_seq_d),
-                cell(r.s_music_d),
-            ));
-        }
-        s.push_str("\n## AIST++ protocol\n\n");
-        s.push_str(
-            "| | FID_k↓ | FID_g↓ | Div_k↑ | Div_g↑ | BAS (FACT)↑ | BAS (Bailando)↑ | PFC↓ | Bone drift↓ |\n",
+        push_table(
+            &mut s,
+            &[
+                "Coherence↑",
+                "Authenticity↑",
+                "Beat P↑",
+                "Beat R↑",
+                "Beat F↑",
+                "FID↓",
+                "A-seq-D↑",
+                "I-seq-D↑",
+                "S-music-D↑",
+            ],
+            self.rows().into_iter().map(|(name, r)| {
+                let cells = vec![
+                    Some(r.coherence),
+                    Some(r.authenticity),
+                    Some(r.beat_precision),
+                    Some(r.beat_recall),
+                    Some(r.beat_f),
+                    r.fid,
+                    r.a_seq_d,
+                    r.i_seq_d,
+                    r.s_music_d,
+                ];
+                (name, cells)
+            }),
         );
-        s.push_str("|---|---|---|---|---|---|---|---|---|\n");
-        for (name, r) in self.rows() {
-            s.push_str(&format!(
-                "| {name} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
-                cell(Some(r.fid_k)),
-                cell(Some(r.fid_g)),
-                cell(Some(r.div_k)),
-                cell(Some(r.div_g)),
-                cell(Some(r.bas_fact)),
-                cell(Some(r.bas_bailando)),
-                cell(Some(r.pfc)),
-                cell(Some(r.bone_drift)),
-            ));
-        }
+        s.push_str("\n## AIST++ protocol\n\n");
+        push_table(
+            &mut s,
+            &[
+                "FID_k↓",
+                "FID_g↓",
+                "Div_k↑",
+                "Div_g↑",
+                "BAS (FACT)↑",
+                "BAS (Bailando)↑",
+                "PFC↓",
+                "Bone drift↓",
+            ],
+            self.rows().into_iter().map(|(name, r)| {
+                let cells = [
+                    r.fid_k,
+                    r.fid_g,
+                    r.div_k,
+                    r.div_g,
+                    r.bas_fact,
+                    r.bas_bailando,
+                    r.pfc,
+                    r.bone_drift,
+                ];
+                (name, cells.map(Some).to_vec())
+            }),
+        );
         s.push('\n');
         match &self.classifier {
             Some(c) => s.push_str(&format!(
@@ -765,16 +800,18 @@ impl Report {
              drift: mean |bone length / its median over the dance − 1| (0 for rigid bones).\n",
         );
         s.push_str("\n## Feet and path\n\n");
-        s.push_str("| | Foot skating (m/s)↓ | Root travel (m/min) | Jumps per min |\n");
-        s.push_str("|---|---|---|---|\n");
-        for (name, r) in self.rows() {
-            s.push_str(&format!(
-                "| {name} | {} | {} | {} |\n",
-                cell(Some(r.foot_skating)),
-                cell(Some(r.root_travel_per_min)),
-                cell(Some(r.jumps_per_min)),
-            ));
-        }
+        push_table(
+            &mut s,
+            &[
+                "Foot skating (m/s)↓",
+                "Root travel (m/min)",
+                "Jumps per min",
+            ],
+            self.rows().into_iter().map(|(name, r)| {
+                let cells = [r.foot_skating, r.root_travel_per_min, r.jumps_per_min];
+                (name, cells.map(Some).to_vec())
+            }),
+        );
         s.push_str(
             "\nFoot skating: mean horizontal speed of an ankle while it is within 4 cm of the \
              floor (hysteresis to 7 cm), so feet brushing the floor mid-swing count too. Root \
@@ -782,8 +819,6 @@ impl Report {
              both ankles over 10 cm above the floor.\n",
         );
         s.push_str("\n## Music following\n\n");
-        s.push_str("| | BAS (FACT)↑ | BAS (Bailando)↑ | Energy following↑ | Groove alignment↑ |\n");
-        s.push_str("|---|---|---|---|---|\n");
         let mut rows = vec![("Ground truth", self.ground_truth.music_following())];
         if let Some(c) = self.ground_truth_shuffled {
             rows.push(("Ground truth, shuffled music (control)", c));
@@ -796,15 +831,24 @@ impl Report {
             }
             rows.push((spread_name.as_str(), spread.sd.music_following()));
         }
-        for (name, r) in rows {
-            s.push_str(&format!(
-                "| {name} | {} | {} | {} | {} |\n",
-                cell(Some(r.bas_fact)),
-                cell(Some(r.bas_bailando)),
-                cell(Some(r.energy_following)),
-                cell(Some(r.groove_alignment)),
-            ));
-        }
+        push_table(
+            &mut s,
+            &[
+                "BAS (FACT)↑",
+                "BAS (Bailando)↑",
+                "Energy following↑",
+                "Groove alignment↑",
+            ],
+            rows.into_iter().map(|(name, r)| {
+                let cells = [
+                    r.bas_fact,
+                    r.bas_bailando,
+                    r.energy_following,
+                    r.groove_alignment,
+                ];
+                (name.to_string(), cells.map(Some).to_vec())
+            }),
+        );
         s.push_str(
             "\nEnergy following: Pearson r between the mean joint speed and the music's loudness \
              (MFCC 0), both smoothed by a Gaussian of 2 s FWHM. Groove alignment: BAS (FACT) of \
