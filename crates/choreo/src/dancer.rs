@@ -90,9 +90,10 @@ impl Default for DanceOptions {
     }
 }
 
-/// `motion` moved along the path its planted feet imply (`choreo_motion::path`). Applied to an
-/// already anchored motion it finds the same path, so it can run again after a step that moves
-/// the feet a little.
+/// `motion` moved along the path its planted feet imply (`choreo_motion::path`), without the
+/// kept flights or a radius: the path before the retiming. Applied to an already anchored
+/// motion it finds the same path, so `infer_path` can run again after the steps that move the
+/// feet a little.
 pub(crate) fn anchor(motion: &Motion, params: &PathParams) -> Result<Motion, ChoreoError> {
     Ok(choreo_motion::path::anchor_path(motion, params)
         .map_err(choreo_data::DataError::from)?
@@ -475,10 +476,8 @@ impl Dancer {
             if anchored {
                 // Jumps keep their flight; then the path again, within the formation's
                 // radius: the warp and the rigid fit move the feet a little.
-                motion = choreo_motion::path::keep_flight(&motion)
-                    .map_err(choreo_data::DataError::from)?
-                    .0;
-                motion = anchor(&motion, &path)?;
+                motion = choreo_motion::path::infer_path(&motion, &path)
+                    .map_err(choreo_data::DataError::from)?;
             }
             dances.motions.push(motion);
         }

@@ -331,10 +331,8 @@ fn generate_all(
             }
             if anchored {
                 // As `choreo generate` does: jumps keep their flight, then the path again.
-                motion = choreo_motion::path::keep_flight(&motion)
-                    .map_err(choreo_data::DataError::from)?
-                    .0;
-                motion = anchor(&motion, &PathParams::default())?;
+                motion = choreo_motion::path::infer_path(&motion, &PathParams::default())
+                    .map_err(choreo_data::DataError::from)?;
             }
             generated.push(Sample {
                 key: key.clone(),

@@ -81,15 +81,6 @@ impl Contacts {
     pub fn foot(&self, foot: usize) -> &[bool] {
         if foot == 0 { &self.left } else { &self.right }
     }
-
-    /// Frames with neither foot on the floor.
-    pub fn airborne(&self) -> Vec<bool> {
-        self.left
-            .iter()
-            .zip(&self.right)
-            .map(|(&l, &r)| !l && !r)
-            .collect()
-    }
 }
 
 /// The ankle joints, left then right, in the order [`Contacts::foot`] numbers them.
@@ -112,7 +103,11 @@ pub fn detect(
     params: &ContactParams,
     speed: Speed,
 ) -> Result<Contacts, MotionError> {
-    let floor = floor_height(motion)?;
+    Ok(detect_above(motion, floor_height(motion)?, params, speed))
+}
+
+/// [`detect`] over a floor at height `floor` (from [`floor_height`], which checks the motion).
+fn detect_above(motion: &Motion, floor: f32, params: &ContactParams, speed: Speed) -> Contacts {
     let fps = motion.fps().get() as f32;
     let n = motion.num_frames();
     let mut feet = [Vec::with_capacity(n), Vec::with_capacity(n)];
@@ -134,7 +129,7 @@ pub fn detect(
         drop_short(flags, params.min_frames);
     }
     let [left, right] = feet;
-    Ok(Contacts { left, right })
+    Contacts { left, right }
 }
 
 /// The shortest flight that counts as a jump, seconds (3 frames at 24 fps).
@@ -153,7 +148,8 @@ pub struct FootStats {
 
 /// [`FootStats`] of one H36M motion with the default thresholds.
 pub fn foot_stats(motion: &Motion) -> Result<FootStats, MotionError> {
-    let contacts = detect(motion, &ContactParams::default(), Speed::Ignore)?;
+    let floor = floor_height(motion)?;
+    let contacts = detect_above(motion, floor, &ContactParams::default(), Speed::Ignore);
     let fps = motion.fps().get();
     let (mut sum, mut count) = (0.0f64, 0usize);
     for (foot, &joint) in FEET.iter().enumerate() {
@@ -173,7 +169,6 @@ pub fn foot_stats(motion: &Motion) -> Result<FootStats, MotionError> {
         travel += f64::from((b[0] - a[0]).hypot(b[2] - a[2]));
     }
     let min_flight = (MIN_FLIGHT_S * fps).round().max(1.0) as usize;
-    let floor = floor_height(motion)?;
     let flying: Vec<bool> = motion
         .frames()
         .map(|f| f[LANKLE][1].min(f[RANKLE][1]) - floor > JUMP_CLEARANCE_M)
@@ -202,18 +197,9 @@ pub fn horizontal_speed(motion: &Motion, joint: usize, t: usize, fps: f32) -> f3
 
 /// Clears runs of `true` shorter than `min` frames.
 fn drop_short(flags: &mut [bool], min: usize) {
-    let mut t = 0;
-    while t < flags.len() {
-        if !flags[t] {
-            t += 1;
-            continue;
-        }
-        let start = t;
-        while t < flags.len() && flags[t] {
-            t += 1;
-        }
-        if t - start < min {
-            flags[start..t].iter_mut().for_each(|f| *f = false);
+    for span in spans(flags) {
+        if span.len() < min {
+            flags[span].fill(false);
         }
     }
 }
@@ -285,7 +271,6 @@ mod tests {
         assert_eq!(c.left, want);
         assert!(c.right.iter().all(|&d| d));
         assert_eq!(spans(&c.left), vec![0..3, 5..7]);
-        assert!(c.airborne().iter().all(|&a| !a));
     }
 
     #[test]

@@ -34,7 +34,7 @@ pub struct ConvertOptions {
     /// Resample to this frame rate ([`resample::resample`], Catmull-Rom; the paper uses 24).
     pub fps: Option<Fps>,
     /// Move the root along the path the planted feet imply, hold those feet still and keep
-    /// jumps in the air ([`path::keep_flight`], [`path::anchor_path`]): what `choreo generate`
+    /// jumps in the air ([`path::infer_path`]): what `choreo generate`
     /// does to a dance sampled on one spot. Needs the H36M skeleton.
     pub anchor_feet: bool,
 }
@@ -202,10 +202,7 @@ pub fn convert(
     }
     if opts.anchor_feet {
         on_step(ConvertStep::Anchor);
-        m = path::keep_flight(&m)
-            .and_then(|(m, _)| path::anchor_path(&m, &path::PathParams::default()))
-            .map_err(ConvertError::Anchor)?
-            .0;
+        m = path::infer_path(&m, &path::PathParams::default()).map_err(ConvertError::Anchor)?;
     }
     on_step(ConvertStep::Write(output));
     io::write(output, &m).map_err(|source| ConvertError::Write {
@@ -285,21 +282,7 @@ mod tests {
         let m =
             retarget::to_h36m(&io::read(&choreo_testdata::path("bvh/01_03.bvh")).unwrap()).unwrap();
         let m = resample::resample(&m, Fps::new(24.0).unwrap());
-        let start = m.frame(0)[0];
-        let j = m.num_joints();
-        let mut pos = m.positions().to_vec();
-        for t in 0..m.num_frames() {
-            let r = m.frame(t)[0];
-            for p in &mut pos[t * j..(t + 1) * j] {
-                p[0] += start[0] - r[0];
-                p[2] += start[2] - r[2];
-            }
-        }
-        io::write(
-            &spot,
-            &Motion::new(m.fps(), m.skeleton().clone(), pos).unwrap(),
-        )
-        .unwrap();
+        io::write(&spot, &path::on_one_spot(&m).unwrap()).unwrap();
         let out = dir.path().join("anchored.npz");
         let opts = ConvertOptions {
             anchor_feet: true,

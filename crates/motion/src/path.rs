@@ -287,6 +287,13 @@ pub fn keep_flight(motion: &Motion) -> Result<(Motion, usize), MotionError> {
     ))
 }
 
+/// The whole path of a dance sampled on one spot: its jumps kept in the air ([`keep_flight`]),
+/// then its root anchored on the planted feet ([`anchor_path`]).
+pub fn infer_path(motion: &Motion, params: &PathParams) -> Result<Motion, MotionError> {
+    let (flown, _) = keep_flight(motion)?;
+    Ok(anchor_path(&flown, params)?.0)
+}
+
 /// Root trajectory error of a path inference on captured motion whose root path is known.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrajectoryError {
@@ -348,17 +355,7 @@ pub fn trajectory_error(
 fn guessed_root(clip: &Motion, guess: PathGuess) -> Result<Vec<[f32; 2]>, MotionError> {
     let n = clip.num_frames();
     let start = clip.frame(0)[HIP];
-    // Put the root on one spot, as a sampler's output has it.
-    let joints = clip.num_joints();
-    let mut positions = clip.positions().to_vec();
-    for t in 0..n {
-        let r = clip.frame(t)[HIP];
-        for p in &mut positions[t * joints..(t + 1) * joints] {
-            p[0] += start[0] - r[0];
-            p[2] += start[2] - r[2];
-        }
-    }
-    let fixed = Motion::new(clip.fps(), clip.skeleton().clone(), positions)?;
+    let fixed = on_one_spot(clip)?;
     Ok(match guess {
         PathGuess::Fixed => vec![[start[0], start[2]]; n],
         PathGuess::ConstantVelocity { forward, sideways } => {
@@ -379,6 +376,24 @@ fn guessed_root(clip: &Motion, guess: PathGuess) -> Result<Vec<[f32; 2]>, Motion
             moved.frames().map(|f| [f[HIP][0], f[HIP][2]]).collect()
         }
     })
+}
+
+/// `motion` with its root held on the first frame's horizontal spot and every joint moved
+/// with it, as the sampler makes dances: the inverse of [`anchor_path`] on captured motion.
+pub fn on_one_spot(motion: &Motion) -> Result<Motion, MotionError> {
+    let joints = motion.num_joints();
+    let Some(start) = motion.frames().next().map(|f| f[HIP]) else {
+        return Ok(motion.clone());
+    };
+    let mut positions = motion.positions().to_vec();
+    for (frame, moved) in motion.frames().zip(positions.chunks_exact_mut(joints)) {
+        let (dx, dz) = (start[0] - frame[HIP][0], start[2] - frame[HIP][2]);
+        for p in moved {
+            p[0] += dx;
+            p[2] += dz;
+        }
+    }
+    Motion::new(motion.fps(), motion.skeleton().clone(), positions)
 }
 
 /// The body's horizontal facing direction and its left at frame `t`: the pelvis's left-right

@@ -167,7 +167,6 @@ fn feet(motion: &Motion) -> Option<FootStats> {
     if motion.skeleton().is_h36m() {
         return foot_stats(motion).ok();
     }
-    retarget::table_for(motion.skeleton())?;
     foot_stats(&retarget::to_h36m(motion).ok()?).ok()
 }
 

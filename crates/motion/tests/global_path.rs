@@ -3,9 +3,9 @@
 //! spot as a sampled dance is, how well is the true root path recovered, against a fixed root
 //! and a constant mean velocity fitted on the other clips?
 
-use choreo_motion::contact::{self, ContactParams, Speed};
+use choreo_motion::contact;
 use choreo_motion::path::{self, PathGuess, PathParams};
-use choreo_motion::{Fps, Motion, filter, h36m, io, resample, retarget};
+use choreo_motion::{Fps, Motion, filter, io, resample, retarget};
 
 /// Every clip as the corpus prepares it: H36M, HP-filtered (lambda 1), 24 fps.
 fn clips() -> Vec<(String, Motion)> {
@@ -27,36 +27,9 @@ fn clips() -> Vec<(String, Motion)> {
         .collect()
 }
 
-/// The clip with its root held on the first frame's spot, as the sampler makes dances.
-fn on_one_spot(m: &Motion) -> Motion {
-    let start = m.frame(0)[h36m::HIP];
-    let j = m.num_joints();
-    let mut pos = m.positions().to_vec();
-    for t in 0..m.num_frames() {
-        let r = m.frame(t)[h36m::HIP];
-        for p in &mut pos[t * j..(t + 1) * j] {
-            p[0] += start[0] - r[0];
-            p[2] += start[2] - r[2];
-        }
-    }
-    Motion::new(m.fps(), m.skeleton().clone(), pos).unwrap()
-}
-
-/// Mean horizontal speed (m/s) of the ankles over the frames where they are on the floor by the
-/// height test alone.
-fn skating(m: &Motion) -> f32 {
-    let c = contact::detect(m, &ContactParams::default(), Speed::Ignore).unwrap();
-    let fps = m.fps().get() as f32;
-    let (mut sum, mut count) = (0.0, 0);
-    for (foot, &joint) in contact::FEET.iter().enumerate() {
-        for (t, &down) in c.foot(foot).iter().enumerate() {
-            if down {
-                sum += contact::horizontal_speed(m, joint, t, fps);
-                count += 1;
-            }
-        }
-    }
-    if count == 0 { 0.0 } else { sum / count as f32 }
+/// Mean horizontal speed (m/s) of the ankles while they are on the floor by height alone.
+fn skating(m: &Motion) -> f64 {
+    contact::foot_stats(m).unwrap().foot_skating
 }
 
 #[test]
@@ -84,7 +57,7 @@ fn the_anchored_path_recovers_real_root_motion_better_than_a_fixed_root_or_a_mea
             PathGuess::Anchored(PathParams::default()),
         ]
         .map(|g| path::trajectory_error(m, g, w).unwrap().mean_m);
-        let spot = on_one_spot(m);
+        let spot = path::on_one_spot(m).unwrap();
         let (anchored, _) = path::anchor_path(&spot, &PathParams::default()).unwrap();
         println!(
             "{name:<28} {:>6} {:>8.3} {:>8.3} {:>8.3}   {:.3} -> {:.3} ({:.3})",
