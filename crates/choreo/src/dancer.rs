@@ -14,12 +14,14 @@ use std::path::{Path, PathBuf};
 use choreo_audio::{BeatTracker, FeatureConfig, FileAnalysis, NormalizeConfig, SongFeatures};
 use choreo_data::prep::Preprocessing;
 use choreo_data::retime::{RetimeParams, beat_sync};
+use choreo_data::song_cues::song_level;
 use choreo_model::{
     BoneConstraint, Checkpoint, GenerateRequest, PrecisionChoice, PrecisionPolicy, Sampler,
 };
 use choreo_motion::Motion;
 use choreo_motion::path::PathParams;
 
+use crate::sampling::SamplingDefaults;
 use crate::{ChoreoError, ModelSource};
 
 /// Most dancers one call samples together (memory grows with the batch).
@@ -294,6 +296,7 @@ pub struct Dancer {
     prep: Preprocessing,
     sampler: Sampler,
     precision: PrecisionChoice,
+    sampling: SamplingDefaults,
     dir: PathBuf,
 }
 
@@ -316,6 +319,12 @@ impl Dancer {
                 source,
             }
         })?;
+        prep.check_music_dims(checkpoint.config.mfcc_dims)
+            .map_err(|source| ChoreoError::Preprocessing {
+                path: dir.clone(),
+                source,
+            })?;
+        let sampling = SamplingDefaults::load(&dir)?;
         let precision = choreo_model::precision_choice::choose(&checkpoint, precision.into())?;
         let sampler = Sampler::with_precision(&checkpoint, precision.precision)?;
         Ok(Dancer {
@@ -323,8 +332,15 @@ impl Dancer {
             prep,
             sampler,
             precision,
+            sampling,
             dir,
         })
+    }
+
+    /// How the model folder says it is meant to be sampled (`sampling.json`; its defaults when
+    /// it has none).
+    pub fn sampling(&self) -> SamplingDefaults {
+        self.sampling
     }
 
     /// The sampler's number format, and why it was chosen.
@@ -410,12 +426,19 @@ impl Dancer {
         if frames < 2 {
             return Err(ChoreoError::TooShort { frames, fps });
         }
-        let mfcc26: Vec<[f32; 26]> = (0..frames).map(|k| song.mfcc26(k)).collect();
+        let mut mfcc26: Vec<[f32; 26]> = (0..song.num_frames).map(|k| song.mfcc26(k)).collect();
+        // Ranked over the whole song, as the corpus ranks it, before `--seconds` cuts it.
+        let level = if self.prep.song_level {
+            song_level(&mfcc26, fps)
+        } else {
+            Vec::new()
+        };
+        mfcc26.truncate(frames);
         let mut beats = song.beat_flags();
         beats.resize(frames, false);
         let request = GenerateRequest {
             seed_tokens: self.prep.seed_tokens(opts.seed as usize),
-            mfcc: self.prep.normalise_mfcc(&mfcc26),
+            mfcc: self.prep.normalise_mfcc(&mfcc26, &level),
             beats,
             frames,
             dancers: opts.dancers,

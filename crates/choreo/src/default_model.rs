@@ -26,7 +26,7 @@ impl ModelSource {
 }
 
 /// The default model's files.
-const EMBEDDED: [(&str, &[u8]); 3] = [
+const EMBEDDED: [(&str, &[u8]); 4] = [
     (
         "config.json",
         include_bytes!("../../../models/default/config.json"),
@@ -38,6 +38,10 @@ const EMBEDDED: [(&str, &[u8]); 3] = [
     (
         "weights.safetensors",
         include_bytes!("../../../models/default/weights.safetensors"),
+    ),
+    (
+        "sampling.json",
+        include_bytes!("../../../models/default/sampling.json"),
     ),
 ];
 

@@ -104,6 +104,14 @@ pub enum ChoreoError {
         /// Windows it holds.
         windows: usize,
     },
+    /// A model folder's settings file could not be read or written, or holds a bad value.
+    #[error("{path}: {message}")]
+    ModelFile {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
     /// A training recipe (TOML) could not be read or does not describe a run.
     #[error("{path}: {message}")]
     Recipe {

@@ -38,6 +38,7 @@ pub mod output;
 pub mod preview;
 #[cfg(feature = "train")]
 pub mod recipe;
+pub mod sampling;
 mod sequences;
 #[cfg(feature = "train")]
 pub mod style;

@@ -12,6 +12,7 @@ use choreo_model::{Checkpoint, Sequence, TsmtConfig};
 use choreo_train::train::{TrainConfig, TrainProgress, TrainSummary, train};
 use serde::Deserialize;
 
+use crate::sampling::SamplingDefaults;
 use crate::{ChoreoError, sequences};
 
 /// A training recipe as read from its TOML file.
@@ -34,6 +35,9 @@ pub struct RecipeFile {
     /// Training settings.
     #[serde(default)]
     pub train: TrainConfig,
+    /// How the exported model is meant to be sampled (written to its `sampling.json`).
+    #[serde(default)]
+    pub sampling: Option<SamplingDefaults>,
 }
 
 fn default_preset() -> String {
@@ -96,7 +100,7 @@ impl TrainRecipe {
             path: self.file.corpus.clone(),
             source,
         })?;
-        let prep = Preprocessing::fit(&corpus)?;
+        let prep = Preprocessing::fit(&corpus)?.for_music_dims(self.model.mfcc_dims)?;
         let train = sequences(&prep, corpus.windows(Split::Train))?;
         let val = sequences(&prep, corpus.windows(Split::Test))?;
         Ok(PreparedRun {
@@ -195,8 +199,13 @@ impl PreparedRun<'_> {
 }
 
 /// Writes the run's latest weights, config and preprocessing (no optimizer state) to `dir`,
-/// for `choreo generate --model DIR`; returns the exported checkpoint.
-pub fn export_model(run_dir: &Path, dir: &Path) -> Result<Checkpoint, ChoreoError> {
+/// for `choreo generate --model DIR`, with the recipe's sampling settings (a stale
+/// `sampling.json` is removed when it has none); returns the exported checkpoint.
+pub fn export_model(
+    run_dir: &Path,
+    dir: &Path,
+    sampling: Option<&SamplingDefaults>,
+) -> Result<Checkpoint, ChoreoError> {
     let ck = Checkpoint::load(run_dir).map_err(|source| ChoreoError::LoadModel {
         path: run_dir.to_path_buf(),
         source,
@@ -206,6 +215,22 @@ pub fn export_model(run_dir: &Path, dir: &Path) -> Result<Checkpoint, ChoreoErro
         source,
     })?;
     ck.save_final(dir)?;
+    match sampling {
+        Some(s) => s.save(dir)?,
+        None => {
+            let stale = dir.join(crate::sampling::FILE);
+            match std::fs::remove_file(&stale) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => {
+                    return Err(ChoreoError::ModelFile {
+                        path: stale,
+                        message: e.to_string(),
+                    });
+                }
+            }
+        }
+    }
     Ok(ck)
 }
 
@@ -308,11 +333,16 @@ mod tests {
             ("default-stage1.toml", "train-stage1.toml"),
             ("default-stage2.toml", "train-stage2.toml"),
             ("default-stage3.toml", "train-stage3.toml"),
+            ("default-stage4.toml", "train-stage4.toml"),
             ("default.toml", "train.toml"),
         ] {
             let a = std::fs::read_to_string(root.join("configs").join(config)).unwrap();
             let b = std::fs::read_to_string(root.join("models/default").join(copy)).unwrap();
             assert_eq!(a, b, "configs/{config} and models/default/{copy} differ");
         }
+        // The shipped model is sampled as its recipe says.
+        let recipe = TrainRecipe::load(&root.join("configs/default.toml")).unwrap();
+        let shipped = SamplingDefaults::load(&root.join("models/default")).unwrap();
+        assert_eq!(recipe.file.sampling.unwrap_or_default(), shipped);
     }
 }

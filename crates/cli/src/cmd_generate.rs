@@ -96,9 +96,10 @@ pub struct Args {
     /// logits with the music and u those without it. 1 samples the model as trained; above 1
     /// the dance follows the music more than the model does by itself (EDGE uses 2), at twice
     /// the sampling cost. It needs a model trained with `music_dropout`, as the shipped model
-    /// was; the default is 1 because guidance 2 roughens its raw samples (see its model card).
-    #[arg(long, default_value_t = 1.0)]
-    music_guidance: f32,
+    /// was. Default: what the model folder's `sampling.json` recommends (3 for the shipped
+    /// model, measured in its model card), else 1.
+    #[arg(long)]
+    music_guidance: Option<f32>,
     /// Beat tracker: `librosa` (what the shipped model was trained with) or `learned` (choreo's
     /// beat network; fewer tempo-octave and off-beat errors, see `choreo audio beats --help`).
     /// The beats feed the model and the retiming onto the music.
@@ -170,7 +171,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         beat_sync: !args.no_beat_sync,
         rigid: !args.no_rigid,
         bones: args.bones.options(choreo::BoneOptions::default().tolerance),
-        music_guidance: args.music_guidance,
+        music_guidance: args.music_guidance.unwrap_or(1.0),
         path: args.path.into(),
         spacing_m: args.spacing,
         stage: args.stage,
@@ -192,6 +193,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .clone()
         .map_or(ModelSource::Default, ModelSource::Dir);
     let dancer = Dancer::load(&source, args.precision.policy())?;
+    let opts = DanceOptions {
+        music_guidance: args
+            .music_guidance
+            .unwrap_or(dancer.sampling().music_guidance),
+        ..opts
+    };
+    opts.validate()?;
 
     let bar = bar(
         1000,
@@ -254,9 +262,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     let (n, frames, fps) = (opts.dancers, dances.frames, dancer.fps());
+    let guidance = if opts.music_guidance == 1.0 {
+        String::new()
+    } else {
+        format!(", music guidance {}", opts.music_guidance)
+    };
     println!(
         "{n} dancer{} x {frames} frames at {fps} fps ({:.1} s), {beat_note}; {:.1} s wall \
-         (music {analysed_s:.1} s, sampling {sampled_s:.1} s in {:?})",
+         (music {analysed_s:.1} s, sampling {sampled_s:.1} s in {:?}{guidance})",
         if n == 1 { "" } else { "s" },
         frames as f64 / fps,
         started.elapsed().as_secs_f64(),

@@ -50,7 +50,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let Some(dir) = export_dir else {
             bail!("--export-only needs --export DIR or `export` in the config");
         };
-        return export(&recipe.file.run_dir, &dir);
+        return export(&recipe, &dir);
     }
     let corpus = &recipe.file.corpus;
     let run = recipe.prepare().map_err(|e| match e {
@@ -95,13 +95,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         summary.checkpoint.display()
     );
     if let Some(dir) = export_dir {
-        export(&recipe.file.run_dir, &dir)?;
+        export(&recipe, &dir)?;
     }
     Ok(())
 }
 
-fn export(run_dir: &Path, dir: &Path) -> anyhow::Result<()> {
-    let ck = export_model(run_dir, dir)?;
+fn export(recipe: &TrainRecipe, dir: &Path) -> anyhow::Result<()> {
+    let run_dir = &recipe.file.run_dir;
+    let ck = export_model(run_dir, dir, recipe.file.sampling.as_ref())?;
     println!(
         "exported {} ({} parameters) to {}",
         run_dir.display(),

@@ -19,10 +19,11 @@ fn reduced_precisions_predict_what_f32_predicts() {
     let prep = Preprocessing::from_json(&ck.preprocessing).unwrap();
     let song = choreo_audio::analyze_file(&root.join("assets/sample-song.flac"), 24.0).unwrap();
     assert!(song.num_frames >= FRAMES);
-    let mfcc26: Vec<[f32; 26]> = (0..FRAMES).map(|k| song.mfcc26(k)).collect();
+    let whole: Vec<[f32; 26]> = (0..song.num_frames).map(|k| song.mfcc26(k)).collect();
+    let level = choreo_data::song_cues::song_level(&whole, 24.0);
     let mut beats = song.beat_flags();
     beats.resize(FRAMES, false);
-    let mfcc = prep.normalise_mfcc(&mfcc26);
+    let mfcc = prep.normalise_mfcc(&whole[..FRAMES], &level);
     let f32 = Sampler::with_precision(&ck, Precision::F32).unwrap();
     let request = GenerateRequest {
         seed_tokens: prep.seed_tokens(1),

@@ -21,7 +21,7 @@
 use crate::DataError;
 use crate::facing::{rotate_y, wrap_angle, yaw};
 use crate::graph::{JOINTS, MoveLibrary, frame_at};
-use crate::song_cues::{half_beat_grid, loudness_rank};
+use crate::song_cues::{LEVEL_SMOOTH_SECONDS, half_beat_grid, loudness_rank};
 use crate::warp::{WarpLimits, render, warp_factors};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -70,7 +70,7 @@ impl Default for ChoreoParams {
             repeat_penalty_m: 0.03,
             memory: 6,
             intensity_weight_m: 0.3,
-            loudness_smooth_seconds: 0.5,
+            loudness_smooth_seconds: LEVEL_SMOOTH_SECONDS,
         }
     }
 }

@@ -1,5 +1,6 @@
 //! The paired corpus on disk: `manifest.json` (provenance of every song and window) plus
-//! `windows.npz` (`positions` f32 [N, W, 17, 3], `mfcc` f32 [N, W, 26], `beats` u8 [N, W]).
+//! `windows.npz` (`positions` f32 [N, W, 17, 3], `mfcc` f32 [N, W, 26], `beats` u8 [N, W],
+//! `level` f32 [N, W]: the [song-level loudness](crate::song_cues::song_level)).
 //!
 //! Windows are [`WINDOW`] = 480 frames (20 s at 24 fps, the model's context) with a
 //! [`HOP`] = 240-frame hop (50% overlap); a song's last window is aligned to its end so no tail
@@ -9,6 +10,7 @@
 
 use crate::DataError;
 use crate::choreograph::{Choreography, Placement};
+use crate::song_cues::song_level;
 use choreo_motion::{Fps, Motion, Skeleton};
 use npyz::WriterBuilder;
 use serde::{Deserialize, Serialize};
@@ -45,6 +47,9 @@ pub struct Window {
     pub mfcc: Vec<[f32; 26]>,
     /// Music beat on this frame.
     pub beats: Vec<bool>,
+    /// The [song-level loudness](crate::song_cues::song_level) of each frame, ranked over the
+    /// whole song (which the window alone cannot tell).
+    pub level: Vec<f32>,
     /// Style label of the move pool the dance was made from.
     pub style: String,
 }
@@ -206,6 +211,7 @@ impl Corpus {
         let mut song_entries = Vec::new();
         for song in songs {
             let frames = song.dance.frames.min(song.music.mfcc.len());
+            let level = song_level(&song.music.mfcc, FPS);
             let mut flags = vec![false; frames];
             for &b in &song.music.beat_frames {
                 if let Some(f) = flags.get_mut(b) {
@@ -245,6 +251,7 @@ impl Corpus {
                     positions: song.dance.positions[start * JOINTS..end * JOINTS].to_vec(),
                     mfcc: song.music.mfcc[start..end].to_vec(),
                     beats: flags[start..end].to_vec(),
+                    level: level[start..end].to_vec(),
                     style: song.style.clone(),
                 });
             }
@@ -338,6 +345,17 @@ impl Corpus {
             }
             a.finish()?;
         }
+        {
+            let mut a = npz
+                .array::<f32>("level", crate::npz_entry())?
+                .default_dtype()
+                .shape(&[n, w])
+                .begin_nd()?;
+            for win in &self.windows {
+                a.extend(win.level.iter().copied())?;
+            }
+            a.finish()?;
+        }
         let mut inner = npz.zip_writer().finish().map_err(std::io::Error::other)?;
         std::io::Write::flush(&mut inner)
     }
@@ -358,14 +376,42 @@ impl Corpus {
         let positions: Vec<f32> = read_array(&mut npz, &npz_path, "positions", &[n, w, JOINTS, 3])?;
         let mfcc: Vec<f32> = read_array(&mut npz, &npz_path, "mfcc", &[n, w, 26])?;
         let beats: Vec<u8> = read_array(&mut npz, &npz_path, "beats", &[n, w])?;
+        // Corpora built before the song-level loudness lack the array; say how to get it.
+        let has_level = npz
+            .by_name("level")
+            .map_err(|e| DataError::io(&npz_path, e))?
+            .is_some();
+        if !has_level {
+            return Err(DataError::corrupt(
+                &npz_path,
+                "has no array `level` (the song-level loudness): the corpus predates it; \
+                 rebuild it with `choreo data build`",
+            ));
+        }
+        let level: Vec<f32> = read_array(&mut npz, &npz_path, "level", &[n, w])?;
+        let level_bound = 3f32.sqrt() + 1e-4;
         let mut windows = Vec::with_capacity(n);
         for (i, entry) in manifest.windows.iter().enumerate() {
             let p = &positions[i * w * JOINTS * 3..(i + 1) * w * JOINTS * 3];
             let m = &mfcc[i * w * 26..(i + 1) * w * 26];
+            let l = &level[i * w..(i + 1) * w];
             if let Some(bad) = p.iter().chain(m).position(|v| !v.is_finite()) {
                 return Err(DataError::corrupt(
                     &npz_path,
                     format!("window {i} holds a non-finite value (element {bad})"),
+                ));
+            }
+            if let Some(bad) = l
+                .iter()
+                .position(|v| !v.is_finite() || v.abs() > level_bound)
+            {
+                return Err(DataError::corrupt(
+                    &npz_path,
+                    format!(
+                        "array `level`, window {i}, frame {bad}: {} is outside the rank's range \
+                         ±√3",
+                        l[bad]
+                    ),
                 ));
             }
             windows.push(Window {
@@ -377,6 +423,7 @@ impl Corpus {
                     .map(|c| std::array::from_fn(|k| c[k]))
                     .collect(),
                 beats: beats[i * w..(i + 1) * w].iter().map(|&b| b != 0).collect(),
+                level: l.to_vec(),
                 style: entry.style.clone(),
             });
         }
@@ -516,5 +563,62 @@ mod tests {
         std::fs::write(dir.path().join(MANIFEST), b"{not json").unwrap();
         let err = Corpus::load(dir.path()).unwrap_err();
         assert!(err.to_string().contains("JSON"), "{err}");
+    }
+
+    #[test]
+    fn the_song_level_is_ranked_over_the_whole_song_and_checked_on_load() {
+        let dir = tempfile::tempdir().unwrap();
+        // MFCC 0 rises through the song, so the level rises too, and the tail window (frames
+        // 520-999) holds the song's loudest frames, which it could not know from its own music.
+        let mut corpus = Corpus::from_songs(&[song("a", 1000, Split::Train)], 0, vec![]);
+        let whole = song_level(&song("a", 1000, Split::Train).music.mfcc, FPS);
+        for (w, e) in corpus.all_windows().iter().zip(&corpus.manifest.windows) {
+            assert_eq!(w.level, whole[e.start_frame..e.start_frame + WINDOW]);
+        }
+        let first = &corpus.all_windows()[0];
+        assert!(first.level[0] < -1.7 && first.level[479] < 0.3);
+        let tail = corpus.all_windows().last().unwrap();
+        assert!(tail.level[479] > 1.7);
+        // A level outside the rank's range names the array, window and frame.
+        corpus.windows[1].level[7] = 2.5;
+        corpus.save(dir.path()).unwrap();
+        let err = Corpus::load(dir.path()).unwrap_err().to_string();
+        assert!(err.contains("`level`, window 1, frame 7"), "{err}");
+        // A corpus from before the level says how to get one.
+        let npz = dir.path().join(WINDOWS);
+        let file = std::fs::File::create(&npz).unwrap();
+        let mut w = npyz::npz::NpzWriter::new(std::io::BufWriter::new(file));
+        let n = corpus.windows.len() as u64;
+        for (name, shape, len) in [
+            ("positions", vec![n, 480, 17, 3], n as usize * 480 * 51),
+            ("mfcc", vec![n, 480, 26], n as usize * 480 * 26),
+        ] {
+            let mut a = w
+                .array::<f32>(name, crate::npz_entry())
+                .unwrap()
+                .default_dtype()
+                .shape(&shape)
+                .begin_nd()
+                .unwrap();
+            a.extend(std::iter::repeat_n(0f32, len)).unwrap();
+            a.finish().unwrap();
+        }
+        let mut a = w
+            .array::<u8>("beats", crate::npz_entry())
+            .unwrap()
+            .default_dtype()
+            .shape(&[n, 480])
+            .begin_nd()
+            .unwrap();
+        a.extend(std::iter::repeat_n(0u8, n as usize * 480))
+            .unwrap();
+        a.finish().unwrap();
+        let mut inner = w.zip_writer().finish().unwrap();
+        std::io::Write::flush(&mut inner).unwrap();
+        let err = Corpus::load(dir.path()).unwrap_err().to_string();
+        assert!(
+            err.contains("no array `level`") && err.contains("choreo data build"),
+            "{err}"
+        );
     }
 }

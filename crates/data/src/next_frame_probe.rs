@@ -230,6 +230,7 @@ mod tests {
                 .map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0)))
                 .collect(),
             beats,
+            level: vec![0.0; frames],
             style: "dance".into(),
         }
     }

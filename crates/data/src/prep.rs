@@ -45,7 +45,17 @@ pub struct Preprocessing {
     /// Minutes of training and held-out music in the corpus the model was fitted on.
     pub corpus_train_minutes: f64,
     pub corpus_test_minutes: f64,
+    /// Whether the model's audio input ends with the [song-level
+    /// loudness](crate::song_cues::song_level) ([`MUSIC_DIMS_WITH_LEVEL`] wide instead of
+    /// [`MUSIC_DIMS`]). Models from before it have none.
+    #[serde(default)]
+    pub song_level: bool,
 }
+
+/// Width of the model's audio input per frame: 13 MFCC + 13 deltas.
+pub const MUSIC_DIMS: usize = 26;
+/// The same plus the song-level loudness.
+pub const MUSIC_DIMS_WITH_LEVEL: usize = MUSIC_DIMS + 1;
 
 /// The skeleton as the model's tokens see it, for the sampler's bone-length constraint.
 #[derive(Debug, Clone, PartialEq)]
@@ -60,7 +70,8 @@ pub struct BoneReference {
     pub lengths: Vec<f32>,
 }
 
-/// One window as model arrays: `tokens` T*48, `mfcc` T*26 normalised, `beats` T.
+/// One window as model arrays: `tokens` T*48, `mfcc` T*[`Preprocessing::music_dims`]
+/// normalised, `beats` T.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Encoded {
     pub tokens: Vec<u16>,
@@ -134,7 +145,53 @@ impl Preprocessing {
             seed_poses: seeds,
             corpus_train_minutes: corpus.manifest.minutes(Some(Split::Train)),
             corpus_test_minutes: corpus.manifest.minutes(Some(Split::Test)),
+            song_level: false,
         })
+    }
+
+    /// The preprocessing for a model whose audio input is `dims` wide: [`MUSIC_DIMS`] without
+    /// the song-level loudness, [`MUSIC_DIMS_WITH_LEVEL`] with it.
+    pub fn for_music_dims(self, dims: usize) -> Result<Self, DataError> {
+        let song_level = match dims {
+            MUSIC_DIMS => false,
+            MUSIC_DIMS_WITH_LEVEL => true,
+            _ => {
+                return Err(DataError::corrupt(
+                    "config.json",
+                    format!(
+                        "mfcc_dims {dims}: the audio input is {MUSIC_DIMS} (MFCC and deltas) or \
+                         {MUSIC_DIMS_WITH_LEVEL} (with the song-level loudness) wide"
+                    ),
+                ));
+            }
+        };
+        Ok(Self { song_level, ..self })
+    }
+
+    /// Errors unless the model's audio input (`config.json`'s `mfcc_dims`) is as wide as what
+    /// this preprocessing makes.
+    pub fn check_music_dims(&self, model_dims: usize) -> Result<(), DataError> {
+        if model_dims == self.music_dims() {
+            return Ok(());
+        }
+        Err(DataError::corrupt(
+            "preprocessing.json",
+            format!(
+                "makes {} audio inputs per frame (song_level {}), but the model's mfcc_dims is \
+                 {model_dims}",
+                self.music_dims(),
+                self.song_level
+            ),
+        ))
+    }
+
+    /// Width of the audio input this preprocessing makes per frame.
+    pub fn music_dims(&self) -> usize {
+        if self.song_level {
+            MUSIC_DIMS_WITH_LEVEL
+        } else {
+            MUSIC_DIMS
+        }
     }
 
     /// Parses the JSON stored in a checkpoint, checking the format tag and array sizes.
@@ -161,11 +218,18 @@ impl Preprocessing {
         serde_json::to_value(self).unwrap_or(serde_json::Value::Null)
     }
 
-    /// Standardised MFCC, frame-major `frames * 26`.
-    pub fn normalise_mfcc(&self, mfcc: &[[f32; 26]]) -> Vec<f32> {
-        mfcc.iter()
-            .flat_map(|m| (0..26).map(move |k| (m[k] - self.mfcc_mean[k]) / self.mfcc_std[k]))
-            .collect()
+    /// The model's audio input, frame-major `frames * music_dims()`: the standardised MFCC and
+    /// deltas, then (when the model hears it) the frame's song-level loudness, `level[t]`
+    /// (0, the song's median, past its end).
+    pub fn normalise_mfcc(&self, mfcc: &[[f32; 26]], level: &[f32]) -> Vec<f32> {
+        let mut out = Vec::with_capacity(mfcc.len() * self.music_dims());
+        for (t, m) in mfcc.iter().enumerate() {
+            out.extend((0..26).map(|k| (m[k] - self.mfcc_mean[k]) / self.mfcc_std[k]));
+            if self.song_level {
+                out.push(level.get(t).copied().unwrap_or(0.0));
+            }
+        }
+        out
     }
 
     /// Tokens of root-relative poses (`frames * 48`).
@@ -182,7 +246,7 @@ impl Preprocessing {
         let (_, rel) = to_root_relative(&w.motion()?)?;
         Ok(Encoded {
             tokens: self.encode_poses(&rel),
-            mfcc: self.normalise_mfcc(&w.mfcc),
+            mfcc: self.normalise_mfcc(&w.mfcc, &w.level),
             beats: w.beats.clone(),
         })
     }
@@ -336,8 +400,34 @@ mod tests {
         assert_eq!(e.tokens.len(), 480 * 48);
         assert!(e.tokens.iter().all(|&t| t < 300));
         // Normalised training MFCC have ~zero mean over the training split.
-        let m = p.normalise_mfcc(&w.mfcc);
+        let m = p.normalise_mfcc(&w.mfcc, &w.level);
         assert!(m.iter().all(|v| v.is_finite()));
+        assert_eq!(m.len(), 480 * MUSIC_DIMS);
+        // A model that hears the song-level loudness gets it as the 27th input of each frame,
+        // and the same MFCC before it.
+        let heard = p.clone().for_music_dims(MUSIC_DIMS_WITH_LEVEL).unwrap();
+        let back = Preprocessing::from_json(&heard.to_json()).unwrap();
+        assert!(back.song_level && back.music_dims() == MUSIC_DIMS_WITH_LEVEL);
+        let with = heard.encode(w).unwrap().mfcc;
+        assert_eq!(with.len(), 480 * MUSIC_DIMS_WITH_LEVEL);
+        for (t, (a, b)) in with
+            .chunks_exact(MUSIC_DIMS_WITH_LEVEL)
+            .zip(m.chunks_exact(MUSIC_DIMS))
+            .enumerate()
+        {
+            assert_eq!(&a[..MUSIC_DIMS], b);
+            assert_eq!(a[MUSIC_DIMS], w.level[t]);
+        }
+        assert!(p.clone().for_music_dims(30).is_err());
+        // A model must be as wide as its preprocessing's input.
+        assert!(heard.check_music_dims(MUSIC_DIMS_WITH_LEVEL).is_ok());
+        let err = heard.check_music_dims(MUSIC_DIMS).unwrap_err().to_string();
+        assert!(
+            err.contains("preprocessing.json") && err.contains("mfcc_dims"),
+            "{err}"
+        );
+        // The songs' MFCC 0 rises through each song, and so does its level.
+        assert!(w.level[0] < w.level[479]);
         let motion = p.decode(&e.tokens, 0.0, 0.0).unwrap();
         assert_eq!(motion.num_frames(), 480);
         // Decoded poses match the originals to within a bin; the lowest joint sits at the

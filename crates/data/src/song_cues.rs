@@ -1,5 +1,6 @@
 //! Cues the dance reads from the song, shared by the move choice ([`crate::choreograph`]) and
-//! the expression pass ([`crate::expression`]): the half-beat grid and the loudness rank.
+//! the expression pass ([`crate::expression`]): the half-beat grid and the loudness rank; and
+//! the one the network can be given to hear it too ([`song_level`]).
 
 use choreo_motion::signal::{GaussianKernel, gaussian_smooth};
 
@@ -57,6 +58,22 @@ pub fn loudness_rank(loudness: &[f64], sigma_frames: f64) -> Vec<f64> {
     rank
 }
 
+/// Smoothing (s) of [`song_level`]: the move choice's ([`crate::choreograph::ChoreoParams`]).
+pub const LEVEL_SMOOTH_SECONDS: f64 = 0.5;
+
+/// The song-level loudness of each frame, as a model input: the rank of MFCC 0 (smoothed over
+/// [`LEVEL_SMOOTH_SECONDS`]) within the whole song, centred and scaled to unit variance
+/// (`(rank - 0.5) * sqrt(12)`, so within `[-sqrt(3), sqrt(3)]`). The corpus sizes each move by
+/// this rank, which 20 s of past music cannot tell (is this the loud part of the song?); a
+/// network that hears it can size its moves the same way. `mfcc` must be the whole song.
+pub fn song_level(mfcc: &[[f32; 26]], fps: f64) -> Vec<f32> {
+    let loudness: Vec<f64> = mfcc.iter().map(|m| f64::from(m[0])).collect();
+    loudness_rank(&loudness, LEVEL_SMOOTH_SECONDS * fps)
+        .into_iter()
+        .map(|r| ((r - 0.5) * 12f64.sqrt()) as f32)
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -82,5 +99,30 @@ mod tests {
         assert_eq!(rank.iter().copied().fold(f64::MIN, f64::max), 1.0);
         assert!(loudness_rank(&[], 2.0).is_empty());
         assert_eq!(loudness_rank(&[-20.0], 2.0), [0.0]);
+    }
+
+    #[test]
+    fn song_level_is_centred_and_follows_the_whole_songs_loudness() {
+        // A quiet first half and a loud second half: the level rises across the song, spans
+        // the unit-variance range and averages zero.
+        let mfcc: Vec<[f32; 26]> = (0..240)
+            .map(|t| {
+                let mut m = [0f32; 26];
+                m[0] = if t < 120 { -300.0 } else { -100.0 } + (t % 7) as f32;
+                m
+            })
+            .collect();
+        let level = song_level(&mfcc, 24.0);
+        assert_eq!(level.len(), 240);
+        let mean = level.iter().sum::<f32>() / 240.0;
+        let var = level.iter().map(|v| (v - mean).powi(2)).sum::<f32>() / 240.0;
+        assert!(
+            mean.abs() < 1e-3 && (var - 1.0).abs() < 0.02,
+            "{mean} {var}"
+        );
+        assert!(level[..100].iter().all(|&v| v < 0.0) && level[140..].iter().all(|&v| v > 0.0));
+        let bound = 3f32.sqrt() + 1e-6;
+        assert!(level.iter().all(|v| v.abs() <= bound));
+        assert!(song_level(&[], 24.0).is_empty());
     }
 }

@@ -94,7 +94,8 @@ pub struct TsmtConfig {
     pub streams: Streams,
     /// Output head.
     pub head: HeadKind,
-    /// Width of the MFCC input vector (13 MFCC + 13 deltas).
+    /// Width of the music input vector: 13 MFCC + 13 deltas (26), or those and the song-level
+    /// loudness, the frame's loudness ranked within the whole song (27; see the preprocessing).
     pub mfcc_dims: usize,
     /// Width of the MFCC embedding (`Linear(26, 30) + tanh`) and of the beat embedding.
     pub audio_embed: usize,

@@ -199,8 +199,10 @@ fn scaled_history(batch: &mut Batch, pose_dims: usize, n_bins: usize, a: f32, rn
 /// `concat(pose, audio)`, so its pose rows carry over when the audio stream is resized or
 /// removed. The audio conv is the exception: its rows are the taps of frames `t - (k - 1) .. t`,
 /// oldest first, so a kernel of another length keeps the old taps at its newest end, where they
-/// read the frames they were trained on. Returns how many parameters were copied whole and in
-/// part.
+/// read the frames they were trained on. A wider music input (the song-level loudness after the
+/// MFCC) keeps the old rows and zeroes the new ones, so the fine-tune starts from the old
+/// model's function and learns what the new input adds. Returns how many parameters were
+/// copied whole and in part.
 pub fn carry_over_weights(
     old: &Checkpoint,
     model: &TsmtConfig,
@@ -209,6 +211,7 @@ pub fn carry_over_weights(
     let old_layout = choreo_model::layout::Layout::new(&old.config);
     let new_layout = choreo_model::layout::Layout::new(model);
     let conv = new_layout.audio_conv.as_ref().map(|c| c.w);
+    let music_in = new_layout.audio_in.mfcc.as_ref().map(|m| m.w);
     let (mut whole, mut part) = (0, 0);
     for (i, (spec, w)) in new_layout.specs.iter().zip(weights.iter_mut()).enumerate() {
         let Some((o, ow)) = old_layout
@@ -229,6 +232,9 @@ pub fn carry_over_weights(
                 w[nl - n..].copy_from_slice(&ow[ol - n..]);
             } else {
                 w[..n].copy_from_slice(&ow[..n]);
+                if music_in == Some(i) {
+                    w[n..].fill(0.0);
+                }
             }
             part += 1;
         }
@@ -1003,6 +1009,36 @@ mod tests {
         assert_eq!(new_w.len() - old_w.len(), cut);
         assert_eq!(&new_w[cut..], &old_w[..]);
         assert_eq!(&new_w[..cut], &fresh[conv(&layout)][..cut]);
+    }
+
+    #[test]
+    fn a_wider_music_input_starts_silent() {
+        let narrow = TsmtConfig::tiny();
+        let wide = TsmtConfig {
+            mfcc_dims: narrow.mfcc_dims + 1,
+            ..narrow.clone()
+        };
+        let old = Checkpoint::new(
+            narrow.clone(),
+            serde_json::json!({}),
+            choreo_model::layout::Layout::new(&narrow).init(1),
+        )
+        .unwrap();
+        let layout = choreo_model::layout::Layout::new(&wide);
+        let mut w = layout.init(2);
+        let (whole, part) = carry_over_weights(&old, &wide, &mut w);
+        assert_eq!((whole, part), (layout.specs.len() - 1, 1));
+        let i = layout.audio_in.mfcc.as_ref().unwrap().w;
+        let old_i = choreo_model::layout::Layout::new(&narrow)
+            .audio_in
+            .mfcc
+            .unwrap()
+            .w;
+        // Rows are inputs: the 26 old ones carry over, the new one reads nothing yet.
+        let n = old.weights[old_i].len();
+        assert_eq!(&w[i][..n], &old.weights[old_i][..]);
+        assert_eq!(w[i].len() - n, narrow.audio_embed);
+        assert!(w[i][n..].iter().all(|&v| v == 0.0));
     }
 
     #[test]
