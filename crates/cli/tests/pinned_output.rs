@@ -2,7 +2,8 @@
 //! every output format is pinned to the SHA-256 of what the code wrote before the pipeline moved from the
 //! binary into the `choreo` library (retaken when the BVH root began to carry the pelvis's
 //! rotation, limbs lost their twist, feet got toes, every format was written from one rigid
-//! skeleton and its pelvis became rigid, and when the default model became one that listens;
+//! skeleton and its pelvis became rigid, when the default model became one that listens, and
+//! when it began to hear the song-level loudness and to be sampled with music guidance 3;
 //! VRMA and VMD pinned when they were added), with `--path fixed` since the root path became
 //! anchored on the feet; the defaults, `--precision auto` and the anchored path, are pinned too. A
 //! refactor that changes a single sample, a float's last bit or the file layout fails here.
@@ -20,27 +21,27 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "dance.bvh",
         &["--precision", "f32", "--path", "fixed"],
-        &["2e1c1d733c8d424a671bff7e037bfa5ea1145ad9915b7add0da5e6a5f673b4c5"],
+        &["0faa24ffffb5596b595f1968ca8c4d4e441e434bc81a2aff5f34ee0a6ed8f026"],
     ),
     (
         "dance.npz",
         &["--precision", "f32", "--path", "fixed"],
-        &["5d0a6ab2f3db1a6c9457a072763b73215eb22a3f9f13751a35aeaf05c993bf60"],
+        &["30a6bb3937bacdf5cf5db2425625e34f46eeb8dfb05904561c63743490ee0d34"],
     ),
     (
         "dance.json",
         &["--precision", "f32", "--path", "fixed"],
-        &["818623ce51e7c74c5d4fb0523a1424425d7a2be341244a84e4a2c13c138ff82e"],
+        &["99f34e9ec8d7f215b1fd8880b3c25b9277291f18356b918c614ce8e2721acaa8"],
     ),
     (
         "dance.vrma",
         &["--precision", "f32", "--path", "fixed"],
-        &["f1099d5b9c1ca3077823f540ed3a8a8cadeb7e9a6efcb9c312cac4fb9c8d68e2"],
+        &["c33efe3ba67c5285e317596f33bad916f8a614fe7210642c5d66f058844dc1eb"],
     ),
     (
         "dance.vmd",
         &["--precision", "f32", "--path", "fixed"],
-        &["2aa3a63fc38ca10e6283570fa3d301a8ff7c76afb5d787e0bda330007e81109b"],
+        &["ba5aff4f94d8d5ca80cac22ac156e19ffe57d04e9ab43c37e275a8e312e041d8"],
     ),
     (
         "crowd.bvh",
@@ -55,8 +56,8 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
             "fixed",
         ],
         &[
-            "52515b021ef5d4252462e91d971eb4c8fe9e93e0a12374817275f66de029f858",
-            "b95c583fd5ed162095d9337cd454dacf1ac31a050053ec2a8e774fb6e9f0a1fe",
+            "16372684044cb33f27864088737060f005212444f31ba20e7a3cf352f4957513",
+            "1143fb918396ce3705f298c5cef14068bf385fa8e0a06928a0dfe0581bc0505a",
         ],
     ),
     // `--precision auto`, which on this tier samples in int8 (the AVX2 kernels), pinned when
@@ -64,14 +65,14 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "int8.bvh",
         &["--precision", "int8", "--path", "fixed"],
-        &["aba71fbb16544687a945dbf7765f717e4872f51dc8c563b5a4d09eeb9b187f63"],
+        &["90f2596b03c62a320bb04797c67bc0b019bfd508991c6b34301b34e2152ced21"],
     ),
     (
         "fixed-crowd.bvh",
         &["--dancers", "2", "--seconds", "10", "--path", "fixed"],
         &[
-            "dde8d7cceafcfd3e2e9ed733dd5a77ac64704673952808fd652b205cc77454b1",
-            "4004fb6a90d3648e4f9b287eb09aaf1f86ca10c44b2401b782580019789ad1dc",
+            "d4d2b55296f5ec406c836c6fc91fa517f24fff960db59a76e99d9eb2a26f59c6",
+            "67ba47fee1a9a83cb777565379ab4089653b5f77a1e77039f0f334c7782e37b8",
         ],
     ),
     // What users get: auto precision and the root path anchored on the planted feet, pinned
@@ -79,19 +80,19 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "auto.bvh",
         &[],
-        &["9cb81d53f0e90a31e4bd2cc3487c7677dd6dedb3f1f0803a2fcf06aa0364ba2e"],
+        &["b53ee566166f55cb374dabcc2ca01acf4f3e4d65828f03c4c9b70a4fcb91beb0"],
     ),
     (
         "anchored.npz",
         &["--precision", "f32"],
-        &["ecb74be38ad1c8d2f12b9729a99ba71df5b22a3828a1f0cd8d7cd43d986f42b2"],
+        &["d631eb3f3daf0ea1d48c88d0f8ae58826ce2e217e233192a7199c6865921ed10"],
     ),
     (
         "auto-crowd.bvh",
         &["--dancers", "2", "--seconds", "10"],
         &[
-            "f71d05dd7c4d1ec065615ea7ca12b49c78b611d40c0419c895236ce76f38c98a",
-            "6430945a04c3faae8712ea68b3e6a3d96d81b9364e3dd9cd22fb5f54bdf2a6ce",
+            "4e86c91fc036f62de4993a38650dbca0b546c51b11f1c084272590b6b5440485",
+            "1ae20e9375727f5282d7de002daa0a54a874c0e141627cbe17a0f6290580766b",
         ],
     ),
 ];
