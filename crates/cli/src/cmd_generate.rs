@@ -268,8 +268,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         format!(", music guidance {}", opts.music_guidance)
     };
     println!(
-        "{n} dancer{} x {frames} frames at {fps} fps ({:.1} s), {beat_note}; {:.1} s wall \
-         (music {analysed_s:.1} s, sampling {sampled_s:.1} s in {:?}{guidance})",
+        "{n} dancer{} x {frames} frames at {fps} fps ({:.1} s), {beat_note}{guidance}; {:.1} s \
+         wall (music {analysed_s:.1} s, sampling {sampled_s:.1} s in {:?})",
         if n == 1 { "" } else { "s" },
         frames as f64 / fps,
         started.elapsed().as_secs_f64(),
