@@ -43,6 +43,14 @@ pub enum ModelError {
         /// What was non-finite.
         message: String,
     },
+    /// Sampling was stopped by its caller before the dance was complete.
+    #[error("sampling cancelled after {frames_done} of {frames} frames")]
+    Cancelled {
+        /// Frames sampled when it stopped (seed frames included).
+        frames_done: usize,
+        /// Frames asked for.
+        frames: usize,
+    },
 }
 
 impl ModelError {

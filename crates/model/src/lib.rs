@@ -65,7 +65,7 @@ pub use config::{AudioFeatures, HeadKind, StreamConfig, Streams, TsmtConfig};
 pub use cpu::{CpuReport, SIMD_ENV, SimdTier, cpu_report};
 pub use error::ModelError;
 pub use precision_choice::{PrecisionChoice, PrecisionPolicy};
-pub use sample::{GenerateRequest, Precision, Sampler};
+pub use sample::{GenerateRequest, Precision, Sampler, Stream};
 pub use train_config::TrainConfig;
 
 /// One training or conditioning sequence on the model's 24 fps frame grid.

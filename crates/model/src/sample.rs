@@ -3,6 +3,8 @@
 //! the training window, temperature / top-k / nucleus sampling, seed frames, and one ChaCha8
 //! stream per dancer keyed by `(seed, dancer)`, so a request is reproducible.
 
+use std::ops::ControlFlow;
+
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -162,11 +164,20 @@ impl Sampler {
         music_guidance: f32,
         progress: &mut (dyn FnMut(usize) + Send),
     ) -> Result<Vec<Vec<u16>>, ModelError> {
-        if !(music_guidance.is_finite() && (0.0..=MAX_GUIDANCE).contains(&music_guidance)) {
-            return Err(ModelError::Input(format!(
-                "music guidance {music_guidance} must be in 0..={MAX_GUIDANCE}"
-            )));
-        }
+        self.generate_guided_until(req, music_guidance, &mut |done| {
+            progress(done);
+            ControlFlow::Continue(())
+        })
+    }
+
+    /// [`Sampler::generate_guided`] that stops early when `progress` breaks (a server cancelling
+    /// a job): it then returns [`ModelError::Cancelled`] with the frames done.
+    pub fn generate_guided_until(
+        &self,
+        req: &GenerateRequest,
+        music_guidance: f32,
+        progress: &mut (dyn FnMut(usize) -> ControlFlow<()> + Send),
+    ) -> Result<Vec<Vec<u16>>, ModelError> {
         // The decoding loop runs on a worker of the thread pool, so it takes part in its own
         // parallel steps instead of handing each one to the pool and sleeping until it ends.
         rayon::scope(|_| self.generate_on_pool(req, music_guidance, progress))
@@ -176,8 +187,37 @@ impl Sampler {
         &self,
         req: &GenerateRequest,
         music_guidance: f32,
-        progress: &mut (dyn FnMut(usize) + Send),
+        progress: &mut (dyn FnMut(usize) -> ControlFlow<()> + Send),
     ) -> Result<Vec<Vec<u16>>, ModelError> {
+        let mut stream = self.stream(req, music_guidance)?;
+        let stop = |done: usize| ModelError::Cancelled {
+            frames_done: done,
+            frames: req.frames,
+        };
+        if progress(stream.frames_done()).is_break() {
+            return Err(stop(stream.frames_done()));
+        }
+        while stream.next_frame().is_some() {
+            if progress(stream.frames_done()).is_break() {
+                return Err(stop(stream.frames_done()));
+            }
+        }
+        Ok(stream.into_dances())
+    }
+
+    /// A dance sampled one frame at a time, for a caller that sends frames as they are made
+    /// (a live server): the same frames, in the same order, as [`Sampler::generate_guided`]
+    /// returns for the same request.
+    pub fn stream(
+        &self,
+        req: &GenerateRequest,
+        music_guidance: f32,
+    ) -> Result<Stream<'_>, ModelError> {
+        if !(music_guidance.is_finite() && (0.0..=MAX_GUIDANCE).contains(&music_guidance)) {
+            return Err(ModelError::Input(format!(
+                "music guidance {music_guidance} must be in 0..={MAX_GUIDANCE}"
+            )));
+        }
         let k = self.check(req)?;
         let c = &self.engine.cfg;
         let (p, nb, n) = (c.pose_dims, c.n_bins, req.dancers);
@@ -188,13 +228,12 @@ impl Sampler {
                     .copy_from_slice(&req.seed_tokens[f * p..(f + 1) * p]);
             }
         }
-        progress(k);
         let params = SamplingParams {
             temperature: req.temperature,
             top_k: req.top_k,
             top_p: req.top_p,
         };
-        let mut samplers: Vec<DancerSampler> = (0..n)
+        let samplers: Vec<DancerSampler> = (0..n)
             .map(|d| {
                 let mut rng = ChaCha8Rng::seed_from_u64(req.seed);
                 rng.set_stream(d as u64);
@@ -202,60 +241,25 @@ impl Sampler {
             })
             .collect();
         let (mfcc, beats) = heard_audio(c, &req.mfcc, &req.beats, 0, req.frames);
-        let mut dec = Decoder::new(&self.engine, n, &mfcc, &beats, req.frames);
-        let mut silent = (music_guidance != 1.0).then(|| {
+        let dec = Decoder::new(&self.engine, n, &mfcc, &beats, req.frames);
+        let silent = (music_guidance != 1.0).then(|| {
             let (no_mfcc, no_beats) = (vec![0.0; mfcc.len()], vec![false; beats.len()]);
             Decoder::new(&self.engine, n, &no_mfcc, &no_beats, req.frames)
         });
-        let mut guided = Vec::new();
-        for t in k..req.frames {
-            let logits = dec.step(t, &hist);
-            let logits: &[f32] = match silent.as_mut() {
-                None => logits,
-                Some(s) => {
-                    let unconditional = s.step(t, &hist);
-                    guided.clear();
-                    guided.extend(
-                        unconditional
-                            .iter()
-                            .zip(logits)
-                            .map(|(u, m)| u + music_guidance * (m - u)),
-                    );
-                    &guided
-                }
-            };
-            let (_, rest) = hist.split_at_mut(t * n * p);
-            let frame = &mut rest[..n * p];
-            let draw = |((out, lg), (s, rng)): ((&mut [u16], &[f32]), &mut DancerSampler)| {
-                for (o, l) in out.iter_mut().zip(lg.chunks_exact(nb)) {
-                    *o = s.sample(l, rng);
-                }
-                if let Some(bones) = &req.bones {
-                    bones.enforce(out, lg, nb, s, rng);
-                }
-            };
-            if n > 1 {
-                frame
-                    .par_chunks_mut(p)
-                    .zip(logits.par_chunks(p * nb))
-                    .zip(samplers.par_iter_mut())
-                    .for_each(draw);
-            } else {
-                frame
-                    .chunks_mut(p)
-                    .zip(logits.chunks(p * nb))
-                    .zip(samplers.iter_mut())
-                    .for_each(draw);
-            }
-            progress(t + 1);
-        }
-        Ok((0..n)
-            .map(|d| {
-                (0..req.frames)
-                    .flat_map(|f| hist[(f * n + d) * p..(f * n + d + 1) * p].iter().copied())
-                    .collect()
-            })
-            .collect())
+        Ok(Stream {
+            dec,
+            silent,
+            music_guidance,
+            samplers,
+            bones: req.bones.clone(),
+            hist,
+            guided: Vec::new(),
+            t: k,
+            frames: req.frames,
+            dancers: n,
+            pose_dims: p,
+            n_bins: nb,
+        })
     }
 
     /// Teacher-forced logits of every frame `1 .. frames` of `seq` (`[frames - 1]` rows of
@@ -278,6 +282,110 @@ impl Sampler {
 pub fn window_start(t: usize, window: usize) -> usize {
     use crate::engine::window as policy;
     policy::window_start(t, window, policy::keep_frames(window))
+}
+
+/// A dance being sampled frame by frame ([`Sampler::stream`]).
+pub struct Stream<'s> {
+    dec: Decoder<'s>,
+    silent: Option<Decoder<'s>>,
+    music_guidance: f32,
+    samplers: Vec<DancerSampler>,
+    bones: Option<BoneConstraint>,
+    /// Tokens `[frame][dancer][pose_dims]` of every frame so far.
+    hist: Vec<u16>,
+    guided: Vec<f32>,
+    /// The next frame to sample.
+    t: usize,
+    frames: usize,
+    dancers: usize,
+    pose_dims: usize,
+    n_bins: usize,
+}
+
+impl Stream<'_> {
+    /// Frames made so far, the seed frames included.
+    pub fn frames_done(&self) -> usize {
+        self.t
+    }
+
+    /// Frames the dance will have.
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
+
+    /// The tokens `[dancer][pose_dims]` of frame `f` (< [`Stream::frames_done`]).
+    pub fn frame(&self, f: usize) -> &[u16] {
+        let w = self.dancers * self.pose_dims;
+        &self.hist[f * w..(f + 1) * w]
+    }
+
+    /// Samples the next frame of every dancer and returns its tokens `[dancer][pose_dims]`;
+    /// None once the dance is complete.
+    pub fn next_frame(&mut self) -> Option<&[u16]> {
+        let t = self.t;
+        if t >= self.frames {
+            return None;
+        }
+        let (p, nb, n) = (self.pose_dims, self.n_bins, self.dancers);
+        let logits = self.dec.step(t, &self.hist);
+        let logits: &[f32] = match self.silent.as_mut() {
+            None => logits,
+            Some(s) => {
+                let unconditional = s.step(t, &self.hist);
+                let w = self.music_guidance;
+                self.guided.clear();
+                self.guided.extend(
+                    unconditional
+                        .iter()
+                        .zip(logits)
+                        .map(|(u, m)| u + w * (m - u)),
+                );
+                &self.guided
+            }
+        };
+        let (_, rest) = self.hist.split_at_mut(t * n * p);
+        let frame = &mut rest[..n * p];
+        let bones = &self.bones;
+        let draw = |((out, lg), (s, rng)): ((&mut [u16], &[f32]), &mut DancerSampler)| {
+            for (o, l) in out.iter_mut().zip(lg.chunks_exact(nb)) {
+                *o = s.sample(l, rng);
+            }
+            if let Some(bones) = bones {
+                bones.enforce(out, lg, nb, s, rng);
+            }
+        };
+        if n > 1 {
+            frame
+                .par_chunks_mut(p)
+                .zip(logits.par_chunks(p * nb))
+                .zip(self.samplers.par_iter_mut())
+                .for_each(draw);
+        } else {
+            frame
+                .chunks_mut(p)
+                .zip(logits.chunks(p * nb))
+                .zip(self.samplers.iter_mut())
+                .for_each(draw);
+        }
+        self.t += 1;
+        Some(self.frame(t))
+    }
+
+    /// Per dancer, the tokens of every frame made (`frames_done * pose_dims`).
+    pub fn into_dances(self) -> Vec<Vec<u16>> {
+        let (n, p) = (self.dancers, self.pose_dims);
+        (0..n)
+            .map(|d| {
+                (0..self.t)
+                    .flat_map(|f| {
+                        self.hist[(f * n + d) * p..(f * n + d + 1) * p]
+                            .iter()
+                            .copied()
+                    })
+                    .collect()
+            })
+            .collect()
+    }
 }
 
 #[cfg(test)]
@@ -307,6 +415,44 @@ mod tests {
             seed,
             bones: None,
         }
+    }
+
+    /// Frame by frame gives what the whole-dance call gives, guided or not, across a slide of
+    /// the window; a caller that stops early is told how far it got.
+    #[test]
+    fn a_stream_samples_the_same_frames_and_can_be_stopped() {
+        let s = sampler();
+        let req = request(40, 3, 9);
+        for w in [1.0, 2.5] {
+            let whole = s.generate_guided(&req, w, &mut |_| {}).unwrap();
+            let mut stream = s.stream(&req, w).unwrap();
+            assert_eq!(stream.frames_done(), 1);
+            let mut frames = vec![stream.frame(0).to_vec()];
+            while let Some(f) = stream.next_frame() {
+                frames.push(f.to_vec());
+            }
+            assert_eq!(frames.len(), 40);
+            for (d, dance) in whole.iter().enumerate() {
+                for (t, frame) in frames.iter().enumerate() {
+                    assert_eq!(&dance[t * 48..(t + 1) * 48], &frame[d * 48..(d + 1) * 48]);
+                }
+            }
+            assert_eq!(stream.into_dances(), whole);
+        }
+        let stopped = s.generate_guided_until(&req, 1.0, &mut |done| {
+            if done >= 10 {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            }
+        });
+        assert!(matches!(
+            stopped,
+            Err(ModelError::Cancelled {
+                frames_done: 10,
+                frames: 40
+            })
+        ));
     }
 
     /// Guidance 1 is plain sampling; another weight changes the dance of a model that hears the
