@@ -9,6 +9,7 @@
 //! skeleton -> jumps kept in the air -> the root moved along the path the planted feet imply,
 //! those feet held still, within the formation's radius (`choreo_motion::path`).
 
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
 use choreo_audio::{BeatTracker, FeatureConfig, FileAnalysis, NormalizeConfig, SongFeatures};
@@ -258,6 +259,33 @@ impl Dances {
         self.write_with(paths, &choreo_motion::io::WriteOptions::default())
     }
 
+    /// Dance `d` as the bytes of the file `names[d]` would hold (format from the extension),
+    /// in memory: what a server sends.
+    pub fn to_bytes(
+        &self,
+        names: &[PathBuf],
+        options: &choreo_motion::io::WriteOptions,
+    ) -> Result<Vec<Vec<u8>>, ChoreoError> {
+        if names.len() != self.motions.len() {
+            return Err(ChoreoError::option(
+                "output names",
+                format!("{} names for {} dances", names.len(), self.motions.len()),
+            ));
+        }
+        self.motions
+            .iter()
+            .zip(names)
+            .map(|(motion, name)| {
+                choreo_motion::io::to_bytes(name, motion, options).map_err(|source| {
+                    ChoreoError::Write {
+                        path: name.clone(),
+                        source,
+                    }
+                })
+            })
+            .collect()
+    }
+
     /// [`Dances::write`] with the writers' options (a BVH's bone names).
     pub fn write_with(
         &self,
@@ -410,13 +438,13 @@ impl Dancer {
         })
     }
 
-    /// Dances to a song's features; `progress(frames_done, frames)` follows the sampling.
-    pub fn dance(
+    /// The sampler's request for `opts` on `song`: its music on the model's input, cut to the
+    /// dance's length (the song-level loudness ranked over the whole song first).
+    pub(crate) fn request(
         &self,
         song: &SongFeatures,
         opts: &DanceOptions,
-        progress: &mut (dyn FnMut(usize, usize) + Send),
-    ) -> Result<Dances, ChoreoError> {
+    ) -> Result<GenerateRequest, ChoreoError> {
         opts.validate()?;
         let fps = self.fps();
         let mut frames = song.num_frames;
@@ -436,7 +464,7 @@ impl Dancer {
         mfcc26.truncate(frames);
         let mut beats = song.beat_flags();
         beats.resize(frames, false);
-        let request = GenerateRequest {
+        Ok(GenerateRequest {
             seed_tokens: self.prep.seed_tokens(opts.seed as usize),
             mfcc: self.prep.normalise_mfcc(&mfcc26, &level),
             beats,
@@ -447,12 +475,38 @@ impl Dancer {
             top_p: None,
             seed: opts.seed,
             bones: opts.bones.constraint(&self.prep)?,
-        };
-        let tokens = self
-            .sampler
-            .generate_guided(&request, opts.music_guidance, &mut |done| {
-                progress(done, frames)
-            })?;
+        })
+    }
+
+    /// Dances to a song's features; `progress(frames_done, frames)` follows the sampling.
+    pub fn dance(
+        &self,
+        song: &SongFeatures,
+        opts: &DanceOptions,
+        progress: &mut (dyn FnMut(usize, usize) + Send),
+    ) -> Result<Dances, ChoreoError> {
+        self.dance_until(song, opts, &mut |done, frames| {
+            progress(done, frames);
+            ControlFlow::Continue(())
+        })
+    }
+
+    /// [`Dancer::dance`] that a caller can stop: when `progress` breaks, sampling ends at that
+    /// frame and the result is [`ChoreoError::Model`] holding
+    /// [`ModelError::Cancelled`](choreo_model::ModelError::Cancelled).
+    pub fn dance_until(
+        &self,
+        song: &SongFeatures,
+        opts: &DanceOptions,
+        progress: &mut (dyn FnMut(usize, usize) -> ControlFlow<()> + Send),
+    ) -> Result<Dances, ChoreoError> {
+        let request = self.request(song, opts)?;
+        let frames = request.frames;
+        let tokens =
+            self.sampler
+                .generate_guided_until(&request, opts.music_guidance, &mut |done| {
+                    progress(done, frames)
+                })?;
         let formation = crate::formation::formation(opts.dancers, opts.spacing_m, opts.stage)?;
         let path = PathParams {
             radius_m: formation.radius_m,

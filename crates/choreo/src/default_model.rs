@@ -60,22 +60,34 @@ fn default_model_dir() -> Result<PathBuf, ChoreoError> {
                 .iter()
                 .fold(h, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
         });
-    let dir = std::env::temp_dir().join(format!("choreo-default-model-{hash:016x}"));
+    unpack_into(&std::env::temp_dir(), hash)
+}
+
+/// The embedded model unpacked into `root/choreo-default-model-HASH` unless already there.
+fn unpack_into(root: &std::path::Path, hash: u64) -> Result<PathBuf, ChoreoError> {
+    let dir = root.join(format!("choreo-default-model-{hash:016x}"));
     if dir.join("config.json").is_file() {
         return Ok(dir);
     }
-    let tmp = dir.with_extension(format!("tmp-{}", std::process::id()));
-    let unpack = |source| ChoreoError::Unpack {
-        path: tmp.clone(),
-        source,
-    };
-    std::fs::create_dir_all(&tmp).map_err(unpack)?;
+    // A fresh name per call: threads of one process (a server, a test binary) may unpack at
+    // the same time, and must not write into each other's folder.
+    let staging = tempfile::Builder::new()
+        .prefix(&format!("choreo-default-model-{hash:016x}.tmp-"))
+        .tempdir_in(root)
+        .map_err(|source| ChoreoError::Unpack {
+            path: root.to_path_buf(),
+            source,
+        })?;
     for (name, bytes) in EMBEDDED {
-        std::fs::write(tmp.join(name), bytes).map_err(unpack)?;
+        std::fs::write(staging.path().join(name), bytes).map_err(|source| ChoreoError::Unpack {
+            path: staging.path().to_path_buf(),
+            source,
+        })?;
     }
-    if std::fs::rename(&tmp, &dir).is_err() {
-        // Another process unpacked it first; use theirs.
-        let _ = std::fs::remove_dir_all(&tmp);
+    // On failure another thread or process unpacked it first: use theirs (the staging folder
+    // is removed when dropped).
+    if std::fs::rename(staging.path(), &dir).is_ok() {
+        let _ = staging.keep();
     }
     if !dir.join("config.json").is_file() {
         return Err(ChoreoError::Unpack {
@@ -84,4 +96,26 @@ fn default_model_dir() -> Result<PathBuf, ChoreoError> {
         });
     }
     Ok(dir)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn threads_unpacking_at_once_all_get_the_whole_model() {
+        let root = tempfile::tempdir().unwrap();
+        let dirs: Vec<PathBuf> = std::thread::scope(|s| {
+            let workers: Vec<_> = (0..8)
+                .map(|_| s.spawn(|| unpack_into(root.path(), 7).unwrap()))
+                .collect();
+            workers.into_iter().map(|w| w.join().unwrap()).collect()
+        });
+        assert!(dirs.iter().all(|d| d == &dirs[0]));
+        for (name, bytes) in EMBEDDED {
+            assert_eq!(std::fs::read(dirs[0].join(name)).unwrap(), bytes, "{name}");
+        }
+        // Nothing but the model's folder is left behind.
+        assert_eq!(std::fs::read_dir(root.path()).unwrap().count(), 1);
+    }
 }

@@ -5,6 +5,7 @@
 //! - [`Dancer`] ([`dancer`]): a trained model loaded once ([`ModelSource::Default`] is the
 //!   model compiled into the crate), [`Dancer::analyze`] for a song, [`Dancer::dance`] for
 //!   [`Dances`] (sampling, decoding, floor placement, smoothing, retiming onto the beat);
+//! - [`live`](mod@live): a dance made frame by frame, for sending while it is made;
 //! - [`output`]: one file per dancer, format by name;
 //! - [`preview`](mod@preview): dance files drawn as an MP4/GIF with the song, or a PNG sheet;
 //! - [`sequences`](fn@sequences): corpus windows as the model reads them;
@@ -34,6 +35,7 @@ mod error;
 #[cfg(feature = "train")]
 pub mod evaluate;
 pub mod formation;
+pub mod live;
 pub mod output;
 pub mod preview;
 #[cfg(feature = "train")]
@@ -47,6 +49,7 @@ pub use choreo_model::{Precision, PrecisionChoice, PrecisionPolicy};
 pub use dancer::{BoneOptions, DanceOptions, Dancer, Dances, PathMode};
 pub use default_model::ModelSource;
 pub use error::ChoreoError;
+pub use live::LiveDance;
 pub use sequences::sequences;
 
 /// What a SIGINT/SIGTERM handler calls before exiting: stops running video encoders, then

@@ -37,17 +37,28 @@ impl Format {
         }
     }
 
-    fn from_ext(ext: &str) -> Option<Format> {
-        [
-            Format::Bvh,
-            Format::Npz,
-            Format::Json,
-            Format::Glb,
-            Format::Vrma,
-            Format::Vmd,
-        ]
-        .into_iter()
-        .find(|f| f.ext() == ext)
+    /// Every format, in the order the help texts list them.
+    pub const ALL: [Format; 6] = [
+        Format::Bvh,
+        Format::Npz,
+        Format::Json,
+        Format::Glb,
+        Format::Vrma,
+        Format::Vmd,
+    ];
+
+    /// The format whose extension is `ext` (lower case, without the dot).
+    pub fn from_ext(ext: &str) -> Option<Format> {
+        Format::ALL.into_iter().find(|f| f.ext() == ext)
+    }
+
+    /// The media type a server sends the format as.
+    pub fn media_type(self) -> &'static str {
+        match self {
+            Format::Json => "application/json",
+            Format::Glb | Format::Vrma => "model/gltf-binary",
+            Format::Bvh | Format::Npz | Format::Vmd => "application/octet-stream",
+        }
     }
 }
 

@@ -125,34 +125,39 @@ pub fn stage_with(
     motion: &Motion,
     options: &WriteOptions,
 ) -> Result<choreo_atomic::Staged, MotionError> {
-    let staged = |fill: &mut dyn FnMut(&mut std::fs::File) -> std::io::Result<()>| {
-        choreo_atomic::stage(path, fill).map_err(io_err(path))
+    let bytes = to_bytes(path, motion, options)?;
+    choreo_atomic::stage(path, |f: &mut std::fs::File| f.write_all(&bytes)).map_err(io_err(path))
+}
+
+/// The bytes of the file [`stage_with`] would write to `path` (the format from its extension,
+/// a glTF's or VMD's inner name from its stem), kept in memory: what a server sends.
+pub fn to_bytes(
+    path: &Path,
+    motion: &Motion,
+    options: &WriteOptions,
+) -> Result<Vec<u8>, MotionError> {
+    let name = || {
+        path.file_stem()
+            .map_or("dance".into(), |s| s.to_string_lossy().into_owned())
+    };
+    let written = |fill: &dyn Fn(&mut std::io::Cursor<Vec<u8>>) -> std::io::Result<()>| {
+        let mut out = std::io::Cursor::new(Vec::new());
+        fill(&mut out).map_err(io_err(path))?;
+        Ok(out.into_inner())
     };
     match extension(path).as_str() {
-        "bvh" => {
-            let text = bvh_write::to_string_named(motion, options.bvh_names)?;
-            staged(&mut |f| f.write_all(text.as_bytes()))
-        }
-        "json" => {
-            let text = json::to_string(motion).map_err(|message| MotionError::Format {
+        "bvh" => Ok(bvh_write::to_string_named(motion, options.bvh_names)?.into_bytes()),
+        "json" => json::to_string(motion)
+            .map(String::into_bytes)
+            .map_err(|message| MotionError::Format {
                 path: path.to_path_buf(),
                 message,
-            })?;
-            staged(&mut |f| f.write_all(text.as_bytes()))
-        }
-        ext @ ("glb" | "vrma" | "vmd") => {
-            let name = path
-                .file_stem()
-                .map_or("dance".into(), |s| s.to_string_lossy());
-            let bytes = match ext {
-                "glb" => glb::to_bytes(motion, &name)?,
-                "vrma" => vrma::to_bytes(motion, &name)?,
-                _ => vmd::to_bytes(motion, &name)?,
-            };
-            staged(&mut |f| f.write_all(&bytes))
-        }
-        "npy" => staged(&mut |f| npy::write_npy(f, motion)),
-        "npz" => staged(&mut |f| npy::write_npz(f, motion)),
+            }),
+        "glb" => glb::to_bytes(motion, &name()),
+        "vrma" => vrma::to_bytes(motion, &name()),
+        "vmd" => vmd::to_bytes(motion, &name()),
+        "npy" => written(&|f| npy::write_npy(f, motion)),
+        "npz" => written(&|f| npy::write_npz(f, motion)),
         _ => Err(MotionError::UnsupportedFormat {
             path: path.to_path_buf(),
         }),
