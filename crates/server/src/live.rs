@@ -1,0 +1,288 @@
+//! Live dances over a WebSocket (`GET /v1/live`): the client sends a song, the server streams
+//! one message per frame at the dance's frame rate while it samples the dance.
+//!
+//! One scheduler thread owns every live dance of every connection. Each turn it sends the
+//! frames that are due and keeps every dance [`LEAD`] frames ahead of its clock, so a frame is
+//! late only when the machine cannot sample the dancers in real time. A connection never
+//! waits on another: frames go out through a bounded queue per client, and a client that
+//! reads too slowly loses frames (counted in `/metrics`) instead of holding the scheduler.
+//!
+//! The protocol (`docs/ARCHITECTURE.md` has it too):
+//! 1. `GET /v1/live?dancers=N&seconds=S&seed=K...` upgrades to a WebSocket (the parameters
+//!    are those of `POST /v1/dances`, without `format`);
+//! 2. the client sends the song file as one binary message;
+//! 3. the server answers one text message `{"type": "start", "fps", "frames", "dancers",
+//!    "joints": [names], "frame_bytes"}`, then one binary message per frame: the frame index
+//!    as a little-endian u32, then `dancers x joints x 3` little-endian f32 (metres, y up,
+//!    dancer by dancer, joint by joint, x y z), then `{"type": "end"}` and a close;
+//! 4. any error is `{"type": "error", "error": {"code", "message"}}` and a close.
+
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, TryRecvError};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use choreo::live::JOINTS;
+use choreo::{DanceOptions, Dancer, LiveDance};
+use choreo_audio::SongFeatures;
+
+use crate::error::ServeError;
+
+/// Frames each live dance is sampled ahead of its clock (half a second at 24 fps): its
+/// buffer against a turn that takes longer than a frame.
+pub const LEAD: usize = 12;
+
+/// Frames a client's send queue holds before new frames are dropped for it (2 s at 24 fps).
+pub const CLIENT_QUEUE: usize = 48;
+
+/// Upper bounds (ms) of the frame lateness histogram's buckets.
+pub const LATENESS_BUCKETS_MS: [f64; 8] = [1.0, 5.0, 10.0, 21.0, 42.0, 84.0, 167.0, 333.0];
+
+/// What the scheduler sends a connection.
+pub enum Out {
+    Start {
+        frames: usize,
+        dancers: usize,
+        fps: f64,
+    },
+    Frame(Vec<u8>),
+    End,
+    Error(String),
+}
+
+/// A dance for the scheduler to start.
+pub struct NewDance {
+    pub features: SongFeatures,
+    pub options: DanceOptions,
+    pub out: tokio::sync::mpsc::Sender<Out>,
+}
+
+/// Counters of the live side, for `/metrics`.
+#[derive(Default)]
+pub struct LiveMetrics {
+    pub sessions: AtomicU64,
+    pub dancers: AtomicU64,
+    pub frames_sent: AtomicU64,
+    pub frames_dropped: AtomicU64,
+    /// Per bucket of [`LATENESS_BUCKETS_MS`] (the last one: above them all).
+    pub lateness: [AtomicU64; 9],
+    pub lateness_sum_us: AtomicU64,
+}
+
+impl LiveMetrics {
+    fn record_lateness(&self, late: Duration) {
+        let ms = late.as_secs_f64() * 1e3;
+        let bucket = LATENESS_BUCKETS_MS
+            .iter()
+            .position(|&b| ms <= b)
+            .unwrap_or(LATENESS_BUCKETS_MS.len());
+        self.lateness[bucket].fetch_add(1, Ordering::Relaxed);
+        self.lateness_sum_us
+            .fetch_add(late.as_micros() as u64, Ordering::Relaxed);
+    }
+}
+
+/// The scheduler thread and the way in to it.
+pub struct Scheduler {
+    tx: Mutex<Option<Sender<NewDance>>>,
+    stop: Arc<AtomicBool>,
+    handle: Mutex<Option<JoinHandle<()>>>,
+}
+
+impl Scheduler {
+    pub fn start(dancer: Arc<Dancer>, metrics: Arc<LiveMetrics>) -> Result<Scheduler, ServeError> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let stop = Arc::new(AtomicBool::new(false));
+        let stopping = Arc::clone(&stop);
+        let handle = std::thread::Builder::new()
+            .name("choreo-live-scheduler".into())
+            .spawn(move || run(&dancer, &rx, &metrics, &stopping))
+            .map_err(ServeError::Worker)?;
+        Ok(Scheduler {
+            tx: Mutex::new(Some(tx)),
+            stop,
+            handle: Mutex::new(Some(handle)),
+        })
+    }
+
+    /// Hands a dance to the scheduler; false when it has stopped.
+    pub fn add(&self, dance: NewDance) -> bool {
+        let tx = self
+            .tx
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        tx.as_ref().is_some_and(|tx| tx.send(dance).is_ok())
+    }
+
+    /// Ends every live dance (each client gets an error message) and joins the thread.
+    pub fn shut_down(&self) {
+        self.stop.store(true, Ordering::Relaxed);
+        self.tx
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .take();
+        let handle = self
+            .handle
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .take();
+        if let Some(h) = handle {
+            let _ = h.join();
+        }
+    }
+}
+
+/// One live dance on the scheduler.
+struct Session<'d> {
+    live: LiveDance<'d>,
+    out: tokio::sync::mpsc::Sender<Out>,
+    /// Frames made and not yet due, oldest first, and the index of the first.
+    ahead: VecDeque<Vec<u8>>,
+    next_due: usize,
+    /// When frame 0 is due: set once the first frames are made, so the sampling of the lead
+    /// does not count as lateness.
+    clock: Option<Instant>,
+    fps: f64,
+    made_all: bool,
+    gone: bool,
+}
+
+impl Session<'_> {
+    /// When `frame` is due; None before the clock starts.
+    fn due(&self, frame: usize) -> Option<Instant> {
+        self.clock
+            .map(|c| c + Duration::from_secs_f64(frame as f64 / self.fps))
+    }
+}
+
+fn run(dancer: &Dancer, rx: &Receiver<NewDance>, metrics: &LiveMetrics, stop: &AtomicBool) {
+    let mut sessions: Vec<Session<'_>> = Vec::new();
+    let mut joints = Vec::new();
+    loop {
+        // New dances; with none running, wait for one.
+        loop {
+            let next = if sessions.is_empty() {
+                match rx.recv_timeout(Duration::from_millis(100)) {
+                    Ok(d) => Some(d),
+                    Err(RecvTimeoutError::Timeout) => None,
+                    Err(RecvTimeoutError::Disconnected) => return,
+                }
+            } else {
+                match rx.try_recv() {
+                    Ok(d) => Some(d),
+                    Err(TryRecvError::Empty) => None,
+                    Err(TryRecvError::Disconnected) => return,
+                }
+            };
+            let Some(new) = next else { break };
+            match dancer.live(&new.features, &new.options) {
+                Ok(live) => {
+                    let (frames, dancers) = (live.frames(), live.dancers());
+                    let fps = dancer.fps();
+                    let _ = new.out.try_send(Out::Start {
+                        frames,
+                        dancers,
+                        fps,
+                    });
+                    sessions.push(Session {
+                        live,
+                        out: new.out,
+                        ahead: VecDeque::new(),
+                        next_due: 0,
+                        clock: None,
+                        fps,
+                        made_all: false,
+                        gone: false,
+                    });
+                }
+                Err(e) => {
+                    let _ = new.out.try_send(Out::Error(e.to_string()));
+                }
+            }
+        }
+        if stop.load(Ordering::Relaxed) {
+            for s in &sessions {
+                let _ = s
+                    .out
+                    .try_send(Out::Error("the server is shutting down".into()));
+            }
+            return;
+        }
+        if sessions.is_empty() {
+            continue;
+        }
+        for s in &mut sessions {
+            // Send what is due.
+            let now = Instant::now();
+            while let Some(due) = s.due(s.next_due).filter(|&d| d <= now && !s.gone) {
+                let Some(frame) = s.ahead.pop_front() else {
+                    break;
+                };
+                metrics.record_lateness(now - due);
+                match s.out.try_send(Out::Frame(frame)) {
+                    Ok(()) => metrics.frames_sent.fetch_add(1, Ordering::Relaxed),
+                    Err(tokio::sync::mpsc::error::TrySendError::Full(_)) => {
+                        metrics.frames_dropped.fetch_add(1, Ordering::Relaxed)
+                    }
+                    Err(tokio::sync::mpsc::error::TrySendError::Closed(_)) => {
+                        s.gone = true;
+                        0
+                    }
+                };
+                s.next_due += 1;
+            }
+            // Keep LEAD frames ahead of the clock.
+            while !s.gone && !s.made_all && s.ahead.len() < LEAD {
+                let index = s.next_due + s.ahead.len();
+                match s.live.next_frame(&mut joints) {
+                    Ok(true) => s.ahead.push_back(encode(index, &joints)),
+                    Ok(false) => s.made_all = true,
+                    Err(e) => {
+                        let _ = s.out.try_send(Out::Error(e.to_string()));
+                        s.gone = true;
+                    }
+                }
+            }
+            if s.clock.is_none() {
+                s.clock = Some(Instant::now());
+            }
+            if s.out.is_closed() {
+                s.gone = true;
+            }
+            if s.made_all && s.ahead.is_empty() && !s.gone && s.out.try_send(Out::End).is_ok() {
+                s.gone = true;
+            }
+        }
+        sessions.retain(|s| !s.gone);
+        // Sleep until the next frame is due (the making above may already have passed it).
+        let next = sessions
+            .iter()
+            .filter(|s| !s.ahead.is_empty())
+            .filter_map(|s| s.due(s.next_due))
+            .min();
+        let now = Instant::now();
+        let wait = next.map_or(Duration::from_millis(2), |t| {
+            t.saturating_duration_since(now)
+        });
+        std::thread::sleep(wait.min(Duration::from_millis(10)));
+    }
+}
+
+/// A frame message: the index (u32 LE), then every dancer's joints as f32 LE.
+fn encode(index: usize, joints: &[[f32; 3]]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(4 + joints.len() * 12);
+    out.extend_from_slice(&(index as u32).to_le_bytes());
+    for j in joints {
+        for v in j {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    out
+}
+
+/// Bytes of one frame message for `dancers`.
+pub fn frame_bytes(dancers: usize) -> usize {
+    4 + dancers * JOINTS * 12
+}
