@@ -16,6 +16,7 @@ mod cmd_generate;
 mod cmd_model;
 mod cmd_motion;
 mod cmd_render;
+mod cmd_serve;
 #[cfg(feature = "train")]
 mod cmd_train;
 mod cmd_view;
@@ -59,6 +60,7 @@ enum Command {
     Audio(cmd_audio::Command),
     Render(cmd_render::Args),
     View(cmd_view::Args),
+    Serve(cmd_serve::Args),
     /// Build the paired music-dance training corpus.
     #[command(subcommand)]
     Data(cmd_data::Command),
@@ -66,7 +68,8 @@ enum Command {
     Train(cmd_train::Args),
     #[cfg(feature = "train")]
     Eval(cmd_eval::Args),
-    /// Print speed figures (audio front end, model training and sampling, preview rendering).
+    /// Print speed figures (audio front end, model training and sampling, preview rendering,
+    /// live dancers served).
     #[command(subcommand)]
     Bench(BenchCommand),
 }
@@ -76,18 +79,23 @@ enum BenchCommand {
     Audio(cmd_audio::BenchArgs),
     Model(cmd_model::BenchArgs),
     Render(cmd_render::BenchArgs),
+    Serve(cmd_serve::BenchArgs),
 }
 
 fn main() -> ExitCode {
     keep_freed_memory();
+    let cli = Cli::parse();
     // Ctrl-C or a SIGTERM mid-write would leave the half-written temporaries behind (no
-    // destructor runs): remove them, then exit as an interrupted program does.
-    let _ = ctrlc::set_handler(|| {
-        choreo::clean_up_after_interrupt();
-        std::process::exit(130);
-    });
+    // destructor runs): remove them, then exit as an interrupted program does. The server
+    // writes no files and stops gracefully on its own handlers.
+    if !matches!(cli.command, Command::Serve(_)) {
+        let _ = ctrlc::set_handler(|| {
+            choreo::clean_up_after_interrupt();
+            std::process::exit(130);
+        });
+    }
     // Print the error chain ourselves: users need "what and where", not a backtrace.
-    match run(Cli::parse()) {
+    match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
             eprintln!("error: {}", report(&error));
@@ -119,6 +127,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Motion(cmd) => cmd_motion::run(cmd),
         Command::Render(args) => cmd_render::run(args),
         Command::View(args) => cmd_view::run(args),
+        Command::Serve(args) => cmd_serve::run(args),
         Command::Audio(cmd) => cmd_audio::run(cmd),
         Command::Data(cmd) => cmd_data::run(cmd),
         #[cfg(feature = "train")]
@@ -128,5 +137,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(BenchCommand::Audio(args)) => cmd_audio::bench(args),
         Command::Bench(BenchCommand::Model(args)) => cmd_model::bench(args),
         Command::Bench(BenchCommand::Render(args)) => cmd_render::bench(args),
+        Command::Bench(BenchCommand::Serve(args)) => cmd_serve::bench(args),
     }
 }
