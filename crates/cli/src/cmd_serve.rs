@@ -19,10 +19,14 @@ use crate::args::{PrecisionArg, positive};
 ///   progress, and each dancer's result URL when done;
 /// - `GET /v1/dances/{id}/result?dancer=K`: dancer K's file;
 /// - `DELETE /v1/dances/{id}`: cancels a job, or frees a finished one's results;
-/// - `GET /healthz`, `GET /metrics` (Prometheus).
+/// - `GET /v1/live?dancers=N` (a WebSocket): send the song as one binary message, receive the
+///   dance frame by frame at 24 fps while it is sampled (a `start` message, one binary message
+///   per frame: the index as a u32, then dancers x 17 joints x 3 f32, little-endian; `end`);
+/// - `GET /healthz`, `GET /metrics` (Prometheus, with the live frames' lateness).
 ///
 /// Every error is JSON: `{"error": {"code": ..., "message": ...}}`. Ctrl-C or SIGTERM stops
-/// taking requests, cancels the jobs left and exits.
+/// taking requests, cancels the jobs and live dances left and exits. `choreo bench serve`
+/// measures how many live dancers this machine streams.
 ///
 /// Example: `choreo serve --addr 127.0.0.1:8080`, then
 /// `curl -F music=@song.mp3 'http://127.0.0.1:8080/v1/dances?dancers=2'`

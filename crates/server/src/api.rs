@@ -105,10 +105,7 @@ async fn submit(
             ),
         )
     })?;
-    let mut pairs: Vec<(String, String)> = query
-        .as_deref()
-        .map(|q| form_urlencoded::parse(q.as_bytes()).into_owned().collect())
-        .unwrap_or_default();
+    let mut pairs = query_pairs(query.as_deref());
     let max = shared.limits.max_upload_bytes;
     let mut song: Option<(tempfile::TempPath, usize)> = None;
     while let Some(mut field) = multipart.next_field().await? {
@@ -187,6 +184,13 @@ async fn submit(
     Ok(response)
 }
 
+/// The query string's parameters, decoded, in order.
+fn query_pairs(query: Option<&str>) -> Vec<(String, String)> {
+    query
+        .map(|q| form_urlencoded::parse(q.as_bytes()).into_owned().collect())
+        .unwrap_or_default()
+}
+
 /// Takes one submission from `client`'s budget.
 fn rate_limit(server: &Server, client: Option<IpAddr>) -> Result<(), ApiError> {
     let shared = &server.shared;
@@ -242,10 +246,7 @@ async fn live(
         )
     })?;
     let shared = &server.shared;
-    let pairs: Vec<(String, String)> = query
-        .as_deref()
-        .map(|q| form_urlencoded::parse(q.as_bytes()).into_owned().collect())
-        .unwrap_or_default();
+    let pairs = query_pairs(query.as_deref());
     if let Some((k, _)) = pairs
         .iter()
         .find(|(k, _)| ["format", "beat_sync", "path"].contains(&k.as_str()))
@@ -446,8 +447,8 @@ async fn result(
     RawQuery(query): RawQuery,
 ) -> Result<Response, ApiError> {
     let mut dancer = 1usize;
-    for (name, value) in form_urlencoded::parse(query.as_deref().unwrap_or("").as_bytes()) {
-        match name.as_ref() {
+    for (name, value) in query_pairs(query.as_deref()) {
+        match name.as_str() {
             "dancer" => {
                 dancer = value.parse().map_err(|_| {
                     ApiError::bad_request(format!(
