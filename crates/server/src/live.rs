@@ -286,3 +286,61 @@ fn encode(index: usize, joints: &[[f32; 3]]) -> Vec<u8> {
 pub fn frame_bytes(dancers: usize) -> usize {
     4 + dancers * JOINTS * 12
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use choreo::{ModelSource, Precision};
+
+    /// A client that never reads loses frames once its queue is full; the client beside it
+    /// gets every frame of its dance, on time.
+    #[test]
+    fn a_client_that_does_not_read_loses_frames_and_delays_no_one() {
+        let dancer = Arc::new(Dancer::load(&ModelSource::Default, Precision::F32).unwrap());
+        let song =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/sample-song.flac");
+        let features = dancer.analyze(&song, &mut |_| {}).unwrap().features;
+        let metrics = Arc::new(LiveMetrics::default());
+        let scheduler = Scheduler::start(Arc::clone(&dancer), Arc::clone(&metrics)).unwrap();
+        let dance = |seconds: f64, out| NewDance {
+            features: features.clone(),
+            options: DanceOptions {
+                seconds: Some(seconds),
+                ..DanceOptions::default()
+            },
+            out,
+        };
+        let (stuck_tx, _stuck) = tokio::sync::mpsc::channel(CLIENT_QUEUE);
+        let (tx, mut rx) = tokio::sync::mpsc::channel(CLIENT_QUEUE);
+        assert!(scheduler.add(dance(4.0, stuck_tx)));
+        assert!(scheduler.add(dance(3.0, tx)));
+        let started = Instant::now();
+        let mut frames = 0;
+        loop {
+            match rx.blocking_recv() {
+                Some(Out::Start { frames: f, .. }) => assert_eq!(f, 72),
+                Some(Out::Frame(bytes)) => {
+                    assert_eq!(u32::from_le_bytes(bytes[..4].try_into().unwrap()), frames);
+                    frames += 1;
+                }
+                Some(Out::End) => break,
+                Some(Out::Error(e)) => panic!("{e}"),
+                None => panic!("the scheduler dropped a reading client"),
+            }
+        }
+        assert_eq!(frames, 72);
+        let took = started.elapsed();
+        assert!(took < Duration::from_secs(6), "{took:?}");
+        // The stuck client's dance runs 4 s: 96 frames, of which its queue holds 48 (and the
+        // start message).
+        let dropped = Instant::now();
+        while metrics.frames_dropped.load(Ordering::Relaxed) < 96 - CLIENT_QUEUE as u64 + 1 {
+            assert!(
+                dropped.elapsed() < Duration::from_secs(10),
+                "no frames were dropped"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        scheduler.shut_down();
+    }
+}
