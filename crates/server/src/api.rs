@@ -522,11 +522,18 @@ async fn health(State(server): State<Server>) -> Json<Value> {
 
 async fn metrics(State(server): State<Server>) -> Response {
     let text = {
-        let state = server.shared.state();
+        let store = {
+            let state = server.shared.state();
+            crate::metrics::StoreGauges {
+                queued: state.queued(),
+                running: state.running(),
+                result_bytes: state.result_bytes(),
+            }
+        };
         server
             .shared
             .metrics
-            .render(&state, &server.shared.live_metrics)
+            .render(&store, &server.shared.live_metrics)
     };
     (
         [(

@@ -4,8 +4,14 @@ use std::fmt::Write;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
-use crate::jobs::State;
 use crate::live::{LATENESS_BUCKETS_MS, LiveMetrics};
+
+/// What the job store holds now.
+pub struct StoreGauges {
+    pub queued: usize,
+    pub running: usize,
+    pub result_bytes: usize,
+}
 
 #[derive(Default)]
 pub struct Metrics {
@@ -35,8 +41,8 @@ impl Metrics {
         self.last_fps_bits.store(fps.to_bits(), Ordering::Relaxed);
     }
 
-    /// The exposition text; gauges of the queue come from `state`.
-    pub fn render(&self, state: &State, live: &LiveMetrics) -> String {
+    /// The exposition text, with the job store's gauges and the live side's counters.
+    pub fn render(&self, store: &StoreGauges, live: &LiveMetrics) -> String {
         let get = |c: &AtomicU64| c.load(Ordering::Relaxed);
         let mut out = String::new();
         let mut metric = |name: &str, kind: &str, help: &str, samples: &[(&str, f64)]| {
@@ -50,13 +56,13 @@ impl Metrics {
             "choreo_jobs_queued",
             "gauge",
             "Dance jobs waiting for the worker.",
-            &[("", state.queued() as f64)],
+            &[("", store.queued as f64)],
         );
         metric(
             "choreo_jobs_running",
             "gauge",
             "Dance jobs being analysed or danced.",
-            &[("", state.running() as f64)],
+            &[("", store.running as f64)],
         );
         metric(
             "choreo_jobs_submitted_total",
@@ -108,7 +114,7 @@ impl Metrics {
             "choreo_result_bytes",
             "gauge",
             "Bytes of finished results kept in memory.",
-            &[("", state.result_bytes() as f64)],
+            &[("", store.result_bytes as f64)],
         );
         metric(
             "choreo_live_sessions",
