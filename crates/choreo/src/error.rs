@@ -152,3 +152,19 @@ impl ChoreoError {
         }
     }
 }
+
+/// An error and its causes on one line, each cause once: many errors already quote their
+/// source in their own message ("x.bvh: line 3: ..."), and repeating it would say it twice.
+pub fn one_line(error: &(dyn std::error::Error + 'static)) -> String {
+    let mut line = error.to_string();
+    let mut cause = error.source();
+    while let Some(c) = cause {
+        let text = c.to_string();
+        if !line.contains(&text) {
+            line.push_str(": ");
+            line.push_str(&text);
+        }
+        cause = c.source();
+    }
+    line
+}

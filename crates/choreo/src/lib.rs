@@ -48,7 +48,7 @@ pub mod style;
 pub use choreo_model::{Precision, PrecisionChoice, PrecisionPolicy};
 pub use dancer::{BoneOptions, DanceOptions, Dancer, Dances, PathMode};
 pub use default_model::ModelSource;
-pub use error::ChoreoError;
+pub use error::{ChoreoError, one_line};
 pub use live::LiveDance;
 pub use sequences::sequences;
 

@@ -120,15 +120,23 @@ pub fn dancer_paths(
             dir.display()
         )));
     }
-    Ok(if dancers == 1 {
-        vec![dir.join(format!("{stem}.{ext}"))]
-    } else {
-        // Numbers padded to the count's width, so the files sort in dancer order.
-        let width = dancers.to_string().len().max(2);
-        (1..=dancers)
-            .map(|d| dir.join(format!("{stem}_{d:0width$}.{ext}")))
-            .collect()
-    })
+    Ok(numbered_names(&stem, &ext, dancers)
+        .into_iter()
+        .map(|name| dir.join(name))
+        .collect())
+}
+
+/// `STEM.EXT` for one dancer, else `STEM_01.EXT`, `STEM_02.EXT`, ...: the file name of each
+/// dancer's dance.
+pub fn numbered_names(stem: &str, ext: &str, dancers: usize) -> Vec<String> {
+    if dancers == 1 {
+        return vec![format!("{stem}.{ext}")];
+    }
+    // Numbers padded to the count's width, so the files sort in dancer order.
+    let width = dancers.to_string().len().max(2);
+    (1..=dancers)
+        .map(|d| format!("{stem}_{d:0width$}.{ext}"))
+        .collect()
 }
 
 #[cfg(test)]
