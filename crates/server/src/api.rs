@@ -220,6 +220,28 @@ struct LiveSeats {
     dancers: u64,
 }
 
+impl LiveSeats {
+    /// Reserves `dancers` live dancers and a session, unless that would pass `max` dancers.
+    fn take(
+        metrics: &std::sync::Arc<crate::live::LiveMetrics>,
+        dancers: u64,
+        max: u64,
+    ) -> Option<LiveSeats> {
+        use std::sync::atomic::Ordering::Relaxed;
+        metrics
+            .dancers
+            .fetch_update(Relaxed, Relaxed, |live| {
+                (live + dancers <= max).then_some(live + dancers)
+            })
+            .ok()?;
+        metrics.sessions.fetch_add(1, Relaxed);
+        Some(LiveSeats {
+            metrics: std::sync::Arc::clone(metrics),
+            dancers,
+        })
+    }
+}
+
 impl Drop for LiveSeats {
     fn drop(&mut self) {
         self.metrics
@@ -258,31 +280,22 @@ async fn live(
         )));
     }
     let spec = params::parse(&pairs, &shared.limits, shared.guidance)?;
-    let n = spec.options.dancers as u64;
     let max = shared.limits.max_live_dancers as u64;
-    let seats = &shared.live_metrics.dancers;
-    use std::sync::atomic::Ordering::Relaxed;
-    if seats
-        .fetch_update(Relaxed, Relaxed, |live| {
-            (live + n <= max).then_some(live + n)
-        })
-        .is_err()
-    {
-        return Err(ApiError::new(
-            StatusCode::SERVICE_UNAVAILABLE,
-            "live_full",
-            format!(
-                "{} live dancers are streaming and this server's limit is {max}",
-                seats.load(Relaxed)
-            ),
-        )
-        .retry_after(5));
-    }
-    shared.live_metrics.sessions.fetch_add(1, Relaxed);
-    let seats = LiveSeats {
-        metrics: std::sync::Arc::clone(&shared.live_metrics),
-        dancers: n,
-    };
+    let seats = LiveSeats::take(&shared.live_metrics, spec.options.dancers as u64, max)
+        .ok_or_else(|| {
+            ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "live_full",
+                format!(
+                    "{} live dancers are streaming and this server's limit is {max}",
+                    shared
+                        .live_metrics
+                        .dancers
+                        .load(std::sync::atomic::Ordering::Relaxed)
+                ),
+            )
+            .retry_after(5)
+        })?;
     let max_bytes = shared.limits.max_upload_bytes;
     Ok(ws
         .max_message_size(max_bytes)
@@ -343,10 +356,7 @@ async fn live_session(
                 &mut |_| {},
             )
             .map(|a| a.features)
-            .map_err(|e| {
-                e.to_string()
-                    .replace(&path.display().to_string(), "the song")
-            })
+            .map_err(|e| crate::error::upload_error(&e, &path))
     })
     .await;
     let features = match analysed {

@@ -75,6 +75,12 @@ impl IntoResponse for ApiError {
     }
 }
 
+/// An error about a client's song on one line, its cause included, naming the song
+/// "(the upload)" where it would show where the server keeps it.
+pub fn upload_error(error: &(dyn std::error::Error + 'static), song: &std::path::Path) -> String {
+    choreo::one_line(error).replace(&song.display().to_string(), "(the upload)")
+}
+
 impl From<axum::extract::multipart::MultipartError> for ApiError {
     fn from(e: axum::extract::multipart::MultipartError) -> Self {
         let status = e.status();

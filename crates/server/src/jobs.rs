@@ -15,7 +15,7 @@ use choreo_audio::BeatTracker;
 use serde::Serialize;
 
 use crate::Limits;
-use crate::error::ServeError;
+use crate::error::{ServeError, upload_error};
 use crate::metrics::Metrics;
 use crate::params::JobSpec;
 
@@ -248,13 +248,13 @@ impl Shared {
                         return;
                     }
                     if let Some(id) = state.queue.pop_front() {
-                        if let Some(job) = state.jobs.get_mut(&id) {
-                            job.status = JobStatus::Analysing;
-                            let taken = (job.spec.clone(), job.song.take(), Arc::clone(&job.live));
-                            state.running = Some(id.clone());
-                            break (id, taken.0, taken.1, taken.2);
-                        }
-                        continue;
+                        let Some(job) = state.jobs.get_mut(&id) else {
+                            continue;
+                        };
+                        job.status = JobStatus::Analysing;
+                        let taken = (job.spec.clone(), job.song.take(), Arc::clone(&job.live));
+                        state.running = Some(id.clone());
+                        break (id, taken.0, taken.1, taken.2);
                     }
                     state = self
                         .wake
@@ -285,7 +285,7 @@ impl Shared {
             .analyze_with(song, BeatTracker::Librosa, spec.options.seconds, &mut |f| {
                 live.permille.store((f * 200.0) as u32, Ordering::Relaxed);
             })
-            .map_err(|e| error_text(&e).replace(&song.display().to_string(), "the upload"))?;
+            .map_err(|e| upload_error(&e, song))?;
         if live.cancel.load(Ordering::Relaxed) {
             return Err(CANCELLED.into());
         }
@@ -309,12 +309,12 @@ impl Shared {
                 choreo::ChoreoError::Model(choreo_model::ModelError::Cancelled { .. }) => {
                     CANCELLED.to_string()
                 }
-                e => error_text(&e),
+                e => choreo::one_line(&e),
             })?;
         let names = file_names(spec);
         let results = dances
             .to_bytes(&names, &choreo_motion::io::WriteOptions::default())
-            .map_err(|e| error_text(&e))?;
+            .map_err(|e| choreo::one_line(&e))?;
         let danced_s = dances.frames as f64 / dancer.fps();
         let note = (analysis.duration_s > danced_s + 0.5 && !spec.seconds_asked
             && danced_s >= limit - 0.5)
@@ -386,33 +386,13 @@ struct Danced {
     note: Option<String>,
 }
 
-/// `dance_01.bvh`, `dance_02.bvh`, ... (`dance.bvh` for one dancer): what each result is
+/// `dance.bvh` for one dancer, else `dance_01.bvh`, `dance_02.bvh`, ...: what each result is
 /// offered as.
 pub fn file_names(spec: &JobSpec) -> Vec<PathBuf> {
-    let n = spec.options.dancers;
-    let ext = spec.format.ext();
-    if n == 1 {
-        return vec![PathBuf::from(format!("dance.{ext}"))];
-    }
-    let width = n.to_string().len().max(2);
-    (1..=n)
-        .map(|d| PathBuf::from(format!("dance_{d:0width$}.{ext}")))
+    choreo::output::numbered_names("dance", spec.format.ext(), spec.options.dancers)
+        .into_iter()
+        .map(PathBuf::from)
         .collect()
-}
-
-/// An error and its causes on one line, each once.
-fn error_text(error: &dyn std::error::Error) -> String {
-    let mut line = error.to_string();
-    let mut cause = error.source();
-    while let Some(c) = cause {
-        let text = c.to_string();
-        if !line.contains(&text) {
-            line.push_str(": ");
-            line.push_str(&text);
-        }
-        cause = c.source();
-    }
-    line
 }
 
 /// 128 random bits as hex: ids a client cannot guess or enumerate.

@@ -132,17 +132,21 @@ pub async fn serve(
 /// [`serve`] on its own runtime until Ctrl-C or SIGTERM: what `choreo serve` runs on a
 /// listener it bound (and printed) itself.
 pub fn run(listener: std::net::TcpListener, server: Server) -> Result<(), ServeError> {
-    // Two threads answer requests; the dancing happens on the worker and the sampler's pool.
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .map_err(ServeError::Serve)?;
-    runtime.block_on(async move {
+    runtime()?.block_on(async move {
         listener.set_nonblocking(true).map_err(ServeError::Serve)?;
         let listener = tokio::net::TcpListener::from_std(listener).map_err(ServeError::Serve)?;
         serve(listener, server, shutdown_signal()).await
     })
+}
+
+/// The runtime the server's requests run on: two threads answer them, the dancing happens
+/// on the job worker, the live scheduler and the sampler's pool.
+fn runtime() -> Result<tokio::runtime::Runtime, ServeError> {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(ServeError::Serve)
 }
 
 /// Completes on Ctrl-C or SIGTERM.

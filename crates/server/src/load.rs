@@ -152,12 +152,7 @@ pub fn ladder(
     max_dancers: usize,
     report: &mut dyn FnMut(&LoadStep),
 ) -> Result<usize, crate::ServeError> {
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .map_err(crate::ServeError::Serve)?;
-    runtime.block_on(async {
+    crate::runtime()?.block_on(async {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
             .await
             .map_err(crate::ServeError::Serve)?;

@@ -439,6 +439,8 @@ async fn bad_requests_get_json_errors_that_name_the_problem() {
         error.contains("the upload") && !error.contains("choreo-upload-"),
         "{error}"
     );
+    let cause = error.strip_prefix("reading the song (the upload): ");
+    assert!(cause.is_some_and(|c| !c.is_empty()), "{error}");
     let result = get(&server, &format!("/v1/dances/{id}/result")).await;
     assert_eq!(result.status, StatusCode::GONE);
     assert_eq!(result.error_code(), "no_result");

@@ -194,6 +194,10 @@ async fn live_refusals_are_json_and_a_client_that_leaves_gives_its_seats_back() 
     assert_eq!(error["type"], "error", "{error}");
     assert_eq!(error["error"]["code"], "bad_song", "{error}");
     assert!(!error.to_string().contains("choreo-live-"), "{error}");
+    // The message says what went wrong, not only which file.
+    let message = error["error"]["message"].as_str().unwrap();
+    let cause = message.strip_prefix("reading the song (the upload): ");
+    assert!(cause.is_some_and(|c| !c.is_empty()), "{message}");
     server.shut_down();
 }
 
