@@ -241,11 +241,18 @@ impl Sampler {
             })
             .collect();
         let (mfcc, beats) = heard_audio(c, &req.mfcc, &req.beats, 0, req.frames);
-        let dec = Decoder::new(&self.engine, n, &mfcc, &beats, req.frames);
-        let silent = (music_guidance != 1.0).then(|| {
+        let e = &self.engine;
+        let (dec, silent) = if music_guidance == 1.0 {
+            (Decoder::new(e, n, &mfcc, &beats, req.frames), Silence::None)
+        } else if let Some(dec) = Decoder::with_silence(e, n, &mfcc, &beats, req.frames) {
+            (dec, Silence::Shared)
+        } else {
             let (no_mfcc, no_beats) = (vec![0.0; mfcc.len()], vec![false; beats.len()]);
-            Decoder::new(&self.engine, n, &no_mfcc, &no_beats, req.frames)
-        });
+            (
+                Decoder::new(e, n, &mfcc, &beats, req.frames),
+                Silence::Own(Decoder::new(e, n, &no_mfcc, &no_beats, req.frames)),
+            )
+        };
         Ok(Stream {
             dec,
             silent,
@@ -284,10 +291,20 @@ pub fn window_start(t: usize, window: usize) -> usize {
     policy::window_start(t, window, policy::keep_frames(window))
 }
 
+/// Where a guided stream's logits without the song come from.
+enum Silence<'s> {
+    /// Unguided: none are needed.
+    None,
+    /// The decoder's own silent side, on the same pose stream (two-stream models).
+    Shared,
+    /// A second decoder (single-stream models, whose pose stream hears the music).
+    Own(Decoder<'s>),
+}
+
 /// A dance being sampled frame by frame ([`Sampler::stream`]).
 pub struct Stream<'s> {
     dec: Decoder<'s>,
-    silent: Option<Decoder<'s>>,
+    silent: Silence<'s>,
     music_guidance: f32,
     samplers: Vec<DancerSampler>,
     bones: Option<BoneConstraint>,
@@ -327,11 +344,16 @@ impl Stream<'_> {
             return None;
         }
         let (p, nb, n) = (self.pose_dims, self.n_bins, self.dancers);
-        let logits = self.dec.step(t, &self.hist);
-        let logits: &[f32] = match self.silent.as_mut() {
+        self.dec.step(t, &self.hist);
+        let logits = &self.dec.logits;
+        let unconditional = match &mut self.silent {
+            Silence::None => None,
+            Silence::Shared => Some(self.dec.silent_logits()),
+            Silence::Own(s) => Some(s.step(t, &self.hist)),
+        };
+        let logits: &[f32] = match unconditional {
             None => logits,
-            Some(s) => {
-                let unconditional = s.step(t, &self.hist);
+            Some(unconditional) => {
                 let w = self.music_guidance;
                 self.guided.clear();
                 self.guided.extend(

@@ -1,6 +1,6 @@
 //! The [`Decoder`]: frame-by-frame logits for `n` dancers sharing one song, read top to
 //! bottom as the model's forward pass: embed the known frames ([`Decoder::pose_input`]), run the
-//! pose stream over them, keep the audio stream ahead ([`Decoder::audio_ahead`]), and apply the
+//! pose stream over them, keep the audio stream ahead ([`AudioSide::ahead`]), and apply the
 //! output head ([`Decoder::head`]).
 //!
 //! It owns every buffer of a generation (stream caches, head scratch), so a step allocates
@@ -11,6 +11,11 @@
 //! The audio stream does not depend on sampled tokens, so it runs ahead: one pass encodes the
 //! next [`CHUNK`] frames of the current window and the paper head's audio term `W^A z^A` of all
 //! of them is one GEMM, instead of a vector-matrix product (3.7 MB of weights) per frame.
+//!
+//! In a two-stream model the pose stream never sees the music, so music guidance (logits with
+//! and without the song) needs one pose stream and two audio sides
+//! ([`Decoder::with_silence`]): the second costs an audio stream of one sequence and a second
+//! head, not a second pass over every dancer.
 
 use rayon::prelude::*;
 
@@ -20,19 +25,12 @@ use super::Engine;
 use super::stream::StreamState;
 use super::window::{CHUNK, keep_frames, pass_len, window_start};
 
-/// Incremental decoder for `n` dancers sharing one song.
-pub(crate) struct Decoder<'e> {
-    e: &'e Engine,
-    n: usize,
-    frames: usize,
-    pose: StreamState,
-    audio: Option<StreamState>,
+/// One song as the model hears it: its audio embeddings, its audio stream (one sequence,
+/// shared by every dancer) and the audio outputs computed ahead.
+struct AudioSide {
+    stream: Option<StreamState>,
     /// Audio embeddings of the whole song `[frames, A]`.
     aemb: Vec<f32>,
-    start: usize,
-    keep: usize,
-    /// Logits `[n, pose_dims * n_bins]` of the last [`Decoder::step`].
-    pub logits: Vec<f32>,
     /// First frame whose audio output is held in `za` (and `head_a`), and how many are.
     za0: usize,
     za_len: usize,
@@ -40,6 +38,94 @@ pub(crate) struct Decoder<'e> {
     za: Vec<f32>,
     /// Paper head's audio term `W^A z^A` `[CHUNK, pose_dims * n_bins]` of the same frames.
     head_a: Vec<f32>,
+}
+
+impl AudioSide {
+    fn new(e: &Engine, mfcc: &[f32], beats: &[bool], frames: usize) -> Self {
+        let (c, l) = (&e.cfg, &e.layout);
+        AudioSide {
+            stream: l
+                .audio
+                .as_ref()
+                .zip(l.audio_conv.as_ref())
+                .map(|(s, conv)| StreamState::new(s, conv.d_in, 1, c.window, e.precision)),
+            aemb: e.audio_embeddings(mfcc, beats, frames),
+            za0: 0,
+            za_len: 0,
+            za: vec![0.0; CHUNK * l.audio.as_ref().map_or(0, |a| a.d_model)],
+            head_a: match l.head {
+                Head::Paper { wa: Some(_), .. } => vec![0.0; CHUNK * c.pose_dims * c.n_bins],
+                _ => Vec::new(),
+            },
+        }
+    }
+
+    /// Forgets the stream after the window slid.
+    fn restart(&mut self) {
+        self.za_len = 0;
+        if let Some(a) = &mut self.stream {
+            a.len = 0;
+        }
+    }
+
+    /// Makes sure the audio output of frame `t` (window starting at `s`, song of `frames`
+    /// frames) is held: brings the stream up to frame `t`, then encodes frames `t ..` up to
+    /// [`CHUNK`] at once, without leaving the window or the song, keeping their outputs in `za`
+    /// and the paper head's audio term of each in `head_a`.
+    fn ahead(&mut self, e: &Engine, t: usize, s: usize, frames: usize) {
+        if (self.za0..self.za0 + self.za_len).contains(&t) {
+            return;
+        }
+        let (Some(st), Some(stream)) = (&mut self.stream, &e.layout.audio) else {
+            return;
+        };
+        let da = stream.d_model;
+        // Frames of the window before t whose outputs are not needed (after a slide).
+        while s + st.len < t {
+            let f = s + st.len;
+            let m = (t - f).min(CHUNK);
+            audio_input(e, &self.aemb, f, m, s, st);
+            e.stream_step(stream, &e.pos_audio, st, m);
+        }
+        let end = (s + e.cfg.window).min(frames);
+        let m = (end - t).clamp(1, CHUNK);
+        audio_input(e, &self.aemb, t, m, s, st);
+        e.stream_step(stream, &e.pos_audio, st, m);
+        self.za[..m * da].copy_from_slice(&st.x[..m * da]);
+        (self.za0, self.za_len) = (t, m);
+        if let Head::Paper { wa: Some(wa), .. } = e.layout.head {
+            e.linear(&self.za, m, wa, &mut self.head_a);
+        }
+    }
+
+    /// The audio output z^A of frame `t` (held by [`AudioSide::ahead`]) and its row among
+    /// those held; None without an audio stream.
+    fn output(&self, e: &Engine, t: usize) -> (Option<&[f32]>, usize) {
+        let j = t.saturating_sub(self.za0);
+        let za = e
+            .layout
+            .audio
+            .as_ref()
+            .map(|a| &self.za[j * a.d_model..(j + 1) * a.d_model]);
+        (za, j)
+    }
+}
+
+/// Incremental decoder for `n` dancers sharing one song.
+pub(crate) struct Decoder<'e> {
+    e: &'e Engine,
+    n: usize,
+    frames: usize,
+    pose: StreamState,
+    music: AudioSide,
+    /// The song's absence (zero features, no beats), for music guidance.
+    silence: Option<AudioSide>,
+    start: usize,
+    keep: usize,
+    /// Logits `[n, pose_dims * n_bins]` of the last [`Decoder::step`].
+    pub logits: Vec<f32>,
+    /// The same without the song, when the decoder has a silent side.
+    silent_logits: Vec<f32>,
     head_in: Vec<f32>,
     head_r: Vec<f32>,
 }
@@ -51,11 +137,6 @@ impl<'e> Decoder<'e> {
         let c = &e.cfg;
         let l = &e.layout;
         let pose = StreamState::new(&l.pose, l.pose_in.d_in, n, c.window, e.precision);
-        let audio = l
-            .audio
-            .as_ref()
-            .zip(l.audio_conv.as_ref())
-            .map(|(s, conv)| StreamState::new(s, conv.d_in, 1, c.window, e.precision));
         let out = c.pose_dims * c.n_bins;
         let (head_in, head_r) = match l.head {
             Head::Paper { .. } => (Vec::new(), Vec::new()),
@@ -68,21 +149,42 @@ impl<'e> Decoder<'e> {
             n,
             frames,
             pose,
-            audio,
-            aemb: e.audio_embeddings(mfcc, beats, frames),
+            music: AudioSide::new(e, mfcc, beats, frames),
+            silence: None,
             start: 0,
             keep: keep_frames(c.window),
             logits: vec![0.0; n * out],
-            za0: 0,
-            za_len: 0,
-            za: vec![0.0; CHUNK * l.audio.as_ref().map_or(0, |a| a.d_model)],
-            head_a: match l.head {
-                Head::Paper { wa: Some(_), .. } => vec![0.0; CHUNK * out],
-                _ => Vec::new(),
-            },
+            silent_logits: Vec::new(),
             head_in,
             head_r,
         }
+    }
+
+    /// A decoder that also gives each step's logits without the song (zero features of the
+    /// same width, no beats: what a model trained with music dropout learned for a missing
+    /// song), from the same pose stream. None when the pose stream hears the music itself (a
+    /// single-stream model), where silence needs a decoder of its own.
+    pub fn with_silence(
+        e: &'e Engine,
+        n: usize,
+        mfcc: &[f32],
+        beats: &[bool],
+        frames: usize,
+    ) -> Option<Self> {
+        if e.layout.audio.is_none() && e.layout.audio_in.dim > 0 {
+            return None;
+        }
+        let mut dec = Decoder::new(e, n, mfcc, beats, frames);
+        let (no_mfcc, no_beats) = (vec![0.0; mfcc.len()], vec![false; beats.len()]);
+        dec.silence = Some(AudioSide::new(e, &no_mfcc, &no_beats, frames));
+        dec.silent_logits = vec![0.0; dec.logits.len()];
+        Some(dec)
+    }
+
+    /// The logits of the last step without the song (a decoder made by
+    /// [`Decoder::with_silence`]; empty otherwise).
+    pub fn silent_logits(&self) -> &[f32] {
+        &self.silent_logits
     }
 
     /// Logits of frame `t >= 1` for every dancer, given `history` holding the tokens of frames
@@ -94,9 +196,9 @@ impl<'e> Decoder<'e> {
         if s != self.start {
             self.start = s;
             self.pose.len = 0;
-            self.za_len = 0;
-            if let Some(a) = &mut self.audio {
-                a.len = 0;
+            self.music.restart();
+            if let Some(q) = &mut self.silence {
+                q.restart();
             }
         }
         // Pose stream must hold frames s .. t-1, the audio stream frames s .. t. Known frames go
@@ -109,38 +211,12 @@ impl<'e> Decoder<'e> {
             self.e
                 .stream_step(&self.e.layout.pose, &self.e.pos_pose, &mut self.pose, m);
         }
-        if self.audio.is_some() && !(self.za0..self.za0 + self.za_len).contains(&t) {
-            self.audio_ahead(t, s);
+        self.music.ahead(self.e, t, s, self.frames);
+        if let Some(q) = &mut self.silence {
+            q.ahead(self.e, t, s, self.frames);
         }
         self.head(t);
         &self.logits
-    }
-
-    /// Brings the audio stream (window starting at `s`) up to frame `t`, then encodes frames
-    /// `t ..` up to [`CHUNK`] at once, without leaving the window or the song, keeping their
-    /// outputs in `za` and the paper head's audio term of each in `head_a`.
-    fn audio_ahead(&mut self, t: usize, s: usize) {
-        let e = self.e;
-        let (Some(st), Some(stream)) = (&mut self.audio, &e.layout.audio) else {
-            return;
-        };
-        let da = stream.d_model;
-        // Frames of the window before t whose outputs are not needed (after a slide).
-        while s + st.len < t {
-            let f = s + st.len;
-            let m = (t - f).min(CHUNK);
-            audio_input(e, &self.aemb, f, m, s, st);
-            e.stream_step(stream, &e.pos_audio, st, m);
-        }
-        let end = (s + e.cfg.window).min(self.frames);
-        let m = (end - t).clamp(1, CHUNK);
-        audio_input(e, &self.aemb, t, m, s, st);
-        e.stream_step(stream, &e.pos_audio, st, m);
-        self.za[..m * da].copy_from_slice(&st.x[..m * da]);
-        (self.za0, self.za_len) = (t, m);
-        if let Head::Paper { wa: Some(wa), .. } = e.layout.head {
-            e.linear(&self.za, m, wa, &mut self.head_a);
-        }
     }
 
     /// Embeds frames `f0 .. f0 + m` of every dancer into the pose stream's input (row
@@ -153,7 +229,7 @@ impl<'e> Decoder<'e> {
         let emb = e.w(l.tok_emb);
         let a = l.audio_in.dim;
         let single = l.audio.is_none() && a > 0;
-        let (frames, aemb) = (self.frames, &self.aemb);
+        let (frames, aemb) = (self.frames, &self.music.aemb);
         let embed = |(r, row): (usize, &mut [f32])| {
             let (b, f) = (r / m, f0 + r % m);
             let toks = &history[(f * n + b) * p..(f * n + b + 1) * p];
@@ -176,44 +252,51 @@ impl<'e> Decoder<'e> {
         e.linear(&self.pose.inp, n * m, l.pose_in, &mut self.pose.x);
     }
 
-    /// Logits of frame `t` from the pose stream's newest output and the audio of frame t.
+    /// Logits of frame `t` from the pose stream's newest output and the audio of frame t,
+    /// with the song and, when there is a silent side, without it.
     fn head(&mut self, t: usize) {
         let e = self.e;
         let (c, l) = (&e.cfg, &e.layout);
-        let n = self.n;
-        let dm = c.pose.d_model;
+        let (n, dm) = (self.n, c.pose.d_model);
         let out = c.pose_dims * c.n_bins;
-        // The audio stream's output z^A_t and the head's audio term, computed ahead.
-        // Row of frame t among them (0 without an audio stream).
-        let j = t.saturating_sub(self.za0);
-        let za = l
-            .audio
-            .as_ref()
-            .map(|a| &self.za[j * a.d_model..(j + 1) * a.d_model]);
         match l.head {
             Head::Paper { wx, wa } => {
                 e.linear(&self.pose.x, n, wx, &mut self.logits);
-                if wa.is_some() && za.is_some() {
-                    // The audio term is shared by all dancers and was computed ahead.
-                    let ha = &self.head_a[j * out..(j + 1) * out];
-                    for row in self.logits.chunks_exact_mut(out) {
-                        row.iter_mut().zip(ha).for_each(|(o, a)| *o += a);
+                if self.silence.is_some() {
+                    self.silent_logits.copy_from_slice(&self.logits);
+                }
+                let sides = [Some(&self.music), self.silence.as_ref()];
+                let targets = [&mut self.logits, &mut self.silent_logits];
+                for (side, logits) in sides.into_iter().zip(targets) {
+                    let Some(side) = side else { continue };
+                    if let (Some(_), (Some(_), j)) = (wa, side.output(e, t)) {
+                        // The audio term is shared by all dancers and was computed ahead.
+                        let ha = &side.head_a[j * out..(j + 1) * out];
+                        for row in logits.chunks_exact_mut(out) {
+                            row.iter_mut().zip(ha).for_each(|(o, a)| *o += a);
+                        }
                     }
                 }
             }
             Head::Official { fuse, out: o, .. } => {
-                let d_in = fuse.d_in;
-                for b in 0..n {
-                    let row = &mut self.head_in[b * d_in..(b + 1) * d_in];
-                    row[..dm].copy_from_slice(&self.pose.x[b * dm..(b + 1) * dm]);
-                    if let Some(za) = za {
-                        row[dm..].copy_from_slice(za);
+                let sides = [Some(&self.music), self.silence.as_ref()];
+                let targets = [&mut self.logits, &mut self.silent_logits];
+                for (side, logits) in sides.into_iter().zip(targets) {
+                    let Some(side) = side else { continue };
+                    let (za, _) = side.output(e, t);
+                    let d_in = fuse.d_in;
+                    for b in 0..n {
+                        let row = &mut self.head_in[b * d_in..(b + 1) * d_in];
+                        row[..dm].copy_from_slice(&self.pose.x[b * dm..(b + 1) * dm]);
+                        if let Some(za) = za {
+                            row[dm..].copy_from_slice(za);
+                        }
                     }
+                    // Low rank: each dancer's `pose_dims x rank` row block, then one shared
+                    // map from rank to bins for every coordinate.
+                    e.linear(&self.head_in, n, fuse, &mut self.head_r);
+                    e.linear(&self.head_r, n * c.pose_dims, o, logits);
                 }
-                // Low rank: each dancer's `pose_dims x rank` row block, then one shared map
-                // from rank to bins for every coordinate.
-                e.linear(&self.head_in, n, fuse, &mut self.head_r);
-                e.linear(&self.head_r, n * c.pose_dims, o, &mut self.logits);
             }
         }
     }
@@ -244,7 +327,7 @@ fn audio_input(e: &Engine, aemb: &[f32], f0: usize, m: usize, s: usize, st: &mut
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::TsmtConfig;
+    use crate::config::{HeadKind, TsmtConfig};
     use crate::engine::Precision;
     use crate::layout::Layout;
 
@@ -290,6 +373,40 @@ mod tests {
                     .map(|(a, c)| (a - c).abs())
                     .fold(0.0f32, f32::max);
                 assert!(worst <= 1e-4, "{precision:?} frame {t} dancer {b}: {worst}");
+            }
+        }
+    }
+
+    /// The silent side on the shared pose stream gives, bit for bit, the logits of a decoder
+    /// of its own fed zero features and no beats, for both heads and across a slide.
+    #[test]
+    fn the_silent_side_is_a_decoder_without_the_song() {
+        for head in [HeadKind::Paper, HeadKind::Official { rank: 3 }] {
+            for precision in [Precision::F32, Precision::Int8] {
+                let cfg = TsmtConfig {
+                    window: 16,
+                    head,
+                    ..TsmtConfig::tiny()
+                };
+                let e = Engine::new(&cfg, Layout::new(&cfg).init(5), precision);
+                let (n, frames, p) = (2, 30, cfg.pose_dims);
+                let mfcc: Vec<f32> = (0..frames * cfg.mfcc_dims)
+                    .map(|i| (i as f32 * 0.29).sin())
+                    .collect();
+                let beats: Vec<bool> = (0..frames).map(|f| f % 4 == 0).collect();
+                let hist: Vec<u16> = (0..frames * n * p)
+                    .map(|i| ((i * 23 + 7) % cfg.n_bins) as u16)
+                    .collect();
+                let mut both = Decoder::with_silence(&e, n, &mfcc, &beats, frames).unwrap();
+                let mut music = Decoder::new(&e, n, &mfcc, &beats, frames);
+                let (zeros, none) = (vec![0.0; mfcc.len()], vec![false; frames]);
+                let mut silent = Decoder::new(&e, n, &zeros, &none, frames);
+                for t in 1..frames {
+                    both.step(t, &hist);
+                    assert_eq!(both.logits, music.step(t, &hist), "{head:?} frame {t}");
+                    assert_eq!(both.silent_logits(), silent.step(t, &hist), "frame {t}");
+                    assert_ne!(both.logits, both.silent_logits());
+                }
             }
         }
     }
