@@ -41,7 +41,7 @@ pub struct GenerateRequest {
     pub bones: Option<BoneConstraint>,
 }
 
-type DancerSampler = (TokenSampler, ChaCha8Rng);
+pub(crate) type DancerSampler = (TokenSampler, ChaCha8Rng);
 
 /// Largest music guidance [`Sampler::generate_guided`] accepts: far past it the logits are
 /// extrapolated so far that sampling is no longer the model's.
@@ -213,6 +213,36 @@ impl Sampler {
         req: &GenerateRequest,
         music_guidance: f32,
     ) -> Result<Stream<'_>, ModelError> {
+        let start = self.start(req, music_guidance)?;
+        let (mfcc, beats) = (&start.mfcc, &start.beats);
+        let (e, n) = (&self.engine, req.dancers);
+        let (dec, silent) = if music_guidance == 1.0 {
+            (Decoder::new(e, n, mfcc, beats, req.frames), Silence::None)
+        } else if let Some(dec) = Decoder::with_silence(e, n, mfcc, beats, req.frames) {
+            (dec, Silence::Shared)
+        } else {
+            let (no_mfcc, no_beats) = (vec![0.0; mfcc.len()], vec![false; beats.len()]);
+            (
+                Decoder::new(e, n, mfcc, beats, req.frames),
+                Silence::Own(Box::new(Decoder::new(
+                    e, n, &no_mfcc, &no_beats, req.frames,
+                ))),
+            )
+        };
+        Ok(Stream {
+            dec,
+            silent,
+            dance: start.dance,
+        })
+    }
+
+    /// Checks a request and its guidance and sets up its dance: the seed frames in the
+    /// history, one token sampler and random stream per dancer, and the audio the model hears.
+    pub(crate) fn start(
+        &self,
+        req: &GenerateRequest,
+        music_guidance: f32,
+    ) -> Result<DanceStart, ModelError> {
         if !(music_guidance.is_finite() && (0.0..=MAX_GUIDANCE).contains(&music_guidance)) {
             return Err(ModelError::Input(format!(
                 "music guidance {music_guidance} must be in 0..={MAX_GUIDANCE}"
@@ -241,32 +271,26 @@ impl Sampler {
             })
             .collect();
         let (mfcc, beats) = heard_audio(c, &req.mfcc, &req.beats, 0, req.frames);
-        let e = &self.engine;
-        let (dec, silent) = if music_guidance == 1.0 {
-            (Decoder::new(e, n, &mfcc, &beats, req.frames), Silence::None)
-        } else if let Some(dec) = Decoder::with_silence(e, n, &mfcc, &beats, req.frames) {
-            (dec, Silence::Shared)
-        } else {
-            let (no_mfcc, no_beats) = (vec![0.0; mfcc.len()], vec![false; beats.len()]);
-            (
-                Decoder::new(e, n, &mfcc, &beats, req.frames),
-                Silence::Own(Decoder::new(e, n, &no_mfcc, &no_beats, req.frames)),
-            )
-        };
-        Ok(Stream {
-            dec,
-            silent,
-            music_guidance,
-            samplers,
-            bones: req.bones.clone(),
-            hist,
-            guided: Vec::new(),
-            t: k,
-            frames: req.frames,
-            dancers: n,
-            pose_dims: p,
-            n_bins: nb,
+        Ok(DanceStart {
+            mfcc,
+            beats,
+            dance: Dance {
+                music_guidance,
+                samplers,
+                bones: req.bones.clone(),
+                hist,
+                guided: Vec::new(),
+                t: k,
+                frames: req.frames,
+                dancers: n,
+                pose_dims: p,
+                n_bins: nb,
+            },
         })
+    }
+
+    pub(crate) fn engine(&self) -> &Engine {
+        &self.engine
     }
 
     /// Teacher-forced logits of every frame `1 .. frames` of `seq` (`[frames - 1]` rows of
@@ -298,59 +322,48 @@ enum Silence<'s> {
     /// The decoder's own silent side, on the same pose stream (two-stream models).
     Shared,
     /// A second decoder (single-stream models, whose pose stream hears the music).
-    Own(Decoder<'s>),
+    Own(Box<Decoder<'s>>),
 }
 
-/// A dance being sampled frame by frame ([`Sampler::stream`]).
-pub struct Stream<'s> {
-    dec: Decoder<'s>,
-    silent: Silence<'s>,
+/// What [`Sampler::start`] sets up: the audio the model hears and the dance's state.
+pub(crate) struct DanceStart {
+    pub mfcc: Vec<f32>,
+    pub beats: Vec<bool>,
+    pub dance: Dance,
+}
+
+/// The sampling state of one dance of `dancers` dancers, whoever decodes it.
+pub(crate) struct Dance {
     music_guidance: f32,
     samplers: Vec<DancerSampler>,
     bones: Option<BoneConstraint>,
     /// Tokens `[frame][dancer][pose_dims]` of every frame so far.
-    hist: Vec<u16>,
+    pub hist: Vec<u16>,
     guided: Vec<f32>,
     /// The next frame to sample.
-    t: usize,
-    frames: usize,
-    dancers: usize,
+    pub t: usize,
+    pub frames: usize,
+    pub dancers: usize,
     pose_dims: usize,
     n_bins: usize,
 }
 
-impl Stream<'_> {
-    /// Frames made so far, the seed frames included.
-    pub fn frames_done(&self) -> usize {
-        self.t
+impl Dance {
+    pub fn music_guidance(&self) -> f32 {
+        self.music_guidance
     }
 
-    /// Frames the dance will have.
-    pub fn frames(&self) -> usize {
-        self.frames
-    }
-
-    /// The tokens `[dancer][pose_dims]` of frame `f` (< [`Stream::frames_done`]).
+    /// The tokens `[dancer][pose_dims]` of frame `f` (< `t`).
     pub fn frame(&self, f: usize) -> &[u16] {
         let w = self.dancers * self.pose_dims;
         &self.hist[f * w..(f + 1) * w]
     }
 
-    /// Samples the next frame of every dancer and returns its tokens `[dancer][pose_dims]`;
-    /// None once the dance is complete.
-    pub fn next_frame(&mut self) -> Option<&[u16]> {
+    /// Draws frame `t` from its logits (`[dancer][pose_dims * n_bins]`) and, for a guided
+    /// dance, the logits without the music: `u + w * (m - u)`.
+    pub fn draw(&mut self, logits: &[f32], unconditional: Option<&[f32]>) {
         let t = self.t;
-        if t >= self.frames {
-            return None;
-        }
         let (p, nb, n) = (self.pose_dims, self.n_bins, self.dancers);
-        self.dec.step(t, &self.hist);
-        let logits = &self.dec.logits;
-        let unconditional = match &mut self.silent {
-            Silence::None => None,
-            Silence::Shared => Some(self.dec.silent_logits()),
-            Silence::Own(s) => Some(s.step(t, &self.hist)),
-        };
         let logits: &[f32] = match unconditional {
             None => logits,
             Some(unconditional) => {
@@ -390,11 +403,10 @@ impl Stream<'_> {
                 .for_each(draw);
         }
         self.t += 1;
-        Some(self.frame(t))
     }
 
-    /// Per dancer, the tokens of every frame made (`frames_done * pose_dims`).
-    pub fn into_dances(self) -> Vec<Vec<u16>> {
+    /// Per dancer, the tokens of every frame made (`t * pose_dims`).
+    fn into_dances(self) -> Vec<Vec<u16>> {
         let (n, p) = (self.dancers, self.pose_dims);
         (0..n)
             .map(|d| {
@@ -407,6 +419,52 @@ impl Stream<'_> {
                     .collect()
             })
             .collect()
+    }
+}
+
+/// A dance being sampled frame by frame ([`Sampler::stream`]).
+pub struct Stream<'s> {
+    dec: Decoder<'s>,
+    silent: Silence<'s>,
+    dance: Dance,
+}
+
+impl Stream<'_> {
+    /// Frames made so far, the seed frames included.
+    pub fn frames_done(&self) -> usize {
+        self.dance.t
+    }
+
+    /// Frames the dance will have.
+    pub fn frames(&self) -> usize {
+        self.dance.frames
+    }
+
+    /// The tokens `[dancer][pose_dims]` of frame `f` (< [`Stream::frames_done`]).
+    pub fn frame(&self, f: usize) -> &[u16] {
+        self.dance.frame(f)
+    }
+
+    /// Samples the next frame of every dancer and returns its tokens `[dancer][pose_dims]`;
+    /// None once the dance is complete.
+    pub fn next_frame(&mut self) -> Option<&[u16]> {
+        let t = self.dance.t;
+        if t >= self.dance.frames {
+            return None;
+        }
+        self.dec.step(t, &self.dance.hist);
+        let unconditional = match &mut self.silent {
+            Silence::None => None,
+            Silence::Shared => Some(self.dec.silent_logits()),
+            Silence::Own(s) => Some(s.step(t, &self.dance.hist)),
+        };
+        self.dance.draw(&self.dec.logits, unconditional);
+        Some(self.dance.frame(t))
+    }
+
+    /// Per dancer, the tokens of every frame made (`frames_done * pose_dims`).
+    pub fn into_dances(self) -> Vec<Vec<u16>> {
+        self.dance.into_dances()
     }
 }
 

@@ -27,7 +27,7 @@ use super::window::{CHUNK, keep_frames, pass_len, window_start};
 
 /// One song as the model hears it: its audio embeddings, its audio stream (one sequence,
 /// shared by every dancer) and the audio outputs computed ahead.
-struct AudioSide {
+pub(super) struct AudioSide {
     stream: Option<StreamState>,
     /// Audio embeddings of the whole song `[frames, A]`.
     aemb: Vec<f32>,
@@ -41,7 +41,7 @@ struct AudioSide {
 }
 
 impl AudioSide {
-    fn new(e: &Engine, mfcc: &[f32], beats: &[bool], frames: usize) -> Self {
+    pub(super) fn new(e: &Engine, mfcc: &[f32], beats: &[bool], frames: usize) -> Self {
         let (c, l) = (&e.cfg, &e.layout);
         AudioSide {
             stream: l
@@ -61,7 +61,7 @@ impl AudioSide {
     }
 
     /// Forgets the stream after the window slid.
-    fn restart(&mut self) {
+    pub(super) fn restart(&mut self) {
         self.za_len = 0;
         if let Some(a) = &mut self.stream {
             a.len = 0;
@@ -72,7 +72,7 @@ impl AudioSide {
     /// frames) is held: brings the stream up to frame `t`, then encodes frames `t ..` up to
     /// [`CHUNK`] at once, without leaving the window or the song, keeping their outputs in `za`
     /// and the paper head's audio term of each in `head_a`.
-    fn ahead(&mut self, e: &Engine, t: usize, s: usize, frames: usize) {
+    pub(super) fn ahead(&mut self, e: &Engine, t: usize, s: usize, frames: usize) {
         if (self.za0..self.za0 + self.za_len).contains(&t) {
             return;
         }
@@ -98,16 +98,18 @@ impl AudioSide {
         }
     }
 
-    /// The audio output z^A of frame `t` (held by [`AudioSide::ahead`]) and its row among
-    /// those held; None without an audio stream.
-    fn output(&self, e: &Engine, t: usize) -> (Option<&[f32]>, usize) {
-        let j = t.saturating_sub(self.za0);
-        let za = e
-            .layout
+    /// The side and the row of frame `t` among the audio outputs held (by
+    /// [`AudioSide::ahead`]).
+    pub(super) fn output(&self, t: usize) -> (&AudioSide, usize) {
+        (self, t.saturating_sub(self.za0))
+    }
+
+    /// The audio output z^A held in row `j`; None without an audio stream.
+    fn output_row(&self, e: &Engine, j: usize) -> Option<&[f32]> {
+        e.layout
             .audio
             .as_ref()
-            .map(|a| &self.za[j * a.d_model..(j + 1) * a.d_model]);
-        (za, j)
+            .map(|a| &self.za[j * a.d_model..(j + 1) * a.d_model])
     }
 }
 
@@ -222,84 +224,111 @@ impl<'e> Decoder<'e> {
     /// Embeds frames `f0 .. f0 + m` of every dancer into the pose stream's input (row
     /// `b * m + j` for frame `f0 + j` of dancer b) and projects them to D^M.
     fn pose_input(&mut self, f0: usize, m: usize, history: &[u16]) {
-        let e = self.e;
-        let (c, l) = (&e.cfg, &e.layout);
-        let (p, de, n) = (c.pose_dims, c.embed_dim, self.n);
-        let d_in = l.pose_in.d_in;
-        let emb = e.w(l.tok_emb);
-        let a = l.audio_in.dim;
-        let single = l.audio.is_none() && a > 0;
-        let (frames, aemb) = (self.frames, &self.music.aemb);
-        let embed = |(r, row): (usize, &mut [f32])| {
-            let (b, f) = (r / m, f0 + r % m);
-            let toks = &history[(f * n + b) * p..(f * n + b + 1) * p];
-            for (ci, &tok) in toks.iter().enumerate() {
-                let tok = (tok as usize).min(c.n_bins - 1);
-                row[ci * de..(ci + 1) * de].copy_from_slice(&emb[tok * de..(tok + 1) * de]);
-            }
-            if single {
-                // Single-stream: the audio of the frame being predicted (f + 1) joins the input.
-                let g = (f + 1).min(frames - 1);
-                row[p * de..p * de + a].copy_from_slice(&aemb[g * a..(g + 1) * a]);
-            }
-        };
-        let rows = &mut self.pose.inp[..n * m * d_in];
-        if n * m >= 256 {
-            rows.par_chunks_mut(d_in).enumerate().for_each(embed);
-        } else {
-            rows.chunks_mut(d_in).enumerate().for_each(embed);
-        }
-        e.linear(&self.pose.inp, n * m, l.pose_in, &mut self.pose.x);
+        let (n, music) = (self.n, &self.music);
+        embed(self.e, &mut self.pose, n * m, |r| {
+            (history, r / m, n, f0 + r % m, music)
+        });
     }
 
     /// Logits of frame `t` from the pose stream's newest output and the audio of frame t,
     /// with the song and, when there is a silent side, without it.
     fn head(&mut self, t: usize) {
-        let e = self.e;
-        let (c, l) = (&e.cfg, &e.layout);
-        let (n, dm) = (self.n, c.pose.d_model);
-        let out = c.pose_dims * c.n_bins;
-        match l.head {
-            Head::Paper { wx, wa } => {
-                e.linear(&self.pose.x, n, wx, &mut self.logits);
-                if self.silence.is_some() {
-                    self.silent_logits.copy_from_slice(&self.logits);
-                }
-                let sides = [Some(&self.music), self.silence.as_ref()];
-                let targets = [&mut self.logits, &mut self.silent_logits];
-                for (side, logits) in sides.into_iter().zip(targets) {
-                    let Some(side) = side else { continue };
-                    if let (Some(_), (Some(_), j)) = (wa, side.output(e, t)) {
-                        // The audio term is shared by all dancers and was computed ahead.
+        let sides = [Some(&self.music), self.silence.as_ref()];
+        let targets = [&mut self.logits, &mut self.silent_logits];
+        for (side, logits) in sides.into_iter().zip(targets) {
+            let Some(side) = side else { continue };
+            // Every dancer hears the same audio, computed ahead.
+            let audio = |_row: usize| side.output(t);
+            let scratch = (&mut self.head_in[..], &mut self.head_r[..]);
+            head_rows(self.e, &self.pose.x, self.n, audio, scratch, logits);
+        }
+    }
+}
+
+/// The output head over `rows` rows of pose stream outputs `x` (`[rows, pose d_model]`):
+/// row r's audio output z^A and its place among the outputs held ahead are `audio(r)`
+/// ([`AudioSide::output`]); `scratch` is the official head's two buffers
+/// (`[rows, fuse d_in]`, `[rows, pose_dims * rank]`).
+pub(super) fn head_rows<'a>(
+    e: &Engine,
+    x: &[f32],
+    rows: usize,
+    audio: impl Fn(usize) -> (&'a AudioSide, usize),
+    (head_in, head_r): (&mut [f32], &mut [f32]),
+    logits: &mut [f32],
+) {
+    let (c, l) = (&e.cfg, &e.layout);
+    let dm = c.pose.d_model;
+    let out = c.pose_dims * c.n_bins;
+    match l.head {
+        Head::Paper { wx, wa } => {
+            e.linear(x, rows, wx, logits);
+            if wa.is_some() {
+                for (r, row) in logits[..rows * out].chunks_exact_mut(out).enumerate() {
+                    let (side, j) = audio(r);
+                    if side.za_len > 0 {
                         let ha = &side.head_a[j * out..(j + 1) * out];
-                        for row in logits.chunks_exact_mut(out) {
-                            row.iter_mut().zip(ha).for_each(|(o, a)| *o += a);
-                        }
+                        row.iter_mut().zip(ha).for_each(|(o, a)| *o += a);
                     }
-                }
-            }
-            Head::Official { fuse, out: o, .. } => {
-                let sides = [Some(&self.music), self.silence.as_ref()];
-                let targets = [&mut self.logits, &mut self.silent_logits];
-                for (side, logits) in sides.into_iter().zip(targets) {
-                    let Some(side) = side else { continue };
-                    let (za, _) = side.output(e, t);
-                    let d_in = fuse.d_in;
-                    for b in 0..n {
-                        let row = &mut self.head_in[b * d_in..(b + 1) * d_in];
-                        row[..dm].copy_from_slice(&self.pose.x[b * dm..(b + 1) * dm]);
-                        if let Some(za) = za {
-                            row[dm..].copy_from_slice(za);
-                        }
-                    }
-                    // Low rank: each dancer's `pose_dims x rank` row block, then one shared
-                    // map from rank to bins for every coordinate.
-                    e.linear(&self.head_in, n, fuse, &mut self.head_r);
-                    e.linear(&self.head_r, n * c.pose_dims, o, logits);
                 }
             }
         }
+        Head::Official { fuse, out: o, .. } => {
+            let d_in = fuse.d_in;
+            for r in 0..rows {
+                let row = &mut head_in[r * d_in..(r + 1) * d_in];
+                row[..dm].copy_from_slice(&x[r * dm..(r + 1) * dm]);
+                let (side, j) = audio(r);
+                if let Some(za) = side.output_row(e, j) {
+                    row[dm..].copy_from_slice(za);
+                }
+            }
+            // Low rank: each dancer's `pose_dims x rank` row block, then one shared map from
+            // rank to bins for every coordinate.
+            e.linear(head_in, rows, fuse, head_r);
+            e.linear(head_r, rows * c.pose_dims, o, logits);
+        }
     }
+}
+
+/// A row of a pose pass: the song's history, the dancer, the song's dancers, the frame, and
+/// the song's audio (a single-stream model's pose input holds it).
+pub(super) type RowInput<'a> = (&'a [u16], usize, usize, usize, &'a AudioSide);
+
+/// Embeds `rows` rows of pose input, row r from `input(r)`, into the pose stream's input and
+/// projects them to D^M, the rows of a pose pass.
+pub(super) fn embed<'a>(
+    e: &Engine,
+    pose: &mut StreamState,
+    rows: usize,
+    input: impl Fn(usize) -> RowInput<'a> + Sync,
+) {
+    let (c, l) = (&e.cfg, &e.layout);
+    let (p, de) = (c.pose_dims, c.embed_dim);
+    let d_in = l.pose_in.d_in;
+    let emb = e.w(l.tok_emb);
+    let a = l.audio_in.dim;
+    let single = l.audio.is_none() && a > 0;
+    let one = |(r, row): (usize, &mut [f32])| {
+        let (history, b, n, f, audio) = input(r);
+        let toks = &history[(f * n + b) * p..(f * n + b + 1) * p];
+        for (ci, &tok) in toks.iter().enumerate() {
+            let tok = (tok as usize).min(c.n_bins - 1);
+            row[ci * de..(ci + 1) * de].copy_from_slice(&emb[tok * de..(tok + 1) * de]);
+        }
+        if single {
+            // Single-stream: the audio of the frame being predicted (f + 1) joins the input.
+            let g = (f + 1).min(audio.aemb.len() / a - 1);
+            row[p * de..p * de + a].copy_from_slice(&audio.aemb[g * a..(g + 1) * a]);
+        }
+    };
+    let inp = &mut pose.inp[..rows * d_in];
+    if rows >= 256 {
+        inp.par_chunks_mut(d_in).enumerate().for_each(one);
+    } else {
+        inp.chunks_mut(d_in).enumerate().for_each(one);
+    }
+    e.linear(&pose.inp, rows, l.pose_in, &mut pose.x);
 }
 
 /// Causal-conv inputs of audio frames `f0 .. f0 + m` in a window starting at `s` (row j for

@@ -44,26 +44,41 @@ impl KvBuf {
         }
     }
 
-    /// Stores the keys (`part` 1) or values (`part` 2) of a pass: row `b * m + j` of `qkv`
-    /// (`[n * m, 3 h dk]`: queries, keys, values) becomes position `len + j` of sequence b.
-    /// One sequence per task when there are several.
+    /// Stores the keys (`part` 1) or values (`part` 2) of a pass: row `i * m + j` of `qkv`
+    /// (`[seqs * m, 3 h dk]`: queries, keys, values) becomes position `len + j` of sequence
+    /// b, where `(b, len)` is `pass.seqs[i]` and `pass.index[b] == i`. One sequence per task
+    /// when there are several.
     pub(super) fn store_pass(&mut self, part: usize, qkv: &[f32], pass: PassShape) {
         let PassShape {
-            n, h, dk, cap, m, ..
+            n,
+            h,
+            dk,
+            cap,
+            m,
+            seqs,
+            index,
         } = pass;
         let per = h * cap * dk;
         let width = 3 * h * dk;
-        let rows = |b: usize| &qkv[b * m * width..(b + 1) * m * width];
-        let parallel = n > 1 && n * m * h * dk >= 1 << 12;
+        // The pass's rows and cached length for sequence b, None when b is not in the pass.
+        let rows = |b: usize| {
+            let i = *index.get(b)? as usize;
+            let &(_, len) = seqs.get(i)?;
+            Some((&qkv[i * m * width..(i + 1) * m * width], len))
+        };
+        let parallel = seqs.len() > 1 && seqs.len() * m * h * dk >= 1 << 12;
         let quantize = |v: f32, inv: f32| {
             // Round half away from zero without a libm call per value.
             let r = v * inv;
             (r + 0.5f32.copysign(r)) as i8
         };
+        let shape = (h, dk, cap, part);
         match self {
             KvBuf::F32(buf) => {
                 let one = |(b, buf): (usize, &mut [f32])| {
-                    store_sequence(buf, None, rows(b), part, pass, |v, _| v)
+                    if let Some((rows, len)) = rows(b) {
+                        store_sequence(buf, None, rows, shape, len, |v, _| v)
+                    }
                 };
                 if parallel {
                     buf[..n * per].par_chunks_mut(per).enumerate().for_each(one);
@@ -73,7 +88,9 @@ impl KvBuf {
             }
             KvBuf::F16(buf) => {
                 let one = |(b, buf): (usize, &mut [u16])| {
-                    store_sequence(buf, None, rows(b), part, pass, |v, _| to_f16(v))
+                    if let Some((rows, len)) = rows(b) {
+                        store_sequence(buf, None, rows, shape, len, |v, _| to_f16(v))
+                    }
                 };
                 if parallel {
                     buf[..n * per].par_chunks_mut(per).enumerate().for_each(one);
@@ -83,7 +100,9 @@ impl KvBuf {
             }
             KvBuf::I8 { q, scale } => {
                 let one = |(b, (buf, sc)): (usize, (&mut [i8], &mut [f32]))| {
-                    store_sequence(buf, Some(sc), rows(b), part, pass, quantize)
+                    if let Some((rows, len)) = rows(b) {
+                        store_sequence(buf, Some(sc), rows, shape, len, quantize)
+                    }
                 };
                 let (q, scale) = (&mut q[..n * per], &mut scale[..n * h * cap]);
                 if parallel {
@@ -100,34 +119,49 @@ impl KvBuf {
             }
         }
     }
+
+    /// Grows the buffer to `len` values in `rows` rows (more sequences), keeping what it holds.
+    pub(super) fn grow(&mut self, len: usize, rows: usize) {
+        match self {
+            KvBuf::F32(b) => b.resize(len, 0.0),
+            KvBuf::F16(b) => b.resize(len, 0),
+            KvBuf::I8 { q, scale } => {
+                q.resize(len, 0);
+                scale.resize(rows, 0.0);
+            }
+        }
+    }
 }
 
-/// Sizes of a pass that adds `m` positions after the first `len` to `n` sequences whose
-/// caches hold `cap` positions of `h` heads of width `dk`.
+/// Marks a sequence that is not in a pass in [`PassShape::index`].
+pub(super) const NOT_IN_PASS: u32 = u32::MAX;
+
+/// A pass that adds `m` positions to some of the `n` sequences whose caches hold `cap`
+/// positions of `h` heads of width `dk`: `seqs[i] = (b, len)` puts the pass's rows
+/// `i * m ..` after the first `len` positions of sequence b, and `index[b]` is that i (or
+/// [`NOT_IN_PASS`]).
 #[derive(Clone, Copy)]
-pub(super) struct PassShape {
+pub(super) struct PassShape<'a> {
     pub n: usize,
     pub h: usize,
     pub dk: usize,
     pub cap: usize,
     pub m: usize,
-    pub len: usize,
+    pub seqs: &'a [(usize, usize)],
+    pub index: &'a [u32],
 }
 
-/// [`KvBuf::store_pass`] for one sequence: its `m` rows of `qkv` into `buf` (`[h, cap, dk]`,
-/// keys blocked as [`KvCache`] says), with `convert(value, 127 / row max)`; int8 caches also
+/// [`KvBuf::store_pass`] for one sequence: its rows of `qkv` into `buf` (`[h, cap, dk]`,
+/// keys blocked as [`KvCache`] says) after its first `len` positions, with `convert(value, 127 / row max)`; int8 caches also
 /// keep each row's scale in `scales` (`[h, cap]`).
 fn store_sequence<T>(
     buf: &mut [T],
     mut scales: Option<&mut [f32]>,
     rows: &[f32],
-    part: usize,
-    pass: PassShape,
+    (h, dk, cap, part): (usize, usize, usize, usize),
+    len: usize,
     convert: impl Fn(f32, f32) -> T,
 ) {
-    let PassShape {
-        h, dk, cap, len, ..
-    } = pass;
     let hd = h * dk;
     for (j, row) in rows.chunks_exact(3 * hd).enumerate() {
         let pos = len + j;

@@ -19,6 +19,8 @@ pub(crate) use attention::CacheKernel;
 mod attention_avx2;
 #[cfg(target_arch = "x86_64")]
 mod attention_avx512;
+mod crowd;
+pub(crate) use crowd::{CrowdDecoder, SongStep};
 pub(crate) mod decoder;
 mod kv_cache;
 mod stream;

@@ -2,9 +2,11 @@
 //! its scratch buffers, and the pass that runs every block over the positions being added.
 //!
 //! A pass adds up to [`CHUNK`] positions to `n` sequences at once (dancers decoded in
-//! lockstep), so each weight matrix is read once per pass: the products are GEMMs over
-//! `n * m` rows and only the attention works sequence by sequence. Buffers are sized once for
-//! the largest pass, so decoding allocates nothing per step.
+//! lockstep, [`Engine::stream_step`]) or to any of them, each after its own number of cached
+//! positions (dancers of different songs, [`Engine::stream_step_seqs`]), so each weight matrix
+//! is read once per pass: the products are GEMMs over all the pass's rows and only the
+//! attention works sequence by sequence. Buffers are sized once for the largest pass, so
+//! decoding allocates nothing per step.
 
 use rayon::prelude::*;
 
@@ -12,7 +14,7 @@ use crate::kernels::layer_norm_rows;
 use crate::layout::Stream;
 
 use super::attention::attend;
-use super::kv_cache::{AttnShape, KEY_BLOCK, KvBuf, KvCache, PassShape};
+use super::kv_cache::{AttnShape, KEY_BLOCK, KvBuf, KvCache, NOT_IN_PASS, PassShape};
 use super::window::CHUNK;
 use super::{Engine, Precision};
 
@@ -22,9 +24,13 @@ use super::{Engine, Precision};
 pub(super) struct StreamState {
     pub n: usize,
     pub cap: usize,
-    /// Positions cached so far (from the window start).
+    /// Positions cached so far (from the window start) in lockstep decoding.
     pub len: usize,
     layers: Vec<KvCache>,
+    /// The sequences of the current pass and the positions each has cached, and per sequence
+    /// its place among them ([`PassShape`]).
+    seqs: Vec<(usize, usize)>,
+    index: Vec<u32>,
     /// Input features `[n * m, d_in]` of the positions being added.
     pub inp: Vec<f32>,
     /// Hidden state `[n * m, d_model]`; after a pass, the stream outputs z of the new positions.
@@ -53,6 +59,8 @@ impl StreamState {
                     v: KvBuf::new(n * h * cap * dk, n * h * cap, precision),
                 })
                 .collect(),
+            seqs: Vec::with_capacity(n),
+            index: vec![NOT_IN_PASS; n],
             inp: vec![0.0; n * CHUNK * d_in],
             x: vec![0.0; n * CHUNK * s.d_model],
             qkv: vec![0.0; n * CHUNK * 3 * h * dk],
@@ -62,6 +70,39 @@ impl StreamState {
             scores: vec![0.0; n * CHUNK * h * cap],
         }
     }
+
+    /// Room for `n` sequences of stream `s` (input width `d_in`), keeping those it has
+    /// (their caches and lengths).
+    pub(super) fn grow(&mut self, s: &Stream, d_in: usize, n: usize, precision: Precision) {
+        if n <= self.n {
+            return;
+        }
+        // The sizes of a state made for n: sequences are blocks in b order, so growing is
+        // appending blocks.
+        let sized = StreamState::new(s, d_in, n, self.cap, precision);
+        for (layer, like) in self.layers.iter_mut().zip(&sized.layers) {
+            for (buf, like) in [(&mut layer.k, &like.k), (&mut layer.v, &like.v)] {
+                match like {
+                    KvBuf::F32(b) => buf.grow(b.len(), 0),
+                    KvBuf::F16(b) => buf.grow(b.len(), 0),
+                    KvBuf::I8 { q, scale } => buf.grow(q.len(), scale.len()),
+                }
+            }
+        }
+        for (b, like) in [
+            (&mut self.inp, &sized.inp),
+            (&mut self.x, &sized.x),
+            (&mut self.qkv, &sized.qkv),
+            (&mut self.att, &sized.att),
+            (&mut self.tmp, &sized.tmp),
+            (&mut self.ff, &sized.ff),
+            (&mut self.scores, &sized.scores),
+        ] {
+            b.resize(like.len(), 0.0);
+        }
+        self.index.resize(n, NOT_IN_PASS);
+        self.n = n;
+    }
 }
 
 impl Engine {
@@ -69,14 +110,52 @@ impl Engine {
     /// `b * m + j`), leaving the stream outputs in `st.x`. Each new position attends causally to
     /// the cache and to the earlier positions of the same pass.
     pub(super) fn stream_step(&self, s: &Stream, pos: &[f32], st: &mut StreamState, m: usize) {
-        debug_assert!((1..=CHUNK).contains(&m) && st.len + m <= st.cap);
-        let (n, d, len, cap) = (st.n, s.d_model, st.len, st.cap);
-        let rows = n * m;
+        st.seqs.clear();
+        st.seqs.extend((0..st.n).map(|b| (b, st.len)));
+        for (b, i) in st.index.iter_mut().enumerate() {
+            *i = b as u32;
+        }
+        self.pass(s, pos, st, m);
+        st.len += m;
+    }
+
+    /// Adds `m <= CHUNK` positions to the sequences `seqs` of `st`, each `(b, len)` after the
+    /// `len` positions sequence b has cached (its rows `i * m + j` of `st.x` for `seqs[i]`;
+    /// each b at most once). The caller keeps the lengths; `st.len` is not used.
+    pub(super) fn stream_step_seqs(
+        &self,
+        s: &Stream,
+        pos: &[f32],
+        st: &mut StreamState,
+        seqs: &[(usize, usize)],
+        m: usize,
+    ) {
+        for &(b, _) in &st.seqs {
+            st.index[b] = NOT_IN_PASS;
+        }
+        st.seqs.clear();
+        st.seqs.extend_from_slice(seqs);
+        for (i, &(b, _)) in seqs.iter().enumerate() {
+            debug_assert_eq!(st.index[b], NOT_IN_PASS, "sequence {b} twice in a pass");
+            st.index[b] = i as u32;
+        }
+        self.pass(s, pos, st, m);
+    }
+
+    /// The pass of [`Engine::stream_step_seqs`] over `st.seqs`.
+    fn pass(&self, s: &Stream, pos: &[f32], st: &mut StreamState, m: usize) {
+        let (d, cap) = (s.d_model, st.cap);
+        debug_assert!((1..=CHUNK).contains(&m));
+        debug_assert!(st.seqs.iter().all(|&(b, len)| b < st.n && len + m <= cap));
+        let seqs = &st.seqs;
+        let rows = seqs.len() * m;
         for (r, row) in st.x[..rows * d].chunks_exact_mut(d).enumerate() {
-            let p = len + r % m;
+            let p = seqs[r / m].1 + r % m;
             let prow = &pos[p * d..(p + 1) * d];
             row.iter_mut().zip(prow).for_each(|(x, p)| *x += p);
         }
+        // Positions the pass's attention reads, for the choice to run it in parallel.
+        let attended: usize = seqs.iter().map(|&(_, len)| (len + 1) * m).sum();
         let eps = self.cfg.ln_eps;
         for (li, blk) in s.blocks.iter().enumerate() {
             let (h, dk) = (blk.n_heads, blk.d_head);
@@ -84,19 +163,20 @@ impl Engine {
             self.linear(&st.x, rows, blk.qkv, &mut st.qkv);
             let cache = &mut st.layers[li];
             let pass = PassShape {
-                n,
+                n: st.n,
                 h,
                 dk,
                 cap,
                 m,
-                len,
+                seqs,
+                index: &st.index,
             };
             cache.k.store_pass(1, &st.qkv, pass);
             cache.v.store_pass(2, &st.qkv, pass);
             let scale = 1.0 / (dk as f32).sqrt();
             let (qkv, cache) = (&st.qkv, &*cache);
             let attend_row = |r: usize, out: &mut [f32], scores: &mut [f32]| {
-                let (b, j) = (r / m, r % m);
+                let ((b, len), j) = (seqs[r / m], r % m);
                 let q = &qkv[r * 3 * hd..r * 3 * hd + hd];
                 let l = len + j + 1;
                 let shape = AttnShape {
@@ -109,7 +189,7 @@ impl Engine {
                 attend(q, cache, b, shape, out, scores)
             };
             let (att, scores) = (&mut st.att[..rows * hd], &mut st.scores[..rows * h * cap]);
-            if rows > 1 && rows * h * (len + 1) * dk >= 1 << 16 {
+            if rows > 1 && attended * h * dk >= 1 << 16 {
                 att.par_chunks_mut(hd)
                     .zip(scores.par_chunks_mut(h * cap))
                     .enumerate()
@@ -142,7 +222,6 @@ impl Engine {
                 eps,
             );
         }
-        st.len += m;
     }
 }
 

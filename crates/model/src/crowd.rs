@@ -1,0 +1,223 @@
+//! Many dances sampled together, each to its own song and each at its own frame
+//! ([`Sampler::crowd`]): what a live server steps, so that every weight is read once per
+//! frame for all its clients' dancers instead of once per client.
+//!
+//! A dance joins whenever its client comes and leaves when it ends or its client goes; each
+//! [`Crowd::step`] samples the next frame of the dances named, in one batch. A dance's frames
+//! are those [`Sampler::stream`] makes for the same request.
+
+use crate::engine::{CrowdDecoder, SongStep};
+use crate::sample::Dance;
+use crate::{GenerateRequest, ModelError, Sampler};
+
+/// A dance in a [`Crowd`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct DanceId(usize);
+
+/// Dances of many songs, sampled together ([`Sampler::crowd`]).
+pub struct Crowd<'s> {
+    sampler: &'s Sampler,
+    dec: CrowdDecoder<'s>,
+    /// By the decoder's song id.
+    dances: Vec<Option<Dance>>,
+    /// The dances of the current step, in order, and where each one's logits start.
+    stepping: Vec<(usize, usize)>,
+}
+
+impl Sampler {
+    /// An empty crowd of dances sampled by this model.
+    pub fn crowd(&self) -> Crowd<'_> {
+        Crowd {
+            sampler: self,
+            dec: CrowdDecoder::new(self.engine()),
+            dances: Vec::new(),
+            stepping: Vec::new(),
+        }
+    }
+}
+
+impl Crowd<'_> {
+    /// Adds the dance of `req` sampled with `music_guidance` (see
+    /// [`Sampler::generate_guided`]); its seed frames are made, the rest wait for
+    /// [`Crowd::step`]. A single-stream model (whose pose stream hears the music) can join
+    /// only unguided (guidance 1).
+    pub fn join(
+        &mut self,
+        req: &GenerateRequest,
+        music_guidance: f32,
+    ) -> Result<DanceId, ModelError> {
+        let start = self.sampler.start(req, music_guidance)?;
+        let guided = music_guidance != 1.0;
+        if guided && !self.dec.can_guide() {
+            return Err(ModelError::Input(format!(
+                "music guidance {music_guidance} in a crowd needs a model whose pose stream does \
+                 not hear the music (two streams); sample this single-stream model with guidance 1"
+            )));
+        }
+        let id = self
+            .dec
+            .add(req.dancers, &start.mfcc, &start.beats, req.frames, guided);
+        if self.dances.len() <= id {
+            self.dances.resize_with(id + 1, || None);
+        }
+        self.dances[id] = Some(start.dance);
+        Ok(DanceId(id))
+    }
+
+    /// Removes a dance (ended, or its client gone); its id may name a later dance.
+    pub fn leave(&mut self, id: DanceId) {
+        if let Some(d) = self.dances.get_mut(id.0) {
+            *d = None;
+            self.dec.remove(id.0);
+        }
+    }
+
+    /// Samples the next frame of each dance in `ids` (each at most once; dances that are
+    /// complete or gone are skipped), all in one batch.
+    pub fn step(&mut self, ids: &[DanceId]) {
+        // On a worker of the thread pool, which then takes part in the step's parallel parts
+        // instead of handing each one over and sleeping until it ends.
+        rayon::scope(|_| self.step_on_pool(ids));
+    }
+
+    fn step_on_pool(&mut self, ids: &[DanceId]) {
+        self.stepping.clear();
+        let mut rows = 0;
+        let mut steps = Vec::with_capacity(ids.len());
+        for id in ids {
+            let Some(d) = self.dances.get(id.0).and_then(Option::as_ref) else {
+                continue;
+            };
+            if d.t >= d.frames || self.stepping.iter().any(|&(s, _)| s == id.0) {
+                continue;
+            }
+            steps.push(SongStep {
+                song: id.0,
+                t: d.t,
+                history: &d.hist,
+            });
+            self.stepping.push((id.0, rows));
+            rows += d.dancers;
+        }
+        if steps.is_empty() {
+            return;
+        }
+        self.dec.step(&steps);
+        drop(steps);
+        let row = self.dec.logits.len() / rows;
+        for &(id, r0) in &self.stepping {
+            let Some(d) = self.dances[id].as_mut() else {
+                continue;
+            };
+            let span = r0 * row..(r0 + d.dancers) * row;
+            let unconditional =
+                (d.music_guidance() != 1.0).then(|| &self.dec.silent_logits[span.clone()]);
+            d.draw(&self.dec.logits[span], unconditional);
+        }
+    }
+
+    /// Frames made so far of a dance, the seed frames included (0 for an unknown id).
+    pub fn frames_done(&self, id: DanceId) -> usize {
+        self.dance(id).map_or(0, |d| d.t)
+    }
+
+    /// Frames the dance will have (0 for an unknown id).
+    pub fn frames(&self, id: DanceId) -> usize {
+        self.dance(id).map_or(0, |d| d.frames)
+    }
+
+    /// The tokens `[dancer][pose_dims]` of frame `f` (< [`Crowd::frames_done`]) of a dance.
+    pub fn frame(&self, id: DanceId, f: usize) -> Option<&[u16]> {
+        self.dance(id).filter(|d| f < d.t).map(|d| d.frame(f))
+    }
+
+    /// Dances in the crowd.
+    pub fn len(&self) -> usize {
+        self.dances.iter().flatten().count()
+    }
+
+    /// Whether the crowd has no dance.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    fn dance(&self, id: DanceId) -> Option<&Dance> {
+        self.dances.get(id.0).and_then(Option::as_ref)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::layout::Layout;
+    use crate::{Checkpoint, TsmtConfig};
+
+    fn request(frames: usize, dancers: usize, seed: u64) -> GenerateRequest {
+        GenerateRequest {
+            seed_tokens: (0..48).map(|i| (i * 7 % 300) as u16).collect(),
+            mfcc: (0..frames * 26)
+                .map(|i| (i as f32 * 0.1 + seed as f32).sin())
+                .collect(),
+            beats: (0..frames).map(|f| f % 6 == 0).collect(),
+            frames,
+            dancers,
+            temperature: 1.0,
+            top_k: None,
+            top_p: Some(0.95),
+            seed,
+            bones: None,
+        }
+    }
+
+    /// Dances that join a crowd at different steps, guided or not, and leave when they end,
+    /// get the frames `Sampler::stream` makes for each alone.
+    #[test]
+    fn a_crowd_samples_each_dance_as_its_own_stream_does() {
+        let cfg = TsmtConfig {
+            window: 16,
+            ..TsmtConfig::tiny()
+        };
+        let w = Layout::new(&cfg).init(6);
+        let s = Sampler::new(&Checkpoint::new(cfg, serde_json::json!({}), w).unwrap()).unwrap();
+        // (request, guidance, the step it joins at)
+        let plan = [
+            (request(30, 2, 1), 1.0, 0),
+            (request(20, 1, 2), 3.0, 3),
+            (request(25, 3, 3), 2.0, 7),
+            (request(10, 2, 4), 1.0, 20),
+        ];
+        let mut crowd = s.crowd();
+        let mut ids: Vec<Option<DanceId>> = vec![None; plan.len()];
+        let mut done = vec![false; plan.len()];
+        for step in 0..40 {
+            for (k, (req, w, joins)) in plan.iter().enumerate() {
+                if *joins == step {
+                    ids[k] = Some(crowd.join(req, *w).unwrap());
+                }
+            }
+            let live: Vec<DanceId> = ids.iter().flatten().copied().collect();
+            crowd.step(&live);
+            for (k, (req, w, _)) in plan.iter().enumerate() {
+                let Some(id) = ids[k] else { continue };
+                if crowd.frames_done(id) < req.frames {
+                    continue;
+                }
+                let mut alone = s.stream(req, *w).unwrap();
+                while alone.next_frame().is_some() {}
+                for f in 0..req.frames {
+                    assert_eq!(
+                        crowd.frame(id, f),
+                        Some(alone.frame(f)),
+                        "dance {k} frame {f}"
+                    );
+                }
+                crowd.leave(id);
+                ids[k] = None;
+                done[k] = true;
+            }
+        }
+        assert!(done.iter().all(|&d| d) && crowd.is_empty());
+        assert!(crowd.join(&request(10, 0, 1), 1.0).is_err());
+        assert!(crowd.join(&request(10, 1, 1), f32::NAN).is_err());
+    }
+}
