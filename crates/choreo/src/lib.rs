@@ -49,7 +49,7 @@ pub use choreo_model::{Precision, PrecisionChoice, PrecisionPolicy};
 pub use dancer::{BoneOptions, DanceOptions, Dancer, Dances, PathMode};
 pub use default_model::ModelSource;
 pub use error::{ChoreoError, one_line};
-pub use live::LiveDance;
+pub use live::{LiveCrowd, LiveDance, LiveId};
 pub use sequences::sequences;
 
 /// What a SIGINT/SIGTERM handler calls before exiting: stops running video encoders, then

@@ -1,4 +1,6 @@
-//! Dances made frame by frame, for sending while they are made ([`Dancer::live`]).
+//! Dances made frame by frame, for sending while they are made: one ([`Dancer::live`]) or the
+//! dances of many songs sampled together, each at its own frame ([`Dancer::live_crowd`], what
+//! a live server runs).
 //!
 //! `choreo generate` cleans a finished dance with passes that need all of it (the
 //! Hodrick-Prescott trend, the retiming onto the beats, the rigid fit, the path from the
@@ -7,8 +9,10 @@
 //! and smoothed by a causal low-pass that removes the centimetre shake of per-coordinate
 //! sampling (half gain near 4 Hz, as the offline trend) at the cost of a frame of lag.
 
+use std::collections::HashMap;
+
 use choreo_audio::SongFeatures;
-use choreo_model::Stream;
+use choreo_model::{Crowd, DanceId};
 
 use crate::{ChoreoError, DanceOptions, Dancer};
 
@@ -19,17 +23,39 @@ pub const JOINTS: usize = choreo_motion::h36m::NUM_JOINTS;
 /// gain is one half near 4 Hz.
 const SMOOTHING: f32 = 0.65;
 
-/// A dance being sampled: [`LiveDance::next_frame`] makes the next frame of every dancer.
-pub struct LiveDance<'d> {
+/// A live dance in a [`LiveCrowd`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct LiveId(DanceId);
+
+/// Live dances to many songs, sampled together ([`Dancer::live_crowd`]): a server's clients,
+/// each dance at its own frame. [`LiveCrowd::step`] samples the next frame of the dances it
+/// names in one batch, [`LiveCrowd::next_frame`] decodes a dance's next frame.
+pub struct LiveCrowd<'d> {
     dancer: &'d Dancer,
-    stream: Stream<'d>,
+    crowd: Crowd<'d>,
+    dances: HashMap<LiveId, Placed>,
+}
+
+/// What a live dance adds to its tokens: its dancers' places and the smoothing.
+struct Placed {
     places: Vec<[f32; 2]>,
-    /// The last frame sent, every dancer's joints, for the smoothing.
+    /// The last frame given out, every dancer's joints, for the smoothing.
     last: Vec<[f32; 3]>,
+    /// Frames given out.
+    sent: usize,
     smooth: bool,
 }
 
 impl Dancer {
+    /// An empty crowd of live dances.
+    pub fn live_crowd(&self) -> LiveCrowd<'_> {
+        LiveCrowd {
+            dancer: self,
+            crowd: self.sampler().crowd(),
+            dances: HashMap::new(),
+        }
+    }
+
     /// A live dance to `song` with `opts` (its dancers, seed, temperature, music guidance,
     /// seconds, spacing and stage; `smooth` > 0 turns the causal smoothing on). The offline
     /// passes (`beat_sync`, `rigid`, `path`) do not apply to frames sent as they are made.
@@ -38,62 +64,129 @@ impl Dancer {
         song: &SongFeatures,
         opts: &DanceOptions,
     ) -> Result<LiveDance<'_>, ChoreoError> {
-        let request = self.request(song, opts)?;
-        let formation = crate::formation::formation(opts.dancers, opts.spacing_m, opts.stage)?;
-        let stream = self.sampler().stream(&request, opts.music_guidance)?;
-        Ok(LiveDance {
-            dancer: self,
-            stream,
-            places: formation.places,
-            last: Vec::new(),
-            smooth: opts.smooth > 0.0,
-        })
+        let mut crowd = self.live_crowd();
+        let id = crowd.join(song, opts)?;
+        Ok(LiveDance { crowd, id })
     }
 }
 
-impl LiveDance<'_> {
-    /// Frames of the whole dance.
-    pub fn frames(&self) -> usize {
-        self.stream.frames()
+impl LiveCrowd<'_> {
+    /// Adds a live dance to `song` with `opts` (as [`Dancer::live`] takes them); its first
+    /// frame (the seed frame) is ready at once.
+    pub fn join(
+        &mut self,
+        song: &SongFeatures,
+        opts: &DanceOptions,
+    ) -> Result<LiveId, ChoreoError> {
+        let request = self.dancer.request(song, opts)?;
+        let formation = crate::formation::formation(opts.dancers, opts.spacing_m, opts.stage)?;
+        let id = LiveId(self.crowd.join(&request, opts.music_guidance)?);
+        self.dances.insert(
+            id,
+            Placed {
+                places: formation.places,
+                last: Vec::new(),
+                sent: 0,
+                smooth: opts.smooth > 0.0,
+            },
+        );
+        Ok(id)
     }
 
-    /// Dancers in every frame.
-    pub fn dancers(&self) -> usize {
-        self.places.len()
+    /// Removes a dance (ended, or its client gone).
+    pub fn leave(&mut self, id: LiveId) {
+        if self.dances.remove(&id).is_some() {
+            self.crowd.leave(id.0);
+        }
     }
 
-    /// Frames made so far.
-    pub fn frames_done(&self) -> usize {
-        self.stream.frames_done()
+    /// Samples the next frame of each dance in `ids`, all in one batch.
+    pub fn step(&mut self, ids: &[LiveId]) {
+        let ids: Vec<DanceId> = ids.iter().map(|id| id.0).collect();
+        self.crowd.step(&ids);
     }
 
-    /// The next frame into `joints`: [`JOINTS`] positions per dancer, dancer by dancer
-    /// (metres, y up). The first call gives the seed frame; false once the dance is over.
-    pub fn next_frame(&mut self, joints: &mut Vec<[f32; 3]>) -> Result<bool, ChoreoError> {
-        let tokens = if self.last.is_empty() {
-            self.stream.frame(0)
-        } else {
-            match self.stream.next_frame() {
-                Some(t) => t,
-                None => return Ok(false),
-            }
+    /// Frames of the whole dance (0 for an unknown id).
+    pub fn frames(&self, id: LiveId) -> usize {
+        self.crowd.frames(id.0)
+    }
+
+    /// Dancers in every frame of the dance (0 for an unknown id).
+    pub fn dancers(&self, id: LiveId) -> usize {
+        self.dances.get(&id).map_or(0, |d| d.places.len())
+    }
+
+    /// Frames sampled and not yet given out by [`LiveCrowd::next_frame`].
+    pub fn ready(&self, id: LiveId) -> usize {
+        let sent = self.dances.get(&id).map_or(0, |d| d.sent);
+        self.crowd.frames_done(id.0).saturating_sub(sent)
+    }
+
+    /// Whether every frame of the dance has been given out (true for an unknown id).
+    pub fn is_over(&self, id: LiveId) -> bool {
+        self.dances
+            .get(&id)
+            .is_none_or(|d| d.sent >= self.crowd.frames(id.0))
+    }
+
+    /// The dance's next frame into `joints`, if it has been sampled: [`JOINTS`] positions per
+    /// dancer, dancer by dancer (metres, y up). The first one is the seed frame.
+    pub fn next_frame(
+        &mut self,
+        id: LiveId,
+        joints: &mut Vec<[f32; 3]>,
+    ) -> Result<bool, ChoreoError> {
+        let Some(placed) = self.dances.get_mut(&id) else {
+            return Ok(false);
+        };
+        let Some(tokens) = self.crowd.frame(id.0, placed.sent) else {
+            return Ok(false);
         };
         let prep = self.dancer.preprocessing();
-        let per_dancer = tokens.len() / self.places.len().max(1);
+        let per_dancer = tokens.len() / placed.places.len().max(1);
         joints.clear();
-        for (tok, [x, z]) in tokens.chunks_exact(per_dancer).zip(&self.places) {
+        for (tok, [x, z]) in tokens.chunks_exact(per_dancer).zip(&placed.places) {
             let pose = prep.decode(tok, *x, *z)?;
             joints.extend_from_slice(pose.frame(0));
         }
-        if self.smooth && self.last.len() == joints.len() {
-            for (j, last) in joints.iter_mut().zip(&self.last) {
+        if placed.smooth && placed.last.len() == joints.len() {
+            for (j, last) in joints.iter_mut().zip(&placed.last) {
                 for k in 0..3 {
                     j[k] = last[k] + SMOOTHING * (j[k] - last[k]);
                 }
             }
         }
-        self.last.clone_from(joints);
+        placed.last.clone_from(joints);
+        placed.sent += 1;
         Ok(true)
+    }
+}
+
+/// One live dance on its own ([`Dancer::live`]): [`LiveDance::next_frame`] samples and
+/// decodes its next frame.
+pub struct LiveDance<'d> {
+    crowd: LiveCrowd<'d>,
+    id: LiveId,
+}
+
+impl LiveDance<'_> {
+    /// Frames of the whole dance.
+    pub fn frames(&self) -> usize {
+        self.crowd.frames(self.id)
+    }
+
+    /// Dancers in every frame.
+    pub fn dancers(&self) -> usize {
+        self.crowd.dancers(self.id)
+    }
+
+    /// The next frame into `joints`: [`JOINTS`] positions per dancer, dancer by dancer
+    /// (metres, y up). The first call gives the seed frame; false once the dance is over.
+    pub fn next_frame(&mut self, joints: &mut Vec<[f32; 3]>) -> Result<bool, ChoreoError> {
+        if self.crowd.ready(self.id) == 0 {
+            self.crowd.step(&[self.id]);
+        }
+        self.crowd.next_frame(self.id, joints)
     }
 }
 
@@ -172,5 +265,64 @@ mod tests {
             g += 1;
         }
         assert!(smooth_jerk < raw_jerk, "{smooth_jerk} >= {raw_jerk}");
+    }
+
+    /// Two dances to different songs in one crowd, the second joining later, give the frames
+    /// each gives on its own.
+    #[test]
+    fn a_crowd_gives_each_dance_its_own_frames() {
+        let dancer = Dancer::load(&ModelSource::Default, Precision::F32).unwrap();
+        let song = dancer
+            .analyze(
+                &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                    .join("../../assets/sample-song.flac"),
+                &mut |_| {},
+            )
+            .unwrap()
+            .features;
+        let a = DanceOptions {
+            dancers: 2,
+            seed: 1,
+            seconds: Some(1.5),
+            ..DanceOptions::default()
+        };
+        let b = DanceOptions {
+            dancers: 1,
+            seed: 9,
+            seconds: Some(1.0),
+            music_guidance: 3.0,
+            ..DanceOptions::default()
+        };
+        let alone = |opts: &DanceOptions| {
+            let mut live = dancer.live(&song, opts).unwrap();
+            let (mut frames, mut joints) = (Vec::new(), Vec::new());
+            while live.next_frame(&mut joints).unwrap() {
+                frames.push(joints.clone());
+            }
+            frames
+        };
+        let (want_a, want_b) = (alone(&a), alone(&b));
+        let mut crowd = dancer.live_crowd();
+        let ia = crowd.join(&song, &a).unwrap();
+        let (mut got_a, mut got_b, mut joints) = (Vec::new(), Vec::new(), Vec::new());
+        let mut ib = None;
+        for step in 0..40 {
+            if step == 5 {
+                ib = Some(crowd.join(&song, &b).unwrap());
+            }
+            for (id, got) in [(Some(ia), &mut got_a), (ib, &mut got_b)] {
+                if let Some(id) = id {
+                    while crowd.next_frame(id, &mut joints).unwrap() {
+                        got.push(joints.clone());
+                    }
+                }
+            }
+            let ids: Vec<LiveId> = [Some(ia), ib].into_iter().flatten().collect();
+            crowd.step(&ids);
+        }
+        assert!(crowd.is_over(ia) && ib.is_some_and(|b| crowd.is_over(b)));
+        assert_eq!((got_a.len(), got_b.len()), (36, 24));
+        assert_eq!(got_a, want_a);
+        assert_eq!(got_b, want_b);
     }
 }

@@ -1,9 +1,11 @@
 //! Live dances over a WebSocket (`GET /v1/live`): the client sends a song, the server streams
 //! one message per frame at the dance's frame rate while it samples the dance.
 //!
-//! One scheduler thread owns every live dance of every connection. Each turn it sends the
-//! frames that are due and keeps every dance [`LEAD`] frames ahead of its clock, so a frame is
-//! late only when the machine cannot sample the dancers in real time. A connection never
+//! One scheduler thread owns every live dance of every connection, in one
+//! [`choreo::LiveCrowd`]: each turn it sends the frames that are due and keeps every dance
+//! [`LEAD`] frames ahead of its clock, sampling the next frame of all the dances that need one
+//! in one batch, so each weight is read once per frame for every client together and a frame
+//! is late only when the machine cannot sample the dancers in real time. A connection never
 //! waits on another: frames go out through a bounded queue per client, and a client that
 //! reads too slowly loses frames (counted in `/metrics`) instead of holding the scheduler.
 //!
@@ -25,7 +27,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use choreo::live::JOINTS;
-use choreo::{DanceOptions, Dancer, LiveDance};
+use choreo::{DanceOptions, Dancer, LiveId};
 use choreo_audio::SongFeatures;
 
 use crate::error::ServeError;
@@ -135,8 +137,8 @@ impl Scheduler {
 }
 
 /// One live dance on the scheduler.
-struct Session<'d> {
-    live: LiveDance<'d>,
+struct Session {
+    id: LiveId,
     out: tokio::sync::mpsc::Sender<Out>,
     /// Frames made and not yet due, oldest first, and the index of the first.
     ahead: VecDeque<Vec<u8>>,
@@ -145,11 +147,10 @@ struct Session<'d> {
     /// does not count as lateness.
     clock: Option<Instant>,
     fps: f64,
-    made_all: bool,
     gone: bool,
 }
 
-impl Session<'_> {
+impl Session {
     /// When `frame` is due; None before the clock starts.
     fn due(&self, frame: usize) -> Option<Instant> {
         self.clock
@@ -158,8 +159,10 @@ impl Session<'_> {
 }
 
 fn run(dancer: &Dancer, rx: &Receiver<NewDance>, metrics: &LiveMetrics, stop: &AtomicBool) {
-    let mut sessions: Vec<Session<'_>> = Vec::new();
+    let mut crowd = dancer.live_crowd();
+    let mut sessions: Vec<Session> = Vec::new();
     let mut joints = Vec::new();
+    let mut needing = Vec::new();
     loop {
         // New dances; with none running, wait for one.
         loop {
@@ -177,23 +180,21 @@ fn run(dancer: &Dancer, rx: &Receiver<NewDance>, metrics: &LiveMetrics, stop: &A
                 }
             };
             let Some(new) = next else { break };
-            match dancer.live(&new.features, &new.options) {
-                Ok(live) => {
-                    let (frames, dancers) = (live.frames(), live.dancers());
+            match crowd.join(&new.features, &new.options) {
+                Ok(id) => {
                     let fps = dancer.fps();
                     let _ = new.out.try_send(Out::Start {
-                        frames,
-                        dancers,
+                        frames: crowd.frames(id),
+                        dancers: crowd.dancers(id),
                         fps,
                     });
                     sessions.push(Session {
-                        live,
+                        id,
                         out: new.out,
                         ahead: VecDeque::new(),
                         next_due: 0,
                         clock: None,
                         fps,
-                        made_all: false,
                         gone: false,
                     });
                 }
@@ -214,45 +215,46 @@ fn run(dancer: &Dancer, rx: &Receiver<NewDance>, metrics: &LiveMetrics, stop: &A
             continue;
         }
         for s in &mut sessions {
-            // Send what is due.
-            let now = Instant::now();
-            while let Some(due) = s.due(s.next_due).filter(|&d| d <= now && !s.gone) {
-                let Some(frame) = s.ahead.pop_front() else {
-                    break;
-                };
-                metrics.record_lateness(now - due);
-                match s.out.try_send(Out::Frame(frame)) {
-                    Ok(()) => metrics.frames_sent.fetch_add(1, Ordering::Relaxed),
-                    Err(tokio::sync::mpsc::error::TrySendError::Full(_)) => {
-                        metrics.frames_dropped.fetch_add(1, Ordering::Relaxed)
-                    }
-                    Err(tokio::sync::mpsc::error::TrySendError::Closed(_)) => {
-                        s.gone = true;
-                        0
-                    }
-                };
-                s.next_due += 1;
-            }
-            // Keep LEAD frames ahead of the clock.
-            while !s.gone && !s.made_all && s.ahead.len() < LEAD {
-                let index = s.next_due + s.ahead.len();
-                match s.live.next_frame(&mut joints) {
-                    Ok(true) => s.ahead.push_back(encode(index, &joints)),
-                    Ok(false) => s.made_all = true,
-                    Err(e) => {
-                        let _ = s.out.try_send(Out::Error(e.to_string()));
-                        s.gone = true;
+            send_due(s, metrics);
+        }
+        // Keep every dance LEAD frames ahead of its clock: take the frames made, then sample
+        // the next frame of all the dances still short of their lead together.
+        loop {
+            needing.clear();
+            for s in &mut sessions {
+                while !s.gone && s.ahead.len() < LEAD && crowd.ready(s.id) > 0 {
+                    let index = s.next_due + s.ahead.len();
+                    match crowd.next_frame(s.id, &mut joints) {
+                        Ok(_) => s.ahead.push_back(encode(index, &joints)),
+                        Err(e) => {
+                            let _ = s.out.try_send(Out::Error(e.to_string()));
+                            s.gone = true;
+                        }
                     }
                 }
+                let more = crowd.ready(s.id) == 0 && !crowd.is_over(s.id);
+                if !s.gone && s.ahead.len() < LEAD && more && !s.out.is_closed() {
+                    needing.push(s.id);
+                }
             }
+            if needing.is_empty() {
+                break;
+            }
+            crowd.step(&needing);
+        }
+        for s in &mut sessions {
             if s.clock.is_none() {
                 s.clock = Some(Instant::now());
             }
             if s.out.is_closed() {
                 s.gone = true;
             }
-            if s.made_all && s.ahead.is_empty() && !s.gone && s.out.try_send(Out::End).is_ok() {
+            let over = crowd.is_over(s.id) && s.ahead.is_empty();
+            if over && !s.gone && s.out.try_send(Out::End).is_ok() {
                 s.gone = true;
+            }
+            if s.gone {
+                crowd.leave(s.id);
             }
         }
         sessions.retain(|s| !s.gone);
@@ -267,6 +269,29 @@ fn run(dancer: &Dancer, rx: &Receiver<NewDance>, metrics: &LiveMetrics, stop: &A
             t.saturating_duration_since(now)
         });
         std::thread::sleep(wait.min(Duration::from_millis(10)));
+    }
+}
+
+/// Sends a session's frames that are due; a full queue drops the frame, a closed one ends the
+/// session.
+fn send_due(s: &mut Session, metrics: &LiveMetrics) {
+    let now = Instant::now();
+    while let Some(due) = s.due(s.next_due).filter(|&d| d <= now && !s.gone) {
+        let Some(frame) = s.ahead.pop_front() else {
+            break;
+        };
+        metrics.record_lateness(now - due);
+        match s.out.try_send(Out::Frame(frame)) {
+            Ok(()) => metrics.frames_sent.fetch_add(1, Ordering::Relaxed),
+            Err(tokio::sync::mpsc::error::TrySendError::Full(_)) => {
+                metrics.frames_dropped.fetch_add(1, Ordering::Relaxed)
+            }
+            Err(tokio::sync::mpsc::error::TrySendError::Closed(_)) => {
+                s.gone = true;
+                0
+            }
+        };
+        s.next_due += 1;
     }
 }
 
