@@ -337,36 +337,20 @@ async fn live_session(
             return;
         }
     };
-    let dancer = std::sync::Arc::clone(&shared.dancer);
     let seconds = spec.options.seconds;
-    let analysed = tokio::task::spawn_blocking(move || {
-        let mut file = tempfile::Builder::new()
-            .prefix("choreo-live-")
-            .tempfile()
-            .map_err(|e| format!("storing the song: {e}"))?;
-        file.write_all(&song)
-            .and_then(|()| file.flush())
-            .map_err(|e| format!("storing the song: {e}"))?;
-        let path = file.into_temp_path();
-        dancer
-            .analyze_with(
-                &path,
-                choreo_audio::BeatTracker::Librosa,
-                seconds,
-                &mut |_| {},
-            )
-            .map(|a| a.features)
-            .map_err(|e| crate::error::upload_error(&e, &path))
-    })
-    .await;
-    let features = match analysed {
-        Ok(Ok(f)) => f,
-        Ok(Err(message)) => {
-            let _ = socket.send(fail("bad_song", message)).await;
-            return;
+    let analyse = || {
+        let dancer = std::sync::Arc::clone(&shared.dancer);
+        let song = song.clone();
+        async move {
+            tokio::task::spawn_blocking(move || analyse_song(&dancer, &song, seconds))
+                .await
+                .unwrap_or_else(|e| Err(format!("the analysis stopped: {e}")))
         }
-        Err(e) => {
-            let _ = socket.send(fail("internal", e.to_string())).await;
+    };
+    let features = match shared.songs.analysis(&song, seconds, analyse).await {
+        Ok(f) => f,
+        Err(message) => {
+            let _ = socket.send(fail("bad_song", message)).await;
             return;
         }
     };
@@ -632,4 +616,29 @@ fn server_error(e: std::io::Error) -> ApiError {
         "storage",
         format!("storing the upload: {e}"),
     )
+}
+
+/// A live song's features (cut to `seconds`), or why it is not a song.
+fn analyse_song(
+    dancer: &choreo::Dancer,
+    song: &[u8],
+    seconds: Option<f64>,
+) -> crate::song_cache::Analysis {
+    let mut file = tempfile::Builder::new()
+        .prefix("choreo-live-")
+        .tempfile()
+        .map_err(|e| format!("storing the song: {e}"))?;
+    file.write_all(song)
+        .and_then(|()| file.flush())
+        .map_err(|e| format!("storing the song: {e}"))?;
+    let path = file.into_temp_path();
+    dancer
+        .analyze_with(
+            &path,
+            choreo_audio::BeatTracker::Librosa,
+            seconds,
+            &mut |_| {},
+        )
+        .map(|a| std::sync::Arc::new(a.features))
+        .map_err(|e| crate::error::upload_error(&e, &path))
 }

@@ -119,6 +119,8 @@ pub struct Shared {
     /// The model, shared by the job worker, the live scheduler and the live song analysis.
     pub dancer: Arc<Dancer>,
     pub live: crate::live::Scheduler,
+    /// The live songs analysed last.
+    pub songs: crate::song_cache::SongCache,
     pub live_metrics: Arc<crate::live::LiveMetrics>,
 }
 
@@ -138,6 +140,7 @@ impl Shared {
             worker: Mutex::new(None),
             dancer: Arc::clone(&dancer),
             live,
+            songs: crate::song_cache::SongCache::default(),
             live_metrics,
         });
         let worker = Arc::clone(&shared);

@@ -27,6 +27,7 @@ mod metrics;
 pub mod openapi;
 mod params;
 mod rate;
+mod song_cache;
 
 use std::future::Future;
 use std::net::SocketAddr;

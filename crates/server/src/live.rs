@@ -56,7 +56,7 @@ pub enum Out {
 
 /// A dance for the scheduler to start.
 pub struct NewDance {
-    pub features: SongFeatures,
+    pub features: Arc<SongFeatures>,
     pub options: DanceOptions,
     pub out: tokio::sync::mpsc::Sender<Out>,
 }
@@ -324,11 +324,11 @@ mod tests {
         let dancer = Arc::new(Dancer::load(&ModelSource::Default, Precision::F32).unwrap());
         let song =
             std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/sample-song.flac");
-        let features = dancer.analyze(&song, &mut |_| {}).unwrap().features;
+        let features = Arc::new(dancer.analyze(&song, &mut |_| {}).unwrap().features);
         let metrics = Arc::new(LiveMetrics::default());
         let scheduler = Scheduler::start(Arc::clone(&dancer), Arc::clone(&metrics)).unwrap();
         let dance = |seconds: f64, out| NewDance {
-            features: features.clone(),
+            features: Arc::clone(&features),
             options: DanceOptions {
                 seconds: Some(seconds),
                 ..DanceOptions::default()
