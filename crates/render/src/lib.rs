@@ -24,7 +24,7 @@ use choreo_motion::Motion;
 use tiny_skia::Pixmap;
 
 pub use error::RenderError;
-pub use page::{PageSong, write_page};
+pub use page::{PageSong, live_page, write_page};
 pub use video::{VideoFormat, ffmpeg_available, stop_encoders};
 
 use camera::CameraPath;

@@ -12,6 +12,10 @@ use crate::{DancerInput, FPS, RenderError, check_dancers, pose_at};
 
 const TEMPLATE: &str = include_str!("viewer.html");
 const VIEWER: &str = include_str!("viewer.js");
+/// The stage and figures the viewer and the live page share.
+const STAGE: &str = include_str!("figures.js");
+const LIVE_TEMPLATE: &str = include_str!("live.html");
+const LIVE: &str = include_str!("live.js");
 const THREE: &str = include_str!("../vendor/three.min.js");
 /// Largest song a page embeds (base64 makes it a third larger).
 const MAX_SONG_BYTES: u64 = 256 << 20;
@@ -122,11 +126,7 @@ pub fn write_page(
         })
         .collect();
     let floor = crate::floor_height(&mut lows);
-    let bones: Vec<serde_json::Value> = figure
-        .bones()
-        .iter()
-        .map(|&(p, c, side, r)| serde_json::json!([p, c, side_name(side), r]))
-        .collect();
+    let bones = bones_json(&figure);
     let data = serde_json::json!({
         "fps": FPS,
         "frames": frames,
@@ -160,6 +160,7 @@ pub fn write_page(
         "AUDIO" => Some(audio.clone()),
         "DATA" => Some(json.clone()),
         "VIEWER" => Some(VIEWER.to_string()),
+        "STAGE" => Some(STAGE.to_string()),
         "THREE" => Some(THREE.to_string()),
         _ => None,
     });
@@ -167,6 +168,37 @@ pub fn write_page(
         path: out.to_path_buf(),
         source,
     })
+}
+
+/// The live page (`choreo serve` at `/`): it sends a song to the server's `/v1/live`
+/// WebSocket on the same host and draws the dancers of `skeleton` it streams back, frame by
+/// frame, while the song plays in the browser. Self-contained like the viewer (three.js
+/// inlined), so it needs nothing but the server.
+pub fn live_page(skeleton: &choreo_motion::Skeleton) -> String {
+    let figure = Figure::of(skeleton);
+    let data = serde_json::json!({
+        "joints": skeleton.len(),
+        "bones": bones_json(&figure),
+        "head": figure.head(),
+        "head_radius": crate::painter::HEAD_RADIUS,
+    });
+    let json = data.to_string().replace('<', "\\u003c");
+    fill(LIVE_TEMPLATE, &|name| match name {
+        "FIGURE" => Some(json.clone()),
+        "THREE" => Some(THREE.to_string()),
+        "STAGE" => Some(STAGE.to_string()),
+        "LIVE" => Some(LIVE.to_string()),
+        _ => None,
+    })
+}
+
+/// A figure's bones as the pages read them: `[parent, child, side, radius]`.
+fn bones_json(figure: &Figure) -> Vec<serde_json::Value> {
+    figure
+        .bones()
+        .iter()
+        .map(|&(p, c, side, r)| serde_json::json!([p, c, side_name(side), r]))
+        .collect()
 }
 
 /// `template` with each `{{NAME}}` replaced by `value(NAME)`, in one pass, so a value that

@@ -34,6 +34,8 @@ pub fn router(server: Server) -> Router {
         .route("/healthz", get(health))
         .route("/metrics", get(metrics))
         .route("/openapi.json", get(openapi))
+        .route("/", get(page))
+        .route("/v1/sample-song", get(sample_song))
         .fallback(no_route)
         .method_not_allowed_fallback(wrong_method)
         .layer(DefaultBodyLimit::max(body_limit))
@@ -500,6 +502,21 @@ async fn result(
         headers.insert(header::CONTENT_DISPOSITION, v);
     }
     Ok(response)
+}
+
+/// The song the project ships (`assets/sample-song.flac`), for the live page's sample song.
+const SAMPLE_SONG: &[u8] = include_bytes!("../../../assets/sample-song.flac");
+
+async fn page(State(server): State<Server>) -> Response {
+    (
+        [(header::CONTENT_TYPE, "text/html; charset=utf-8")],
+        server.shared.page.clone(),
+    )
+        .into_response()
+}
+
+async fn sample_song() -> Response {
+    ([(header::CONTENT_TYPE, "audio/flac")], SAMPLE_SONG).into_response()
 }
 
 async fn health(State(server): State<Server>) -> Json<Value> {

@@ -121,6 +121,8 @@ pub struct Shared {
     pub live: crate::live::Scheduler,
     /// The live songs analysed last.
     pub songs: crate::song_cache::SongCache,
+    /// The live page served at `/`, made once.
+    pub page: axum::body::Bytes,
     pub live_metrics: Arc<crate::live::LiveMetrics>,
 }
 
@@ -141,6 +143,7 @@ impl Shared {
             dancer: Arc::clone(&dancer),
             live,
             songs: crate::song_cache::SongCache::default(),
+            page: choreo_render::live_page(&choreo_motion::Skeleton::h36m()).into(),
             live_metrics,
         });
         let worker = Arc::clone(&shared);

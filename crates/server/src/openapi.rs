@@ -7,7 +7,9 @@ use serde_json::{Value, json};
 use crate::Limits;
 
 /// Every (method, path) the router serves, in the document's path syntax.
-pub const ROUTES: [(&str, &str); 8] = [
+pub const ROUTES: [(&str, &str); 10] = [
+    ("get", "/"),
+    ("get", "/v1/sample-song"),
     ("post", "/v1/dances"),
     ("get", "/v1/live"),
     ("get", "/v1/dances/{id}"),
@@ -151,6 +153,16 @@ pub fn document(limits: &Limits) -> Value {
             "/openapi.json": { "get": {
                 "summary": "This document",
                 "responses": { "200": { "description": "OpenAPI 3.1.", "content": { "application/json": {} } } }
+            }},
+            "/": { "get": {
+                "summary": "The live page",
+                "description": "A self-contained web page that sends a song (a file, or the sample song) to /v1/live and draws the dancers streamed back while the song plays in the browser.",
+                "responses": { "200": { "description": "HTML.", "content": { "text/html": {} } } }
+            }},
+            "/v1/sample-song": { "get": {
+                "summary": "The sample song",
+                "description": "The 32-second FLAC the project ships, for trying the live page without a song at hand.",
+                "responses": { "200": { "description": "FLAC audio.", "content": { "audio/flac": {} } } }
             }}
         },
         "components": { "schemas": {
