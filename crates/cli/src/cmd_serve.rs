@@ -22,7 +22,10 @@ use crate::args::{PrecisionArg, positive};
 /// - `GET /v1/live?dancers=N` (a WebSocket): send the song as one binary message, receive the
 ///   dance frame by frame at 24 fps while it is sampled (a `start` message, one binary message
 ///   per frame: the index as a u32, then dancers x 17 joints x 3 f32, little-endian; `end`);
+/// - `GET /`: a web page that plays a live dance to a song you choose (or the sample song);
 /// - `GET /healthz`, `GET /metrics` (Prometheus, with the live frames' lateness).
+///
+/// Every live dance of every connection is sampled in one batch per frame.
 ///
 /// Every error is JSON: `{"error": {"code": ..., "message": ...}}`. Ctrl-C or SIGTERM stops
 /// taking requests, cancels the jobs and live dances left and exits. `choreo bench serve`

@@ -6,6 +6,8 @@
 //! [`Crowd::step`] samples the next frame of the dances named, in one batch. A dance's frames
 //! are those [`Sampler::stream`] makes for the same request.
 
+use rayon::prelude::*;
+
 use crate::engine::{CrowdDecoder, SongStep};
 use crate::sample::Dance;
 use crate::{GenerateRequest, ModelError, Sampler};
@@ -105,15 +107,27 @@ impl Crowd<'_> {
         self.dec.step(&steps);
         drop(steps);
         let row = self.dec.logits.len() / rows;
-        for &(id, r0) in &self.stepping {
-            let Some(d) = self.dances[id].as_mut() else {
-                continue;
-            };
-            let span = r0 * row..(r0 + d.dancers) * row;
-            let unconditional =
-                (d.music_guidance() != 1.0).then(|| &self.dec.silent_logits[span.clone()]);
-            d.draw(&self.dec.logits[span], unconditional);
-        }
+        // Each dance draws its dancers on one thread and the dances share the threads: many
+        // small dances would otherwise each hand a handful of draws to the pool. Fewer dances
+        // than threads draw their dancers in parallel.
+        let (logits, silent) = (&self.dec.logits, &self.dec.silent_logits);
+        let stepping = &self.stepping;
+        let mut drawing: Vec<(&mut Dance, usize)> = self
+            .dances
+            .iter_mut()
+            .enumerate()
+            .filter_map(|(id, d)| {
+                let r0 = stepping.iter().find(|&&(s, _)| s == id)?.1;
+                Some((d.as_mut()?, r0))
+            })
+            .collect();
+        let few = drawing.len() < rayon::current_num_threads();
+        drawing.par_iter_mut().for_each(|(d, r0)| {
+            let span = *r0 * row..(*r0 + d.dancers) * row;
+            let guided = d.music_guidance() != 1.0;
+            let unconditional = guided.then(|| &silent[span.clone()]);
+            d.draw(&logits[span], unconditional, few);
+        });
     }
 
     /// Frames made so far of a dance, the seed frames included (0 for an unknown id).

@@ -405,8 +405,13 @@ pub(crate) fn fast_exp(x: f32) -> f32 {
                 + r * (1.0 / 6.0
                     + r * (1.0 / 24.0
                         + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
-    let bits = ((n as i32 + 127) as u32) << 23;
-    p * f32::from_bits(bits)
+    // 2^n from exponent bits. n + 127 is a whole number in 1..=128, so adding 1.5 * 2^23 puts
+    // it in the low mantissa bits exactly; reading them off with integer operations keeps the
+    // loop vectorised, where `as i32` (saturating, NaN to 0) compiles to a scalar
+    // conversion per lane.
+    const MAGIC: f32 = 12_582_912.0;
+    let biased = (n + 127.0 + MAGIC).to_bits().wrapping_sub(MAGIC.to_bits());
+    p * f32::from_bits(biased << 23)
 }
 
 /// Replaces scores by `exp(score - max)` and returns `1 / sum` of them: softmax = each times it.

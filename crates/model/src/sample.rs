@@ -360,8 +360,9 @@ impl Dance {
     }
 
     /// Draws frame `t` from its logits (`[dancer][pose_dims * n_bins]`) and, for a guided
-    /// dance, the logits without the music: `u + w * (m - u)`.
-    pub fn draw(&mut self, logits: &[f32], unconditional: Option<&[f32]>) {
+    /// dance, the logits without the music: `u + w * (m - u)`. The dancers are drawn in
+    /// parallel when `parallel` and there are several.
+    pub fn draw(&mut self, logits: &[f32], unconditional: Option<&[f32]>, parallel: bool) {
         let t = self.t;
         let (p, nb, n) = (self.pose_dims, self.n_bins, self.dancers);
         let logits: &[f32] = match unconditional {
@@ -389,7 +390,7 @@ impl Dance {
                 bones.enforce(out, lg, nb, s, rng);
             }
         };
-        if n > 1 {
+        if parallel && n > 1 {
             frame
                 .par_chunks_mut(p)
                 .zip(logits.par_chunks(p * nb))
@@ -458,7 +459,7 @@ impl Stream<'_> {
             Silence::Shared => Some(self.dec.silent_logits()),
             Silence::Own(s) => Some(s.step(t, &self.dance.hist)),
         };
-        self.dance.draw(&self.dec.logits, unconditional);
+        self.dance.draw(&self.dec.logits, unconditional, true);
         Some(self.dance.frame(t))
     }
 

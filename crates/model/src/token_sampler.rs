@@ -25,6 +25,8 @@ pub(crate) struct SamplingParams {
 pub(crate) struct TokenSampler {
     params: SamplingParams,
     scratch: Vec<(f32, u16)>,
+    /// The one-pass draw's weights, one per bin.
+    weights: Vec<f32>,
 }
 
 const CHUNK: usize = 16;
@@ -34,6 +36,7 @@ impl TokenSampler {
         TokenSampler {
             params,
             scratch: Vec::with_capacity(n_bins),
+            weights: vec![0.0; n_bins],
         }
     }
 
@@ -46,8 +49,11 @@ impl TokenSampler {
         let inv_t = 1.0 / p.temperature;
         let max = max_of(logits);
         let u: f32 = rng.random();
-        if p.top_k.is_none() && p.top_p.is_none() && logits.len() <= MAX_BINS {
-            return draw_full(logits, max, inv_t, u) as u16;
+        if p.top_k.is_none() && p.top_p.is_none() {
+            if self.weights.len() < logits.len() {
+                self.weights.resize(logits.len(), 0.0);
+            }
+            return draw_full(logits, max, inv_t, u, &mut self.weights) as u16;
         }
         let s = &mut self.scratch;
         s.clear();
@@ -95,9 +101,13 @@ multiversion! {
         let mut m = [f32::NEG_INFINITY; 8];
         let chunks = logits.chunks_exact(8);
         let rest = chunks.remainder();
+        // A compare and select is one `vmaxps`; `f32::max`'s NaN rule costs a blend more.
+        // Logits are finite, so both give the same maximum.
         for c in chunks {
             for l in 0..8 {
-                m[l] = m[l].max(c[l]);
+                if c[l] > m[l] {
+                    m[l] = c[l];
+                }
             }
         }
         let _ = FMA;
@@ -105,19 +115,17 @@ multiversion! {
     }
 }
 
-/// Bins handled by the one-pass draw (larger vocabularies take the sorted path).
-const MAX_BINS: usize = 1024;
-
 multiversion! {
     /// Inverse-CDF draw from softmax(logits / T) with `u` in [0, 1): one vectorised pass writes
-    /// the unnormalised weights to a stack buffer (L1-resident, never a tensor) and sums them,
-    /// a scan then finds the bin where the running sum passes `u * total`.
-    fn draw_full(logits: &[f32], max: f32, inv_t: f32, u: f32) -> usize {
+    /// the unnormalised weights to `w` (the sampler's, L1-resident, never a tensor; at least as
+    /// long as `logits`) and sums them, a scan then finds the bin where the running sum passes
+    /// `u * total`.
+    fn draw_full(logits: &[f32], max: f32, inv_t: f32, u: f32, w: &mut [f32]) -> usize {
         let _ = FMA;
-        let n = logits.len().min(MAX_BINS);
-        let mut w = [0.0f32; MAX_BINS];
+        let n = logits.len();
+        let w = &mut w[..n];
         let mut lanes = [0.0f32; CHUNK];
-        for (wc, lc) in w[..n].chunks_mut(CHUNK).zip(logits.chunks(CHUNK)) {
+        for (wc, lc) in w.chunks_mut(CHUNK).zip(logits.chunks(CHUNK)) {
             for ((wi, &l), a) in wc.iter_mut().zip(lc).zip(lanes.iter_mut()) {
                 *wi = fast_exp((l - max) * inv_t);
                 *a += *wi;
@@ -126,14 +134,14 @@ multiversion! {
         let total: f32 = lanes.iter().sum();
         let target = u * total;
         let mut acc = 0.0f32;
-        for (i, &wi) in w[..n].iter().enumerate() {
+        for (i, &wi) in w.iter().enumerate() {
             acc += wi;
             if acc > target {
                 return i;
             }
         }
         // Rounding left the target just above the sum: the last bin with weight wins.
-        w[..n].iter().rposition(|&x| x > 0.0).unwrap_or(0)
+        w.iter().rposition(|&x| x > 0.0).unwrap_or(0)
     }
 }
 

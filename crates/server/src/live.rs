@@ -218,10 +218,13 @@ fn run(dancer: &Dancer, rx: &Receiver<NewDance>, metrics: &LiveMetrics, stop: &A
             send_due(s, metrics);
         }
         // Keep every dance LEAD frames ahead of its clock: take the frames made, then sample
-        // the next frame of all the dances still short of their lead together.
+        // the next frame of all the dances still short of their lead together. Frames that
+        // fall due meanwhile go out between the steps, so the lead of many dances that join at
+        // once does not hold back the frames of those already dancing.
         loop {
             needing.clear();
             for s in &mut sessions {
+                send_due(s, metrics);
                 while !s.gone && s.ahead.len() < LEAD && crowd.ready(s.id) > 0 {
                     let index = s.next_due + s.ahead.len();
                     match crowd.next_frame(s.id, &mut joints) {

@@ -10,7 +10,7 @@
 use super::Engine;
 use super::decoder::{AudioSide, embed, head_rows};
 use super::stream::StreamState;
-use super::window::{keep_frames, pass_len, window_start};
+use super::window::{CHUNK, keep_frames, pass_len, window_start};
 
 /// One song's dancers in the crowd.
 struct Song {
@@ -38,6 +38,8 @@ pub(crate) struct CrowdDecoder<'e> {
     pose: StreamState,
     songs: Vec<Option<Song>>,
     free: Vec<usize>,
+    /// The most dancers of one song so far.
+    widest: usize,
     keep: usize,
     /// Per row of the last step: its song and frame.
     rows: Vec<(usize, usize)>,
@@ -56,9 +58,10 @@ impl<'e> CrowdDecoder<'e> {
         let l = &e.layout;
         CrowdDecoder {
             e,
-            pose: StreamState::new(&l.pose, l.pose_in.d_in, 0, e.cfg.window, e.precision),
+            pose: StreamState::with_rows(&l.pose, l.pose_in.d_in, 0, 0, e.cfg.window, e.precision),
             songs: Vec::new(),
             free: Vec::new(),
+            widest: 0,
             keep: keep_frames(e.cfg.window),
             rows: Vec::new(),
             seqs: Vec::new(),
@@ -88,13 +91,18 @@ impl<'e> CrowdDecoder<'e> {
         silent: bool,
     ) -> usize {
         let e = self.e;
-        if self.free.len() < n {
-            let have = self.pose.n;
-            let want = (have * 2).max(have + n - self.free.len());
-            let l = &e.layout;
-            self.pose.grow(&l.pose, l.pose_in.d_in, want, e.precision);
-            self.free.extend((have..want).rev());
-        }
+        let have = self.pose.n;
+        let want = if self.free.len() < n {
+            (have * 2).max(have + n - self.free.len())
+        } else {
+            have
+        };
+        // A pass holds every sequence's newest frame, or one song's catching up.
+        self.widest = self.widest.max(n);
+        let rows = want.max(self.widest * CHUNK);
+        let l = &e.layout;
+        self.pose.grow(&l.pose, l.pose_in.d_in, want, rows);
+        self.free.extend((have..want).rev());
         let slots = self.free.split_off(self.free.len() - n);
         let silence = (silent && self.can_guide()).then(|| {
             let (no_mfcc, no_beats) = (vec![0.0; mfcc.len()], vec![false; beats.len()]);

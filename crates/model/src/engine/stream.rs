@@ -42,66 +42,101 @@ pub(super) struct StreamState {
     scores: Vec<f32>,
 }
 
-impl StreamState {
-    pub(super) fn new(s: &Stream, d_in: usize, n: usize, cap: usize, precision: Precision) -> Self {
-        let cap = cap.div_ceil(KEY_BLOCK) * KEY_BLOCK;
+/// The widths of a stream's buffers: heads, head width, feed-forward width, model width and
+/// input width.
+#[derive(Clone, Copy)]
+struct Widths {
+    h: usize,
+    dk: usize,
+    di: usize,
+    d: usize,
+    d_in: usize,
+}
+
+impl Widths {
+    fn of(s: &Stream, d_in: usize) -> Self {
         let (h, dk) = s.blocks.first().map_or((1, 1), |b| (b.n_heads, b.d_head));
         let di = s.blocks.first().map_or(1, |b| b.ff1.d_out);
-        StreamState {
-            n,
+        Widths {
+            h,
+            dk,
+            di,
+            d: s.d_model,
+            d_in,
+        }
+    }
+}
+
+impl StreamState {
+    /// A state for `n` sequences decoded in lockstep, each of up to `cap` positions, with
+    /// room for passes of up to [`CHUNK`] positions of every sequence.
+    pub(super) fn new(s: &Stream, d_in: usize, n: usize, cap: usize, precision: Precision) -> Self {
+        Self::with_rows(s, d_in, n, n * CHUNK, cap, precision)
+    }
+
+    /// A state for `n` sequences whose passes hold at most `rows` rows in all.
+    pub(super) fn with_rows(
+        s: &Stream,
+        d_in: usize,
+        n: usize,
+        rows: usize,
+        cap: usize,
+        precision: Precision,
+    ) -> Self {
+        let cap = cap.div_ceil(KEY_BLOCK) * KEY_BLOCK;
+        let mut st = StreamState {
+            n: 0,
             cap,
             len: 0,
             layers: s
                 .blocks
                 .iter()
                 .map(|_| KvCache {
-                    k: KvBuf::new(n * h * cap * dk, n * h * cap, precision),
-                    v: KvBuf::new(n * h * cap * dk, n * h * cap, precision),
+                    k: KvBuf::new(0, 0, precision),
+                    v: KvBuf::new(0, 0, precision),
                 })
                 .collect(),
             seqs: Vec::with_capacity(n),
-            index: vec![NOT_IN_PASS; n],
-            inp: vec![0.0; n * CHUNK * d_in],
-            x: vec![0.0; n * CHUNK * s.d_model],
-            qkv: vec![0.0; n * CHUNK * 3 * h * dk],
-            att: vec![0.0; n * CHUNK * h * dk],
-            tmp: vec![0.0; n * CHUNK * s.d_model],
-            ff: vec![0.0; n * CHUNK * di],
-            scores: vec![0.0; n * CHUNK * h * cap],
-        }
+            index: Vec::new(),
+            inp: Vec::new(),
+            x: Vec::new(),
+            qkv: Vec::new(),
+            att: Vec::new(),
+            tmp: Vec::new(),
+            ff: Vec::new(),
+            scores: Vec::new(),
+        };
+        st.grow(s, d_in, n, rows);
+        st
     }
 
-    /// Room for `n` sequences of stream `s` (input width `d_in`), keeping those it has
-    /// (their caches and lengths).
-    pub(super) fn grow(&mut self, s: &Stream, d_in: usize, n: usize, precision: Precision) {
-        if n <= self.n {
-            return;
+    /// Room for `n` sequences of stream `s` (input width `d_in`) and passes of `rows` rows,
+    /// keeping the sequences it has (their caches and lengths): sequences are blocks in
+    /// sequence order, so growing appends blocks.
+    pub(super) fn grow(&mut self, s: &Stream, d_in: usize, n: usize, rows: usize) {
+        let Widths { h, dk, di, d, d_in } = Widths::of(s, d_in);
+        let cap = self.cap;
+        if n > self.n {
+            for layer in &mut self.layers {
+                layer.k.grow(n * h * cap * dk, n * h * cap);
+                layer.v.grow(n * h * cap * dk, n * h * cap);
+            }
+            self.index.resize(n, NOT_IN_PASS);
+            self.n = n;
         }
-        // The sizes of a state made for n: sequences are blocks in b order, so growing is
-        // appending blocks.
-        let sized = StreamState::new(s, d_in, n, self.cap, precision);
-        for (layer, like) in self.layers.iter_mut().zip(&sized.layers) {
-            for (buf, like) in [(&mut layer.k, &like.k), (&mut layer.v, &like.v)] {
-                match like {
-                    KvBuf::F32(b) => buf.grow(b.len(), 0),
-                    KvBuf::F16(b) => buf.grow(b.len(), 0),
-                    KvBuf::I8 { q, scale } => buf.grow(q.len(), scale.len()),
-                }
+        for (b, width) in [
+            (&mut self.inp, d_in),
+            (&mut self.x, d),
+            (&mut self.qkv, 3 * h * dk),
+            (&mut self.att, h * dk),
+            (&mut self.tmp, d),
+            (&mut self.ff, di),
+            (&mut self.scores, h * cap),
+        ] {
+            if b.len() < rows * width {
+                b.resize(rows * width, 0.0);
             }
         }
-        for (b, like) in [
-            (&mut self.inp, &sized.inp),
-            (&mut self.x, &sized.x),
-            (&mut self.qkv, &sized.qkv),
-            (&mut self.att, &sized.att),
-            (&mut self.tmp, &sized.tmp),
-            (&mut self.ff, &sized.ff),
-            (&mut self.scores, &sized.scores),
-        ] {
-            b.resize(like.len(), 0.0);
-        }
-        self.index.resize(n, NOT_IN_PASS);
-        self.n = n;
     }
 }
 
