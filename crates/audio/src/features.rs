@@ -133,6 +133,34 @@ impl SongFeatures {
         flags
     }
 
+    /// The song from frame `start` on, as if it began there: every per-frame feature from
+    /// `start`, the beats after it moved earlier by `start` frames (a dance that joins a song
+    /// midway hears the beats where they fall from then on). Empty past the end.
+    pub fn from_frame(&self, start: usize) -> SongFeatures {
+        let start = start.min(self.num_frames);
+        let offset = start as f64 / self.fps;
+        SongFeatures {
+            fps: self.fps,
+            num_frames: self.num_frames - start,
+            mfcc: self.mfcc.get(start..).unwrap_or_default().to_vec(),
+            mfcc_delta: self.mfcc_delta.get(start..).unwrap_or_default().to_vec(),
+            onset: self.onset.get(start..).unwrap_or_default().to_vec(),
+            tempo_bpm: self.tempo_bpm,
+            beat_times: self
+                .beat_times
+                .iter()
+                .filter(|&&t| t >= offset)
+                .map(|t| t - offset)
+                .collect(),
+            beat_frames: self
+                .beat_frames
+                .iter()
+                .filter(|&&f| f >= start)
+                .map(|f| f - start)
+                .collect(),
+        }
+    }
+
     /// The paper's 26-d audio vector of `frame`: MFCC then delta (zeros past the end).
     pub fn mfcc26(&self, frame: usize) -> [f32; 26] {
         let mut out = [0f32; 26];
@@ -539,4 +567,40 @@ pub fn analyze_detailed(
         fx.push(block)?;
     }
     fx.finish_detailed(1.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_song_from_a_frame_on_keeps_its_features_and_beats_from_there() {
+        let frames = 10;
+        let song = SongFeatures {
+            fps: 24.0,
+            num_frames: frames,
+            mfcc: (0..frames).map(|f| [f as f32; N_MFCC]).collect(),
+            mfcc_delta: (0..frames).map(|f| [-(f as f32); N_MFCC]).collect(),
+            onset: (0..frames).map(|f| f as f32 * 0.5).collect(),
+            tempo_bpm: 120.0,
+            beat_times: vec![0.0, 2.0 / 24.0, 6.0 / 24.0, 9.0 / 24.0],
+            beat_frames: vec![0, 2, 6, 9],
+        };
+        let late = song.from_frame(4);
+        assert_eq!(late.num_frames, 6);
+        assert_eq!(late.mfcc[0], [4.0; N_MFCC]);
+        assert_eq!(late.mfcc26(5)[N_MFCC], -9.0);
+        assert_eq!(late.onset, vec![2.0, 2.5, 3.0, 3.5, 4.0, 4.5]);
+        assert_eq!(late.beat_frames, vec![2, 5]);
+        assert_eq!(
+            late.beat_flags(),
+            vec![false, false, true, false, false, true]
+        );
+        for (t, f) in late.beat_times.iter().zip(&late.beat_frames) {
+            assert!((t * 24.0 - *f as f64).abs() < 1e-9);
+        }
+        assert_eq!(late.tempo_bpm, 120.0);
+        assert_eq!(song.from_frame(0), song);
+        assert_eq!(song.from_frame(99).num_frames, 0);
+    }
 }

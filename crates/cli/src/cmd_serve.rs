@@ -19,7 +19,8 @@ use crate::args::{PrecisionArg, positive};
 ///   progress, and each dancer's result URL when done;
 /// - `GET /v1/dances/{id}/result?dancer=K`: dancer K's file;
 /// - `DELETE /v1/dances/{id}`: cancels a job, or frees a finished one's results;
-/// - `GET /v1/live?dancers=N` (a WebSocket): send the song as one binary message, receive the
+/// - `GET /v1/live?dancers=N[&from=S]` (a WebSocket; `from` joins the song S seconds in):
+///   send the song as one binary message, receive the
 ///   dance frame by frame at 24 fps while it is sampled (a `start` message, one binary message
 ///   per frame: the index as a u32, then dancers x 17 joints x 3 f32, little-endian; `end`);
 /// - `GET /`: a web page that plays a live dance to a song you choose (or the sample song);

@@ -1,8 +1,8 @@
 // choreo's live page: sends a song to the server's `/v1/live` WebSocket and shows the dancers
 // it streams back, frame by frame, while the song plays here from the same file. The frame
 // format is the server's: a text `start` message, then per frame the index (u32 LE) and every
-// dancer's joints as f32 LE x y z. `?song=sample&dancers=N&seconds=S` starts at once with the
-// server's sample song. Test hooks are on `window.choreo`.
+// dancer's joints as f32 LE x y z. `?song=sample&dancers=N&seconds=S&from=F` starts at once
+// with the server's sample song. Test hooks are on `window.choreo`.
 (() => {
   'use strict';
   const errors = [];
@@ -23,6 +23,7 @@
   const fileInput = document.getElementById('file');
   const dancersInput = document.getElementById('dancers');
   const secondsInput = document.getElementById('seconds');
+  const fromInput = document.getElementById('from');
   const bar = document.getElementById('bar');
 
   let song = null;
@@ -63,6 +64,8 @@
     stop();
     const params = new URLSearchParams({ dancers: dancersInput.value || '1' });
     if (secondsInput.value) params.set('seconds', secondsInput.value);
+    const from = Number(fromInput.value) || 0;
+    if (from > 0) params.set('from', String(from));
     const url = (location.protocol === 'https:' ? 'wss://' : 'ws://') + location.host + '/v1/live?' + params;
     Object.assign(seen, { connected: false, started: false, ended: false, error: null,
       frames: 0, expected: 0, first: null, last: null, gaps: 0 });
@@ -102,8 +105,9 @@
       if (index !== lastIndex + 1) seen.gaps += 1;
       lastIndex = index;
       if (seen.frames === 0) {
-        // The song starts with the first frame, and the camera frames it.
-        audio.currentTime = 0;
+        // The song starts with the first frame (where the dance joins it), and the camera
+        // frames it.
+        audio.currentTime = from;
         audio.play().catch((e) => errors.push('audio: ' + e));
         const box = new THREE.Box3();
         for (let k = 0; k + 2 < pos.length; k += 3) box.expandByPoint(new THREE.Vector3(pos[k], pos[k + 1], pos[k + 2]));
@@ -169,6 +173,7 @@
     }
     const { connected, started, ended, error, frames, expected, dancers, gaps } = seen;
     return { connected, started, ended, error, frames, expected, dancers, gaps, moved, heads,
+      audio_time: audio.currentTime,
       inside: seen.dancers ? inside / (seen.dancers * joints) : 0, errors };
   };
   window.choreo = { state, errors };
@@ -176,5 +181,6 @@
   const q = new URLSearchParams(location.search);
   if (q.get('dancers')) dancersInput.value = q.get('dancers');
   if (q.get('seconds')) secondsInput.value = q.get('seconds');
+  if (q.get('from')) fromInput.value = q.get('from');
   if (q.get('song') === 'sample') sampleSong().then(start).catch((e) => errors.push(String(e)));
 })();

@@ -339,7 +339,7 @@ async fn live_session(
             return;
         }
     };
-    let seconds = spec.options.seconds;
+    let seconds = spec.analysed_seconds();
     let analyse = || {
         let dancer = std::sync::Arc::clone(&shared.dancer);
         let song = song.clone();
@@ -349,7 +349,16 @@ async fn live_session(
                 .unwrap_or_else(|e| Err(format!("the analysis stopped: {e}")))
         }
     };
-    let features = match shared.songs.analysis(&song, seconds, analyse).await {
+    let analysed = shared.songs.analysis(&song, seconds, analyse).await;
+    // A dance that joins the song midway starts where `from` says.
+    let from_start = |f: std::sync::Arc<choreo_audio::SongFeatures>| {
+        if spec.from_s == 0.0 {
+            Ok(f)
+        } else {
+            spec.joined_song(&f).map(std::sync::Arc::new)
+        }
+    };
+    let features = match analysed.and_then(from_start) {
         Ok(f) => f,
         Err(message) => {
             let _ = socket.send(fail("bad_song", message)).await;

@@ -288,10 +288,16 @@ impl Shared {
     ) -> Result<Danced, String> {
         let limit = self.limits.max_seconds;
         let analysis = dancer
-            .analyze_with(song, BeatTracker::Librosa, spec.options.seconds, &mut |f| {
-                live.permille.store((f * 200.0) as u32, Ordering::Relaxed);
-            })
+            .analyze_with(
+                song,
+                BeatTracker::Librosa,
+                spec.analysed_seconds(),
+                &mut |f| {
+                    live.permille.store((f * 200.0) as u32, Ordering::Relaxed);
+                },
+            )
             .map_err(|e| upload_error(&e, song))?;
+        let features = spec.joined_song(&analysis.features)?;
         if live.cancel.load(Ordering::Relaxed) {
             return Err(CANCELLED.into());
         }
@@ -301,7 +307,7 @@ impl Shared {
             job.status = JobStatus::Dancing;
         }
         let dances = dancer
-            .dance_until(&analysis.features, &spec.options, &mut |done, frames| {
+            .dance_until(&features, &spec.options, &mut |done, frames| {
                 let f = done as f64 / frames.max(1) as f64;
                 live.permille
                     .store(200 + (f * 790.0) as u32, Ordering::Relaxed);
@@ -322,7 +328,7 @@ impl Shared {
             .to_bytes(&names, &choreo_motion::io::WriteOptions::default())
             .map_err(|e| choreo::one_line(&e))?;
         let danced_s = dances.frames as f64 / dancer.fps();
-        let note = (analysis.duration_s > danced_s + 0.5 && !spec.seconds_asked
+        let note = (analysis.duration_s > spec.from_s + danced_s + 0.5 && !spec.seconds_asked
             && danced_s >= limit - 0.5)
             .then(|| format!("the song is longer than this server's {limit} s: its first {limit} s were danced"));
         Ok(Danced {

@@ -66,6 +66,8 @@ pub fn document(limits: &Limits) -> Value {
                         "anchored: the dancers travel on their planted feet; fixed: on one spot."),
                     query("smooth", json!({"type": "number", "minimum": 0, "default": 1}),
                         "Hodrick-Prescott lambda the dance is smoothed with (0: raw samples)."),
+                    query("from", json!({"type": "number", "minimum": 0, "default": 0}),
+                        "Start the dance this many seconds into the song (the song's beats from there on)."),
                 ],
                 "requestBody": {
                     "required": true,
@@ -133,6 +135,7 @@ pub fn document(limits: &Limits) -> Value {
                     query("temperature", json!({"type": "number", "exclusiveMinimum": 0, "maximum": 10, "default": 0.7}), "Sampling temperature."),
                     query("music_guidance", json!({"type": "number", "minimum": 0, "maximum": 10}), "Music guidance."),
                     query("smooth", json!({"type": "number", "minimum": 0, "default": 1}), "Above 0: the causal smoothing of live frames."),
+                    query("from", json!({"type": "number", "minimum": 0, "default": 0}), "Join the song this many seconds in: the dance starts from a seed pose there and hears the beats from then on."),
                 ],
                 "responses": {
                     "101": { "description": "Switching to the WebSocket protocol." },

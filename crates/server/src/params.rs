@@ -11,8 +11,9 @@ use crate::error::ApiError;
 
 /// The parameters a job may carry, for the OpenAPI document and the "unknown parameter"
 /// message.
-pub const NAMES: [&str; 9] = [
+pub const NAMES: [&str; 10] = [
     "seconds",
+    "from",
     "dancers",
     "seed",
     "temperature",
@@ -31,6 +32,37 @@ pub struct JobSpec {
     /// Whether `seconds` came from the request (else it is the server's limit, and a longer
     /// song is cut to it).
     pub seconds_asked: bool,
+    /// Seconds into the song where the dance starts.
+    pub from_s: f64,
+}
+
+/// The latest start (`from`) a request may ask for: a day of audio.
+pub const MAX_FROM_S: f64 = 86_400.0;
+
+impl JobSpec {
+    /// Seconds of the song to analyse: up to the end of the dance.
+    pub fn analysed_seconds(&self) -> Option<f64> {
+        self.options.seconds.map(|s| s + self.from_s)
+    }
+
+    /// The song's features from `from` on, or why the song ends before it.
+    pub fn joined_song(
+        &self,
+        features: &choreo_audio::SongFeatures,
+    ) -> Result<choreo_audio::SongFeatures, String> {
+        if self.from_s == 0.0 {
+            return Ok(features.clone());
+        }
+        let start = (self.from_s * features.fps).round() as usize;
+        if start + 2 > features.num_frames {
+            return Err(format!(
+                "parameter `from`: the song lasts {:.1} s, so a dance cannot start {} s in",
+                features.num_frames as f64 / features.fps,
+                self.from_s
+            ));
+        }
+        Ok(features.from_frame(start))
+    }
 }
 
 /// Parses `pairs` (each name at most once) into a job for a model whose recommended music
@@ -151,6 +183,10 @@ pub fn parse(
             )
         })?,
     };
+    let from_s = number("from", "a number of seconds")?.unwrap_or(0.0);
+    if !(0.0..=MAX_FROM_S).contains(&from_s) {
+        return Err(out_of("from", from_s, "0 to 86400"));
+    }
     let options = DanceOptions {
         dancers,
         seed,
@@ -169,6 +205,7 @@ pub fn parse(
         options,
         format,
         seconds_asked: seconds.is_some(),
+        from_s,
     })
 }
 
@@ -214,6 +251,9 @@ mod tests {
         assert!(message(&[("colour", "red")]).contains("unknown parameter `colour`"));
         assert!(message(&[("seed", "1"), ("seed", "2")]).contains("twice"));
         assert!(message(&[("beat_sync", "yes")]).contains("true or false"));
+        assert!(message(&[("from", "-1")]).contains("`from`"));
+        let late = parse(&pairs(&[("from", "12.5"), ("seconds", "10")]), &limits, 1.0).unwrap();
+        assert_eq!(late.analysed_seconds(), Some(22.5));
         let err = parse(&pairs(&[("format", "mp4")]), &limits, 1.0).unwrap_err();
         assert_eq!(err.code, "unsupported_format");
     }

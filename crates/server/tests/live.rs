@@ -218,3 +218,90 @@ async fn the_load_generator_times_every_frame_of_every_client() {
     );
     server.shut_down();
 }
+
+/// A dance that joins the song 8 s in starts there: its frames are the library's live dance to
+/// the song from that frame on (the beats from then on), and a start past the song's end is
+/// refused with a JSON error naming `from`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_dance_joins_the_song_midway() {
+    let (_server, addr, _stop) = start(Limits::default()).await;
+    let url = format!("ws://{addr}/v1/live?dancers=1&seconds=1&seed=3&from=8&smooth=0");
+    let (mut ws, _) = tokio_tungstenite::connect_async(&url).await.unwrap();
+    ws.send(Message::Binary(song().into())).await.unwrap();
+    let start = text(&ws.next().await.unwrap().unwrap());
+    assert_eq!(start["frames"], 24, "{start}");
+    let mut frames = Vec::new();
+    loop {
+        match ws.next().await.unwrap().unwrap() {
+            Message::Binary(b) => frames.push(b.to_vec()),
+            m @ Message::Text(_) => {
+                assert_eq!(text(&m)["type"], "end");
+                break;
+            }
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+    let dancer = Dancer::load(&ModelSource::Default, Precision::F32).unwrap();
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../assets/sample-song.flac");
+    let analysis = dancer
+        .analyze_with(
+            &path,
+            choreo_audio::BeatTracker::Librosa,
+            Some(9.0),
+            &mut |_| {},
+        )
+        .unwrap();
+    let late = analysis.features.from_frame(8 * 24);
+    assert!(!late.beat_frames.is_empty() && late.beat_frames[0] < 24);
+    let opts = DanceOptions {
+        dancers: 1,
+        seed: 3,
+        seconds: Some(1.0),
+        smooth: 0.0,
+        music_guidance: dancer.sampling().music_guidance,
+        ..DanceOptions::default()
+    };
+    let mut live = dancer.live(&late, &opts).unwrap();
+    let mut joints = Vec::new();
+    assert_eq!(frames.len(), 24);
+    for (f, bytes) in frames.iter().enumerate() {
+        assert!(live.next_frame(&mut joints).unwrap());
+        let got: Vec<f32> = bytes[4..]
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+            .collect();
+        let want: Vec<f32> = joints.iter().flatten().copied().collect();
+        assert_eq!(got, want, "frame {f}");
+    }
+    // From the song's start the same seed dances otherwise: it hears other music.
+    let mut first = dancer.live(&analysis.features, &opts).unwrap();
+    let mut from_start = Vec::new();
+    while first.next_frame(&mut joints).unwrap() {
+        from_start.push(joints.clone());
+    }
+    let joined: Vec<Vec<f32>> = frames
+        .iter()
+        .map(|b| {
+            b[4..]
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+                .collect()
+        })
+        .collect();
+    let from_start: Vec<Vec<f32>> = from_start
+        .iter()
+        .map(|j| j.iter().flatten().copied().collect())
+        .collect();
+    assert_ne!(joined, from_start);
+
+    let url = format!("ws://{addr}/v1/live?dancers=1&seconds=1&from=40");
+    let (mut ws, _) = tokio_tungstenite::connect_async(&url).await.unwrap();
+    ws.send(Message::Binary(song().into())).await.unwrap();
+    let error = text(&ws.next().await.unwrap().unwrap());
+    assert_eq!(error["type"], "error", "{error}");
+    let message = error["error"]["message"].as_str().unwrap();
+    assert!(
+        message.contains("`from`") && message.contains("32.0 s"),
+        "{message}"
+    );
+}

@@ -1,7 +1,8 @@
 //! The live page at `/` in a real browser (headless Chromium, which the set-up installs;
-//! `CHOREO_CHROMIUM` names another): opened with the sample song, it connects to `/v1/live`,
-//! receives every frame of the dance without a gap, and draws dancers that move, in view,
-//! with their heads where the frames put them. The test drives the browser over the DevTools
+//! `CHOREO_CHROMIUM` names another): opened with the sample song, joining it 2 s in, it
+//! connects to `/v1/live`, receives every frame of the dance without a gap, plays the song
+//! from where the dance joined it, and draws dancers that move, in view, with their heads
+//! where the frames put them. The test drives the browser over the DevTools
 //! protocol, so the page runs in real time against the real server.
 
 use std::io::{BufRead, BufReader};
@@ -99,7 +100,7 @@ impl DevTools {
 async fn the_live_page_connects_and_its_dancers_move() {
     let (addr, _stop) = start().await;
     let profile = tempfile::tempdir().unwrap();
-    let url = format!("http://{addr}/?song=sample&dancers=3&seconds=4");
+    let url = format!("http://{addr}/?song=sample&dancers=3&seconds=4&from=2");
     let (mut browser, devtools) = chromium(&url, profile.path());
     let (ws, _) = tokio_tungstenite::connect_async(&devtools).await.unwrap();
     let mut dt = DevTools { ws, next: 0 };
@@ -164,6 +165,9 @@ async fn the_live_page_connects_and_its_dancers_move() {
     assert_eq!(state["expected"], json!(96), "{state}");
     assert_eq!(state["frames"], json!(96), "{state}");
     assert_eq!(state["gaps"], json!(0), "{state}");
+    // The song plays where the dance joined it, 2 s in.
+    let audio = state["audio_time"].as_f64().unwrap();
+    assert!(audio >= 2.0, "the page's song is at {audio} s: {state}");
     // The dancers moved (some joint by more than 10 cm over the dance) and stay in view.
     let moved = state["moved"].as_f64().unwrap();
     assert!(moved > 0.1, "the joints moved at most {moved} m: {state}");
