@@ -195,18 +195,20 @@ mod tests {
     use super::*;
     use crate::{ModelSource, Precision};
 
+    /// The default model in f32 and the sample song's features.
+    fn sample_song() -> (Dancer, SongFeatures) {
+        let dancer = Dancer::load(&ModelSource::Default, Precision::F32).unwrap();
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/sample-song.flac");
+        let song = dancer.analyze(&path, &mut |_| {}).unwrap().features;
+        (dancer, song)
+    }
+
     /// Without smoothing a live dance is the sampler's own dance, frame for frame: the same
     /// joints `Dancer::dance` decodes before its offline passes.
     #[test]
     fn live_frames_are_the_sampled_dance_decoded_as_it_goes() {
-        let dancer = Dancer::load(&ModelSource::Default, Precision::F32).unwrap();
-        let song = dancer
-            .analyze(
-                &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-                    .join("../../assets/sample-song.flac"),
-                &mut |_| {},
-            )
-            .unwrap();
+        let (dancer, song) = sample_song();
         let opts = DanceOptions {
             dancers: 2,
             seed: 4,
@@ -217,8 +219,8 @@ mod tests {
             path: crate::PathMode::Fixed,
             ..DanceOptions::default()
         };
-        let offline = dancer.dance(&song.features, &opts, &mut |_, _| {}).unwrap();
-        let mut live = dancer.live(&song.features, &opts).unwrap();
+        let offline = dancer.dance(&song, &opts, &mut |_, _| {}).unwrap();
+        let mut live = dancer.live(&song, &opts).unwrap();
         assert_eq!((live.frames(), live.dancers()), (48, 2));
         let mut joints = Vec::new();
         let mut f = 0;
@@ -239,7 +241,7 @@ mod tests {
         // Smoothed, the shake is smaller and the dance the same within centimetres.
         let mut smooth = dancer
             .live(
-                &song.features,
+                &song,
                 &DanceOptions {
                     smooth: 1.0,
                     ..opts.clone()
@@ -267,19 +269,13 @@ mod tests {
         assert!(smooth_jerk < raw_jerk, "{smooth_jerk} >= {raw_jerk}");
     }
 
-    /// Two dances to different songs in one crowd, the second joining later, give the frames
-    /// each gives on its own.
+    /// Two dances to different songs in one crowd, with other dancers, seeds and guidance, the
+    /// second joining later, give the frames each gives on its own.
     #[test]
     fn a_crowd_gives_each_dance_its_own_frames() {
-        let dancer = Dancer::load(&ModelSource::Default, Precision::F32).unwrap();
-        let song = dancer
-            .analyze(
-                &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-                    .join("../../assets/sample-song.flac"),
-                &mut |_| {},
-            )
-            .unwrap()
-            .features;
+        let (dancer, song) = sample_song();
+        // The second dance's song: the sample song from 2 s on.
+        let other = song.from_frame(48);
         let a = DanceOptions {
             dancers: 2,
             seed: 1,
@@ -293,22 +289,22 @@ mod tests {
             music_guidance: 3.0,
             ..DanceOptions::default()
         };
-        let alone = |opts: &DanceOptions| {
-            let mut live = dancer.live(&song, opts).unwrap();
+        let alone = |song: &SongFeatures, opts: &DanceOptions| {
+            let mut live = dancer.live(song, opts).unwrap();
             let (mut frames, mut joints) = (Vec::new(), Vec::new());
             while live.next_frame(&mut joints).unwrap() {
                 frames.push(joints.clone());
             }
             frames
         };
-        let (want_a, want_b) = (alone(&a), alone(&b));
+        let (want_a, want_b) = (alone(&song, &a), alone(&other, &b));
         let mut crowd = dancer.live_crowd();
         let ia = crowd.join(&song, &a).unwrap();
         let (mut got_a, mut got_b, mut joints) = (Vec::new(), Vec::new(), Vec::new());
         let mut ib = None;
         for step in 0..40 {
             if step == 5 {
-                ib = Some(crowd.join(&song, &b).unwrap());
+                ib = Some(crowd.join(&other, &b).unwrap());
             }
             for (id, got) in [(Some(ia), &mut got_a), (ib, &mut got_b)] {
                 if let Some(id) = id {

@@ -163,42 +163,27 @@ impl Crowd<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::layout::Layout;
-    use crate::{Checkpoint, TsmtConfig};
+    use crate::sample::tests::{request, sampler};
 
-    fn request(frames: usize, dancers: usize, seed: u64) -> GenerateRequest {
-        GenerateRequest {
-            seed_tokens: (0..48).map(|i| (i * 7 % 300) as u16).collect(),
-            mfcc: (0..frames * 26)
-                .map(|i| (i as f32 * 0.1 + seed as f32).sin())
-                .collect(),
-            beats: (0..frames).map(|f| f % 6 == 0).collect(),
-            frames,
-            dancers,
-            temperature: 1.0,
-            top_k: None,
-            top_p: Some(0.95),
-            seed,
-            bones: None,
-        }
+    /// [`request`] to a song of its own: the made-up song's features started `song` frames
+    /// later.
+    fn song(frames: usize, dancers: usize, song: usize) -> GenerateRequest {
+        let mut req = request(frames, dancers, song as u64);
+        req.mfcc.rotate_left(song * 26);
+        req
     }
 
     /// Dances that join a crowd at different steps, guided or not, and leave when they end,
     /// get the frames `Sampler::stream` makes for each alone.
     #[test]
     fn a_crowd_samples_each_dance_as_its_own_stream_does() {
-        let cfg = TsmtConfig {
-            window: 16,
-            ..TsmtConfig::tiny()
-        };
-        let w = Layout::new(&cfg).init(6);
-        let s = Sampler::new(&Checkpoint::new(cfg, serde_json::json!({}), w).unwrap()).unwrap();
+        let s = sampler();
         // (request, guidance, the step it joins at)
         let plan = [
-            (request(30, 2, 1), 1.0, 0),
-            (request(20, 1, 2), 3.0, 3),
-            (request(25, 3, 3), 2.0, 7),
-            (request(10, 2, 4), 1.0, 20),
+            (song(30, 2, 1), 1.0, 0),
+            (song(20, 1, 2), 3.0, 3),
+            (song(25, 3, 3), 2.0, 7),
+            (song(10, 2, 4), 1.0, 20),
         ];
         let mut crowd = s.crowd();
         let mut ids: Vec<Option<DanceId>> = vec![None; plan.len()];
@@ -231,7 +216,7 @@ mod tests {
             }
         }
         assert!(done.iter().all(|&d| d) && crowd.is_empty());
-        assert!(crowd.join(&request(10, 0, 1), 1.0).is_err());
-        assert!(crowd.join(&request(10, 1, 1), f32::NAN).is_err());
+        assert!(crowd.join(&song(10, 0, 1), 1.0).is_err());
+        assert!(crowd.join(&song(10, 1, 1), f32::NAN).is_err());
     }
 }

@@ -470,11 +470,12 @@ impl Stream<'_> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::layout::Layout;
 
-    fn sampler() -> Sampler {
+    /// A tiny random model with a 16-frame window (it slides every 8 frames).
+    pub(crate) fn sampler() -> Sampler {
         let cfg = TsmtConfig {
             window: 16,
             ..TsmtConfig::tiny()
@@ -483,7 +484,8 @@ mod tests {
         Sampler::new(&Checkpoint::new(cfg, serde_json::json!({}), w).unwrap()).unwrap()
     }
 
-    fn request(frames: usize, dancers: usize, seed: u64) -> GenerateRequest {
+    /// A request of `frames` frames for `dancers` dancers to a made-up song.
+    pub(crate) fn request(frames: usize, dancers: usize, seed: u64) -> GenerateRequest {
         GenerateRequest {
             seed_tokens: (0..48).map(|i| (i * 5) as u16).collect(),
             mfcc: (0..frames * 26).map(|i| (i as f32 * 0.1).sin()).collect(),

@@ -2,7 +2,19 @@
 // `choreoStage(canvas, spec)` builds the floor, one figure per dancer (a cylinder per bone, a
 // ball per joint as thick as its bones, a head ball, a shadow disc) and an orbiting camera.
 // `spec` holds `joints`, `bones` ([parent, child, side, radius]), `head`, `head_radius`,
-// `floor`, `centre` ([x, z]) and `dancers` (how many).
+// `floor`, `centre` ([x, z]) and `dancers` (how many). `choreoErrors()` collects the page's
+// errors and console errors, for the tests.
+window.choreoErrors = () => {
+  const errors = [];
+  window.addEventListener('error', (e) => errors.push(String(e.message || e)));
+  const consoleError = console.error.bind(console);
+  console.error = (...args) => {
+    errors.push(args.map(String).join(' '));
+    consoleError(...args);
+  };
+  return errors;
+};
+
 window.choreoStage = (canvas, spec) => {
   'use strict';
   const joints = spec.joints;

@@ -5,13 +5,7 @@
 // with the server's sample song. Test hooks are on `window.choreo`.
 (() => {
   'use strict';
-  const errors = [];
-  window.addEventListener('error', (e) => errors.push(String(e.message || e)));
-  const consoleError = console.error.bind(console);
-  console.error = (...args) => {
-    errors.push(args.map(String).join(' '));
-    consoleError(...args);
-  };
+  const errors = window.choreoErrors();
 
   const figure = JSON.parse(document.getElementById('figure').textContent);
   const joints = figure.joints;

@@ -3,13 +3,7 @@
 // them together). Test hooks are on `window.choreo`.
 (() => {
   'use strict';
-  const errors = [];
-  window.addEventListener('error', (e) => errors.push(String(e.message || e)));
-  const consoleError = console.error.bind(console);
-  console.error = (...args) => {
-    errors.push(args.map(String).join(' '));
-    consoleError(...args);
-  };
+  const errors = window.choreoErrors();
 
   const data = JSON.parse(document.getElementById('dance').textContent);
   const fps = data.fps;

@@ -29,6 +29,30 @@ async fn start(limits: Limits) -> (Server, SocketAddr, tokio::sync::oneshot::Sen
     (server, addr, stop)
 }
 
+/// The default model in f32 and the sample song's first `seconds` as the server analyses a
+/// live song.
+fn analysed(seconds: f64) -> (Dancer, choreo_audio::SongFeatures) {
+    let dancer = Dancer::load(&ModelSource::Default, Precision::F32).unwrap();
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../assets/sample-song.flac");
+    let analysis = dancer
+        .analyze_with(
+            &path,
+            choreo_audio::BeatTracker::Librosa,
+            Some(seconds),
+            &mut |_| {},
+        )
+        .unwrap();
+    (dancer, analysis.features)
+}
+
+/// A frame message's joint coordinates (after its u32 index).
+fn joint_values(frame: &[u8]) -> Vec<f32> {
+    frame[4..]
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+        .collect()
+}
+
 fn text(m: &Message) -> Value {
     match m {
         Message::Text(t) => serde_json::from_str(t.as_str()).unwrap(),
@@ -90,16 +114,7 @@ async fn a_live_dance_streams_in_real_time_as_the_library_makes_it() {
     );
 
     // The same frames as the library's live dance of the same options.
-    let dancer = Dancer::load(&ModelSource::Default, Precision::F32).unwrap();
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../assets/sample-song.flac");
-    let analysis = dancer
-        .analyze_with(
-            &path,
-            choreo_audio::BeatTracker::Librosa,
-            Some(2.0),
-            &mut |_| {},
-        )
-        .unwrap();
+    let (dancer, features) = analysed(2.0);
     let opts = DanceOptions {
         dancers: 2,
         seed: 5,
@@ -107,18 +122,14 @@ async fn a_live_dance_streams_in_real_time_as_the_library_makes_it() {
         music_guidance: dancer.sampling().music_guidance,
         ..DanceOptions::default()
     };
-    let mut live = dancer.live(&analysis.features, &opts).unwrap();
+    let mut live = dancer.live(&features, &opts).unwrap();
     let mut joints = Vec::new();
     for (f, (_, bytes)) in frames.iter().enumerate() {
         assert!(live.next_frame(&mut joints).unwrap());
         assert_eq!(bytes.len(), frame_bytes);
         assert_eq!(u32::from_le_bytes(bytes[..4].try_into().unwrap()), f as u32);
-        let got: Vec<f32> = bytes[4..]
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
-            .collect();
         let want: Vec<f32> = joints.iter().flatten().copied().collect();
-        assert_eq!(got, want, "frame {f}");
+        assert_eq!(joint_values(bytes), want, "frame {f}");
     }
 
     let metrics = http_get(addr, "/metrics").await;
@@ -241,17 +252,8 @@ async fn a_dance_joins_the_song_midway() {
             other => panic!("unexpected {other:?}"),
         }
     }
-    let dancer = Dancer::load(&ModelSource::Default, Precision::F32).unwrap();
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../assets/sample-song.flac");
-    let analysis = dancer
-        .analyze_with(
-            &path,
-            choreo_audio::BeatTracker::Librosa,
-            Some(9.0),
-            &mut |_| {},
-        )
-        .unwrap();
-    let late = analysis.features.from_frame(8 * 24);
+    let (dancer, features) = analysed(9.0);
+    let late = features.from_frame(8 * 24);
     assert!(!late.beat_frames.is_empty() && late.beat_frames[0] < 24);
     let opts = DanceOptions {
         dancers: 1,
@@ -266,28 +268,16 @@ async fn a_dance_joins_the_song_midway() {
     assert_eq!(frames.len(), 24);
     for (f, bytes) in frames.iter().enumerate() {
         assert!(live.next_frame(&mut joints).unwrap());
-        let got: Vec<f32> = bytes[4..]
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
-            .collect();
         let want: Vec<f32> = joints.iter().flatten().copied().collect();
-        assert_eq!(got, want, "frame {f}");
+        assert_eq!(joint_values(bytes), want, "frame {f}");
     }
     // From the song's start the same seed dances otherwise: it hears other music.
-    let mut first = dancer.live(&analysis.features, &opts).unwrap();
+    let mut first = dancer.live(&features, &opts).unwrap();
     let mut from_start = Vec::new();
     while first.next_frame(&mut joints).unwrap() {
         from_start.push(joints.clone());
     }
-    let joined: Vec<Vec<f32>> = frames
-        .iter()
-        .map(|b| {
-            b[4..]
-                .chunks_exact(4)
-                .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
-                .collect()
-        })
-        .collect();
+    let joined: Vec<Vec<f32>> = frames.iter().map(|b| joint_values(b)).collect();
     let from_start: Vec<Vec<f32>> = from_start
         .iter()
         .map(|j| j.iter().flatten().copied().collect())
