@@ -273,6 +273,19 @@ mod tests {
         }
     }
 
+    /// The same logits within rounding: a product's kernel may sum a row of a batch in
+    /// another order than a row alone (the portable ones do; on AVX-512 they agree to the
+    /// last bit).
+    fn assert_close(got: &[f32], want: &[f32], what: &str) {
+        assert_eq!(got.len(), want.len(), "{what}");
+        let worst = got
+            .iter()
+            .zip(want)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst <= 1e-4, "{what}: logits differ by {worst}");
+    }
+
     /// Songs that join at different steps, with different dancers, lengths and guidance, and
     /// slides of their windows at different steps, get from the crowd the logits the
     /// lockstep decoder gives each alone; a song that ends gives its sequences to the next.
@@ -332,10 +345,11 @@ mod tests {
                         let dec = &mut alone[k].1;
                         let want = dec.step(st.t, &c.hist).to_vec();
                         let got = &crowd.logits[r0 * row..(r0 + c.n) * row];
-                        assert_eq!(got, &want[..], "{head:?} {precision:?} song {k} t {}", st.t);
+                        let what = format!("{head:?} {precision:?} song {k} t {}", st.t);
+                        assert_close(got, &want, &what);
                         if k % 2 == 0 {
                             let got = &crowd.silent_logits[r0 * row..(r0 + c.n) * row];
-                            assert_eq!(got, dec.silent_logits(), "song {k} silent t {}", st.t);
+                            assert_close(got, dec.silent_logits(), &format!("{what} silent"));
                         }
                         r0 += c.n;
                         if st.t + 1 == c.frames {
