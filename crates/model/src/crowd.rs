@@ -22,8 +22,9 @@ pub struct Crowd<'s> {
     dec: CrowdDecoder<'s>,
     /// By the decoder's song id.
     dances: Vec<Option<Dance>>,
-    /// The dances of the current step, in order, and where each one's logits start.
-    stepping: Vec<(usize, usize)>,
+    /// Per dance (by id): the first of its rows of logits in the current step, None when it
+    /// is not stepped.
+    first_row: Vec<Option<usize>>,
 }
 
 impl Sampler {
@@ -33,7 +34,7 @@ impl Sampler {
             sampler: self,
             dec: CrowdDecoder::new(self.engine()),
             dances: Vec::new(),
-            stepping: Vec::new(),
+            first_row: Vec::new(),
         }
     }
 }
@@ -61,6 +62,7 @@ impl Crowd<'_> {
             .add(req.dancers, &start.mfcc, &start.beats, req.frames, guided);
         if self.dances.len() <= id {
             self.dances.resize_with(id + 1, || None);
+            self.first_row.resize(id + 1, None);
         }
         self.dances[id] = Some(start.dance);
         Ok(DanceId(id))
@@ -83,14 +85,14 @@ impl Crowd<'_> {
     }
 
     fn step_on_pool(&mut self, ids: &[DanceId]) {
-        self.stepping.clear();
+        self.first_row.fill(None);
         let mut rows = 0;
         let mut steps = Vec::with_capacity(ids.len());
         for id in ids {
             let Some(d) = self.dances.get(id.0).and_then(Option::as_ref) else {
                 continue;
             };
-            if d.t >= d.frames || self.stepping.iter().any(|&(s, _)| s == id.0) {
+            if d.t >= d.frames || self.first_row[id.0].is_some() {
                 continue;
             }
             steps.push(SongStep {
@@ -98,7 +100,7 @@ impl Crowd<'_> {
                 t: d.t,
                 history: &d.hist,
             });
-            self.stepping.push((id.0, rows));
+            self.first_row[id.0] = Some(rows);
             rows += d.dancers;
         }
         if steps.is_empty() {
@@ -111,15 +113,11 @@ impl Crowd<'_> {
         // small dances would otherwise each hand a handful of draws to the pool. Fewer dances
         // than threads draw their dancers in parallel.
         let (logits, silent) = (&self.dec.logits, &self.dec.silent_logits);
-        let stepping = &self.stepping;
         let mut drawing: Vec<(&mut Dance, usize)> = self
             .dances
             .iter_mut()
-            .enumerate()
-            .filter_map(|(id, d)| {
-                let r0 = stepping.iter().find(|&&(s, _)| s == id)?.1;
-                Some((d.as_mut()?, r0))
-            })
+            .zip(&self.first_row)
+            .filter_map(|(d, r0)| Some((d.as_mut()?, (*r0)?)))
             .collect();
         let few = drawing.len() < rayon::current_num_threads();
         drawing.par_iter_mut().for_each(|(d, r0)| {

@@ -251,6 +251,12 @@ impl Layout {
     }
 
     /// Total number of scalar parameters.
+    /// Whether the pose stream's input holds the music (a single-stream model): then the pose
+    /// stream depends on the song, and music guidance needs a second one.
+    pub fn pose_hears_music(&self) -> bool {
+        self.audio.is_none() && self.audio_in.dim > 0
+    }
+
     pub fn num_params(&self) -> usize {
         self.specs.iter().map(|s| s.shape[0] * s.shape[1]).sum()
     }

@@ -11,7 +11,7 @@ use rayon::prelude::*;
 
 use crate::engine::Engine;
 pub use crate::engine::Precision;
-use crate::engine::decoder::Decoder;
+use crate::engine::decoder::{Decoder, no_song};
 use crate::token_sampler::{SamplingParams, TokenSampler};
 use crate::{BoneConstraint, Checkpoint, ModelError, Sequence, TsmtConfig, heard_audio};
 
@@ -221,7 +221,7 @@ impl Sampler {
         } else if let Some(dec) = Decoder::with_silence(e, n, mfcc, beats, req.frames) {
             (dec, Silence::Shared)
         } else {
-            let (no_mfcc, no_beats) = (vec![0.0; mfcc.len()], vec![false; beats.len()]);
+            let (no_mfcc, no_beats) = no_song(mfcc, beats);
             (
                 Decoder::new(e, n, mfcc, beats, req.frames),
                 Silence::Own(Box::new(Decoder::new(

@@ -75,8 +75,7 @@ impl<'e> CrowdDecoder<'e> {
     /// Whether songs can be decoded with a silent side (their logits without the song, for
     /// music guidance): the pose stream must not hear the music.
     pub fn can_guide(&self) -> bool {
-        let l = &self.e.layout;
-        l.audio.is_some() || l.audio_in.dim == 0
+        !self.e.layout.pose_hears_music()
     }
 
     /// Adds a song of `frames` frames (`mfcc` and `beats` as the lockstep decoder takes them)
@@ -104,10 +103,8 @@ impl<'e> CrowdDecoder<'e> {
         self.pose.grow(&l.pose, l.pose_in.d_in, want, rows);
         self.free.extend((have..want).rev());
         let slots = self.free.split_off(self.free.len() - n);
-        let silence = (silent && self.can_guide()).then(|| {
-            let (no_mfcc, no_beats) = (vec![0.0; mfcc.len()], vec![false; beats.len()]);
-            AudioSide::new(e, &no_mfcc, &no_beats, frames)
-        });
+        let silence =
+            (silent && self.can_guide()).then(|| AudioSide::silence(e, mfcc, beats, frames));
         let song = Song {
             frames,
             slots,
@@ -216,7 +213,7 @@ impl<'e> CrowdDecoder<'e> {
         };
         let music = |r: usize| {
             let (song, t) = song_of(r);
-            song.music.output(t)
+            (&song.music, t)
         };
         let scratch = (&mut self.head_in[..], &mut self.head_r[..]);
         head_rows(e, &self.pose.x, rows, music, scratch, &mut self.logits);
@@ -224,7 +221,7 @@ impl<'e> CrowdDecoder<'e> {
             self.silent_logits.resize(rows * out, 0.0);
             let silent = |r: usize| {
                 let (song, t) = song_of(r);
-                song.silence.as_ref().unwrap_or(&song.music).output(t)
+                (song.silence.as_ref().unwrap_or(&song.music), t)
             };
             let scratch = (&mut self.head_in[..], &mut self.head_r[..]);
             head_rows(
@@ -245,6 +242,7 @@ mod tests {
     use crate::config::{HeadKind, TsmtConfig};
     use crate::engine::Precision;
     use crate::engine::decoder::Decoder;
+    use crate::engine::decoder::tests::largest_difference;
     use crate::layout::Layout;
 
     /// A song of the test: its dancers, frames, features, tokens and the step it joins at.
@@ -278,11 +276,7 @@ mod tests {
     /// last bit).
     fn assert_close(got: &[f32], want: &[f32], what: &str) {
         assert_eq!(got.len(), want.len(), "{what}");
-        let worst = got
-            .iter()
-            .zip(want)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0f32, f32::max);
+        let worst = largest_difference(got, want);
         assert!(worst <= 1e-4, "{what}: logits differ by {worst}");
     }
 

@@ -98,10 +98,15 @@ impl AudioSide {
         }
     }
 
-    /// The side and the row of frame `t` among the audio outputs held (by
-    /// [`AudioSide::ahead`]).
-    pub(super) fn output(&self, t: usize) -> (&AudioSide, usize) {
-        (self, t.saturating_sub(self.za0))
+    /// The song's absence for music guidance: zero features of `mfcc`'s width and no beats.
+    pub(super) fn silence(e: &Engine, mfcc: &[f32], beats: &[bool], frames: usize) -> Self {
+        let (no_mfcc, no_beats) = no_song(mfcc, beats);
+        AudioSide::new(e, &no_mfcc, &no_beats, frames)
+    }
+
+    /// The row of frame `t` among the audio outputs held (by [`AudioSide::ahead`]).
+    fn held_row(&self, t: usize) -> usize {
+        t.saturating_sub(self.za0)
     }
 
     /// The audio output z^A held in row `j`; None without an audio stream.
@@ -173,12 +178,11 @@ impl<'e> Decoder<'e> {
         beats: &[bool],
         frames: usize,
     ) -> Option<Self> {
-        if e.layout.audio.is_none() && e.layout.audio_in.dim > 0 {
+        if e.layout.pose_hears_music() {
             return None;
         }
         let mut dec = Decoder::new(e, n, mfcc, beats, frames);
-        let (no_mfcc, no_beats) = (vec![0.0; mfcc.len()], vec![false; beats.len()]);
-        dec.silence = Some(AudioSide::new(e, &no_mfcc, &no_beats, frames));
+        dec.silence = Some(AudioSide::silence(e, mfcc, beats, frames));
         dec.silent_logits = vec![0.0; dec.logits.len()];
         Some(dec)
     }
@@ -238,7 +242,7 @@ impl<'e> Decoder<'e> {
         for (side, logits) in sides.into_iter().zip(targets) {
             let Some(side) = side else { continue };
             // Every dancer hears the same audio, computed ahead.
-            let audio = |_row: usize| side.output(t);
+            let audio = |_row: usize| (side, t);
             let scratch = (&mut self.head_in[..], &mut self.head_r[..]);
             head_rows(self.e, &self.pose.x, self.n, audio, scratch, logits);
         }
@@ -246,8 +250,8 @@ impl<'e> Decoder<'e> {
 }
 
 /// The output head over `rows` rows of pose stream outputs `x` (`[rows, pose d_model]`):
-/// row r's audio output z^A and its place among the outputs held ahead are `audio(r)`
-/// ([`AudioSide::output`]); `scratch` is the official head's two buffers
+/// row r hears frame t of the song `side`, `(side, t) = audio(r)`, whose audio output was
+/// computed ahead ([`AudioSide::ahead`]); `scratch` is the official head's two buffers
 /// (`[rows, fuse d_in]`, `[rows, pose_dims * rank]`).
 pub(super) fn head_rows<'a>(
     e: &Engine,
@@ -265,7 +269,8 @@ pub(super) fn head_rows<'a>(
             e.linear(x, rows, wx, logits);
             if wa.is_some() {
                 for (r, row) in logits[..rows * out].chunks_exact_mut(out).enumerate() {
-                    let (side, j) = audio(r);
+                    let (side, t) = audio(r);
+                    let j = side.held_row(t);
                     if side.za_len > 0 {
                         let ha = &side.head_a[j * out..(j + 1) * out];
                         row.iter_mut().zip(ha).for_each(|(o, a)| *o += a);
@@ -278,8 +283,8 @@ pub(super) fn head_rows<'a>(
             for r in 0..rows {
                 let row = &mut head_in[r * d_in..(r + 1) * d_in];
                 row[..dm].copy_from_slice(&x[r * dm..(r + 1) * dm]);
-                let (side, j) = audio(r);
-                if let Some(za) = side.output_row(e, j) {
+                let (side, t) = audio(r);
+                if let Some(za) = side.output_row(e, side.held_row(t)) {
                     row[dm..].copy_from_slice(za);
                 }
             }
@@ -308,7 +313,7 @@ pub(super) fn embed<'a>(
     let d_in = l.pose_in.d_in;
     let emb = e.w(l.tok_emb);
     let a = l.audio_in.dim;
-    let single = l.audio.is_none() && a > 0;
+    let single = l.pose_hears_music();
     let one = |(r, row): (usize, &mut [f32])| {
         let (history, b, n, f, audio) = input(r);
         let toks = &history[(f * n + b) * p..(f * n + b + 1) * p];
@@ -329,6 +334,12 @@ pub(super) fn embed<'a>(
         inp.chunks_mut(d_in).enumerate().for_each(one);
     }
     e.linear(&pose.inp, rows, l.pose_in, &mut pose.x);
+}
+
+/// Zero features of `mfcc`'s shape and no beats: what a model trained with music dropout
+/// learned for a missing song, the input of the logits without the song.
+pub(crate) fn no_song(mfcc: &[f32], beats: &[bool]) -> (Vec<f32>, Vec<bool>) {
+    (vec![0.0; mfcc.len()], vec![false; beats.len()])
 }
 
 /// Causal-conv inputs of audio frames `f0 .. f0 + m` in a window starting at `s` (row j for
@@ -354,7 +365,7 @@ fn audio_input(e: &Engine, aemb: &[f32], f0: usize, m: usize, s: usize, st: &mut
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::config::{HeadKind, TsmtConfig};
     use crate::engine::Precision;
@@ -396,14 +407,19 @@ mod tests {
             for (b, d) in alone.iter_mut().enumerate() {
                 let hist: Vec<u16> = (0..frames * p).map(|i| tok(i / p, b, i % p)).collect();
                 let one = d.step(t, &hist);
-                let worst = one
-                    .iter()
-                    .zip(&all[b * row..(b + 1) * row])
-                    .map(|(a, c)| (a - c).abs())
-                    .fold(0.0f32, f32::max);
+                let worst = largest_difference(one, &all[b * row..(b + 1) * row]);
                 assert!(worst <= 1e-4, "{precision:?} frame {t} dancer {b}: {worst}");
             }
         }
+    }
+
+    /// The largest difference between two equally long rows of logits.
+    pub(in crate::engine) fn largest_difference(a: &[f32], b: &[f32]) -> f32 {
+        assert_eq!(a.len(), b.len());
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0f32, f32::max)
     }
 
     /// The silent side on the shared pose stream gives, bit for bit, the logits of a decoder
@@ -428,7 +444,7 @@ mod tests {
                     .collect();
                 let mut both = Decoder::with_silence(&e, n, &mfcc, &beats, frames).unwrap();
                 let mut music = Decoder::new(&e, n, &mfcc, &beats, frames);
-                let (zeros, none) = (vec![0.0; mfcc.len()], vec![false; frames]);
+                let (zeros, none) = no_song(&mfcc, &beats);
                 let mut silent = Decoder::new(&e, n, &zeros, &none, frames);
                 for t in 1..frames {
                     both.step(t, &hist);
