@@ -104,7 +104,6 @@ pub fn write_page(
             ),
         });
     }
-    let figure = Figure::of(skeleton);
     let mut lows = Vec::new();
     let (mut sx, mut sz, mut n) = (0.0f64, 0.0f64, 0usize);
     let tracks: Vec<Vec<f32>> = dancers
@@ -126,22 +125,19 @@ pub fn write_page(
         })
         .collect();
     let floor = crate::floor_height(&mut lows);
-    let bones = bones_json(&figure);
-    let data = serde_json::json!({
-        "fps": FPS,
-        "frames": frames,
-        "joints": skeleton.len(),
-        "names": (0..skeleton.len()).map(|j| skeleton.name(j)).collect::<Vec<_>>(),
-        "bones": bones,
-        "head": figure.head(),
-        "head_radius": crate::painter::HEAD_RADIUS,
-        "floor": floor,
-        "centre": [sx / n as f64, sz / n as f64],
-        "dancers": tracks,
-    });
-    // In JSON a `<` can only be inside a string, where `\u003c` means the same; the script
-    // element then holds no `</script` or `<!--` whatever the joint names say.
-    let json = data.to_string().replace('<', "\\u003c");
+    let names: Vec<&str> = (0..skeleton.len()).map(|j| skeleton.name(j)).collect();
+    let mut data = figure_json(skeleton);
+    for (key, value) in [
+        ("fps", serde_json::json!(FPS)),
+        ("frames", serde_json::json!(frames)),
+        ("names", serde_json::json!(names)),
+        ("floor", serde_json::json!(floor)),
+        ("centre", serde_json::json!([sx / n as f64, sz / n as f64])),
+        ("dancers", serde_json::json!(tracks)),
+    ] {
+        data.insert(key.into(), value);
+    }
+    let json = script_json(data);
     let title = format!(
         "choreo: {}",
         dancers[0]
@@ -175,14 +171,7 @@ pub fn write_page(
 /// frame, while the song plays in the browser. Self-contained like the viewer (three.js
 /// inlined), so it needs nothing but the server.
 pub fn live_page(skeleton: &choreo_motion::Skeleton) -> String {
-    let figure = Figure::of(skeleton);
-    let data = serde_json::json!({
-        "joints": skeleton.len(),
-        "bones": bones_json(&figure),
-        "head": figure.head(),
-        "head_radius": crate::painter::HEAD_RADIUS,
-    });
-    let json = data.to_string().replace('<', "\\u003c");
+    let json = script_json(figure_json(skeleton));
     fill(LIVE_TEMPLATE, &|name| match name {
         "FIGURE" => Some(json.clone()),
         "THREE" => Some(THREE.to_string()),
@@ -192,13 +181,30 @@ pub fn live_page(skeleton: &choreo_motion::Skeleton) -> String {
     })
 }
 
-/// A figure's bones as the pages read them: `[parent, child, side, radius]`.
-fn bones_json(figure: &Figure) -> Vec<serde_json::Value> {
-    figure
+/// The figure of `skeleton` as both pages' stage reads it (`figures.js`): its joints, its
+/// bones as `[parent, child, side, radius]`, its head joint and the head's radius.
+fn figure_json(skeleton: &choreo_motion::Skeleton) -> serde_json::Map<String, serde_json::Value> {
+    let figure = Figure::of(skeleton);
+    let bones: Vec<serde_json::Value> = figure
         .bones()
         .iter()
         .map(|&(p, c, side, r)| serde_json::json!([p, c, side_name(side), r]))
-        .collect()
+        .collect();
+    let mut map = serde_json::Map::new();
+    map.insert("joints".into(), skeleton.len().into());
+    map.insert("bones".into(), bones.into());
+    map.insert("head".into(), figure.head().into());
+    map.insert("head_radius".into(), crate::painter::HEAD_RADIUS.into());
+    map
+}
+
+/// JSON for a `<script type="application/json">` element. In JSON a `<` can only be inside
+/// a string, where `\u003c` means the same; the element then holds no `</script` or `<!--`
+/// whatever the joint names say.
+fn script_json(data: serde_json::Map<String, serde_json::Value>) -> String {
+    serde_json::Value::Object(data)
+        .to_string()
+        .replace('<', "\\u003c")
 }
 
 /// `template` with each `{{NAME}}` replaced by `value(NAME)`, in one pass, so a value that

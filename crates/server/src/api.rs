@@ -351,14 +351,7 @@ async fn live_session(
     };
     let analysed = shared.songs.analysis(&song, seconds, analyse).await;
     // A dance that joins the song midway starts where `from` says.
-    let from_start = |f: std::sync::Arc<choreo_audio::SongFeatures>| {
-        if spec.from_s == 0.0 {
-            Ok(f)
-        } else {
-            spec.joined_song(&f).map(std::sync::Arc::new)
-        }
-    };
-    let features = match analysed.and_then(from_start) {
+    let features = match analysed.and_then(|f| spec.joined_song(&f)) {
         Ok(f) => f,
         Err(message) => {
             let _ = socket.send(fail("bad_song", message)).await;

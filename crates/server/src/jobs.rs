@@ -297,7 +297,8 @@ impl Shared {
                 },
             )
             .map_err(|e| upload_error(&e, song))?;
-        let features = spec.joined_song(&analysis.features)?;
+        let duration_s = analysis.duration_s;
+        let features = spec.joined_song(&Arc::new(analysis.features))?;
         if live.cancel.load(Ordering::Relaxed) {
             return Err(CANCELLED.into());
         }
@@ -328,7 +329,7 @@ impl Shared {
             .to_bytes(&names, &choreo_motion::io::WriteOptions::default())
             .map_err(|e| choreo::one_line(&e))?;
         let danced_s = dances.frames as f64 / dancer.fps();
-        let note = (analysis.duration_s > spec.from_s + danced_s + 0.5 && !spec.seconds_asked
+        let note = (duration_s > spec.from_s + danced_s + 0.5 && !spec.seconds_asked
             && danced_s >= limit - 0.5)
             .then(|| format!("the song is longer than this server's {limit} s: its first {limit} s were danced"));
         Ok(Danced {

@@ -214,13 +214,11 @@ fn run(dancer: &Dancer, rx: &Receiver<NewDance>, metrics: &LiveMetrics, stop: &A
         if sessions.is_empty() {
             continue;
         }
-        for s in &mut sessions {
-            send_due(s, metrics);
-        }
-        // Keep every dance LEAD frames ahead of its clock: take the frames made, then sample
-        // the next frame of all the dances still short of their lead together. Frames that
-        // fall due meanwhile go out between the steps, so the lead of many dances that join at
-        // once does not hold back the frames of those already dancing.
+        // Send what is due and keep every dance LEAD frames ahead of its clock: take the frames
+        // made, then sample the next frame of all the dances still short of their lead
+        // together. Frames that fall due meanwhile go out between the steps, so the lead of
+        // many dances that join at once does not hold back the frames of those already
+        // dancing.
         loop {
             needing.clear();
             for s in &mut sessions {

@@ -2,6 +2,7 @@
 //! against the server's [`Limits`] with an error that names it.
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use choreo::output::Format;
 use choreo::{DanceOptions, PathMode};
@@ -45,13 +46,14 @@ impl JobSpec {
         self.options.seconds.map(|s| s + self.from_s)
     }
 
-    /// The song's features from `from` on, or why the song ends before it.
+    /// The song's features from `from` on (the same features when it is 0), or why the song
+    /// ends before it.
     pub fn joined_song(
         &self,
-        features: &choreo_audio::SongFeatures,
-    ) -> Result<choreo_audio::SongFeatures, String> {
+        features: &Arc<choreo_audio::SongFeatures>,
+    ) -> Result<Arc<choreo_audio::SongFeatures>, String> {
         if self.from_s == 0.0 {
-            return Ok(features.clone());
+            return Ok(Arc::clone(features));
         }
         let start = (self.from_s * features.fps).round() as usize;
         if start + 2 > features.num_frames {
@@ -61,7 +63,7 @@ impl JobSpec {
                 self.from_s
             ));
         }
-        Ok(features.from_frame(start))
+        Ok(Arc::new(features.from_frame(start)))
     }
 }
 
@@ -185,7 +187,7 @@ pub fn parse(
     };
     let from_s = number("from", "a number of seconds")?.unwrap_or(0.0);
     if !(0.0..=MAX_FROM_S).contains(&from_s) {
-        return Err(out_of("from", from_s, "0 to 86400"));
+        return Err(out_of("from", from_s, &format!("0 to {MAX_FROM_S}")));
     }
     let options = DanceOptions {
         dancers,
