@@ -130,5 +130,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         choreo_audio::beat::track_with_tempo(env, 100.0, f.tempo_bpm, 100.0, true)
     });
     println!("  stage: beat DP: {t:.3} s");
+    let learned = FeatureConfig {
+        tracker: choreo_audio::features::BeatTracker::Learned,
+        ..cfg
+    };
+    let (t, _) = best(repeat, || -> Result<_, choreo_audio::AudioError> {
+        let mut fx = FeatureExtractor::new(learned, audio.sample_rate)?;
+        fx.push(&audio.samples)?;
+        fx.finish(1.0)
+    });
+    println!("features + learned beats, one push: {t:.3} s");
+    let input = choreo_audio::beat_input::from_mel_db(&beat_db, 128)?;
+    let net = choreo_audio::beat_net::shipped()?;
+    let (t, act) = best(repeat, || net.activation(&input));
+    println!(
+        "  stage: beat network ({} frames): {t:.3} s",
+        input.num_frames
+    );
+    let dbn = choreo_audio::beat_net::dbn_config();
+    let (t, beats) = best(repeat, || choreo_audio::beat_dbn::decode(&act.beat, &dbn));
+    println!("  stage: beat DBN ({} beats): {t:.3} s", beats?.len());
     Ok(())
 }

@@ -6,11 +6,17 @@
 //! Each frame the position advances by one; at the end of a beat the next beat starts at
 //! position 0 with an interval drawn near the old one (`exp(-lambda |tau / tau' - 1|)`), so
 //! the tempo may drift and change but not jump. The first `tau / observation_lambda` positions
-//! are the beat: they expect a high activation, every other position a low one. Every tempo
-//! in the range is equally likely a priori, so nothing pulls the answer towards 120 BPM; which
-//! pulse level wins is left to the activation (a learned one knows the beat from the
-//! off-beat). Backpointers are kept only where a beat starts, one byte per interval and
-//! frame: memory is `frames * intervals` bytes.
+//! are the beat: they expect a high activation, every other position a low one. Without a
+//! [`DbnConfig::tempo_prior`] every tempo in the range is equally likely, and with one it is a
+//! small cost per beat, so nothing picks one global tempo first; which pulse level wins is left
+//! to the activation (a learned one knows the beat from the off-beat).
+//!
+//! The forward pass touches only what a beat start needs: each interval's ring of recent beat
+//! starts, the boosts a beat collects (window sums of the activation's log-odds) and the
+//! maximum over the intervals a new beat may come from, in f32 lanes renormalised every 128
+//! frames. It keeps each frame's last-position scores (`frames * intervals` f32) instead of
+//! backpointers; the backward pass finds the source of the few beat starts on the path from
+//! them. A test holds it to the direct f64 decoder's beats.
 
 use crate::AudioError;
 use crate::simd::avx2_dispatch;
@@ -60,100 +66,45 @@ const EPS: f64 = 1e-6;
 /// beat positions. An empty or all-zero activation gives no beats.
 pub fn decode(activation: &[f32], cfg: &DbnConfig) -> Result<Vec<usize>, AudioError> {
     let (lo, hi) = intervals(cfg)?;
-    let n_tau = hi - lo + 1;
     let frames = activation.len();
     if frames == 0 || activation.iter().all(|&a| a.is_nan() || a <= 0.0) {
         return Ok(Vec::new());
     }
-    // log p(tau | tau'): row tau' (previous), entries for the reachable tau only.
-    let lambda = cfg.transition_lambda;
-    let prior_cost = |tau: usize| match cfg.tempo_prior {
-        Some((centre, width)) => {
-            let bpm = 60.0 * cfg.fps / tau as f64;
-            0.5 * ((bpm / centre).log2() / width).powi(2)
-        }
-        None => 0.0,
-    };
-    let transitions: Vec<Vec<(usize, f64)>> = (0..n_tau)
-        .map(|from| {
-            let prev = (lo + from) as f64;
-            let row: Vec<(usize, f64)> = (0..n_tau)
-                .filter_map(|to| {
-                    let change = ((lo + to) as f64 / prev - 1.0).abs();
-                    (change <= MAX_RELATIVE_CHANGE).then_some((to, -lambda * change))
-                })
-                .collect();
-            let norm = row.iter().map(|&(_, l)| l.exp()).sum::<f64>().ln();
-            row.into_iter()
-                .map(|(to, l)| (to, l - norm - prior_cost(lo + to)))
+    let model = Model::new(lo, hi, cfg);
+    let n_tau = model.taus.len();
+    // Only the difference between beat and non-beat positions matters for the argmax, so the
+    // non-beat positions observe 0 and the beat positions this boost. Frames before the song
+    // (negative, `hi` of them) boost nothing: they stand for the initial states' past.
+    let obs_lambda = cfg.observation_lambda;
+    let mut boost = vec![0f32; hi + frames];
+    for (b, &a) in boost[hi..].iter_mut().zip(activation) {
+        let a = if a.is_finite() { f64::from(a) } else { 0.0 }.clamp(EPS, 1.0 - EPS);
+        *b = (a.ln() - ((1.0 - a) / (obs_lambda - 1.0)).ln()) as f32;
+    }
+    // A beat entered at frame s collects the boosts of frames s..s+len: the window sums, one
+    // table per beat length (a handful of lengths), indexed by s + hi.
+    let max_len = model.beat_len.iter().copied().max().unwrap_or(1);
+    let windows: Vec<Vec<f32>> = (0..=max_len)
+        .map(|len| {
+            (0..hi + frames)
+                .map(|s| boost[s..(s + len).min(boost.len())].iter().sum())
                 .collect()
         })
         .collect();
-    // Incoming edges per tau, so each new beat start takes one max over its sources: the
-    // sources of one tau are a contiguous range of previous taus (those within
-    // MAX_RELATIVE_CHANGE), stored as its first index and the costs in order.
-    let mut incoming: Vec<(usize, Vec<f64>)> = vec![(usize::MAX, Vec::new()); n_tau];
-    for (from, row) in transitions.iter().enumerate() {
-        for &(to, l) in row {
-            let (first, costs) = &mut incoming[to];
-            if costs.is_empty() {
-                *first = from;
-            }
-            debug_assert_eq!(*first + costs.len(), from, "sources are contiguous");
-            costs.push(l);
-        }
-    }
-    // Positions of each interval that are "the beat".
-    let beat_len: Vec<usize> = (lo..=hi)
-        .map(|tau| ((tau as f64 / cfg.observation_lambda).ceil() as usize).max(1))
-        .collect();
-    // Ring buffers: delta[t][pos] lives at ring[t][(offset[t] + pos) % tau].
-    let n_states: usize = (lo..=hi).sum();
-    let init = -(n_states as f64).ln();
-    let mut ring: Vec<Vec<f64>> = (lo..=hi).map(|tau| vec![init; tau]).collect();
-    let mut offset = vec![0usize; n_tau];
-    let mut back = vec![0u8; frames * n_tau];
-    let mut starts = vec![0f64; n_tau];
-    let mut last = vec![0f64; n_tau];
-    let obs_lambda = cfg.observation_lambda;
-    for (t, &a) in activation.iter().enumerate() {
-        let a = if a.is_finite() { f64::from(a) } else { 0.0 }.clamp(EPS, 1.0 - EPS);
-        // Only the difference between beat and non-beat positions matters for the argmax.
-        let boost = a.ln() - ((1.0 - a) / (obs_lambda - 1.0)).ln();
-        if t > 0 {
-            // Each interval's last position, read once per frame.
-            for ((ring_t, l), &off) in ring.iter().zip(last.iter_mut()).zip(&offset) {
-                *l = ring_t[wrap(off + ring_t.len() - 1, ring_t.len())];
-            }
-            for (to, (first, costs)) in incoming.iter().enumerate() {
-                let (best, from) = best_source(&last[*first..*first + costs.len()], costs);
-                starts[to] = best;
-                back[t * n_tau + to] = (first + from) as u8;
-            }
-            // Advance every position by one: position 0 moves to the slot of the old last.
-            for ((ring_t, off), &start) in ring.iter_mut().zip(&mut offset).zip(&starts) {
-                *off = wrap(*off + ring_t.len() - 1, ring_t.len());
-                ring_t[*off] = start;
-            }
-        }
-        for ((ring_t, &off), &len) in ring.iter_mut().zip(&offset).zip(&beat_len) {
-            // Positions 0..len, which wrap around the ring's end at most once.
-            let head = len.min(ring_t.len() - off);
-            for v in &mut ring_t[off..off + head] {
-                *v += boost;
-            }
-            for v in &mut ring_t[..len - head] {
-                *v += boost;
-            }
-        }
-    }
-    // Best final state, then walk back.
+    let mut rings = vec![-(model.n_states as f32).ln(); model.n_states];
+    let mut lasts = vec![0f32; frames * n_tau];
+    forward(&model, &windows, hi, &mut rings, &mut lasts);
+    // Best final state: the state (tau, p) at the last frame entered position 0 at frame
+    // frames - 1 - p and has collected the boosts since, at most `len` of them.
+    let last_frame = frames - 1;
     let (mut i, mut pos) = (0usize, 0usize);
-    let mut best = f64::NEG_INFINITY;
-    for (k, ring_t) in ring.iter().enumerate() {
-        let tau = lo + k;
+    let mut best = f32::NEG_INFINITY;
+    for (k, &tau) in model.taus.iter().enumerate() {
         for p in 0..tau {
-            let v = ring_t[(offset[k] + p) % tau];
+            let entered = hi + last_frame - p;
+            let collected = (p + 1).min(model.beat_len[k]);
+            let v = rings[model.ring_start[k] + (last_frame + tau - p) % tau]
+                + boost[entered..entered + collected].iter().sum::<f32>();
             if v > best {
                 (best, i, pos) = (v, k, p);
             }
@@ -161,14 +112,14 @@ pub fn decode(activation: &[f32], cfg: &DbnConfig) -> Result<Vec<usize>, AudioEr
     }
     let mut in_beat = vec![false; frames];
     for t in (0..frames).rev() {
-        in_beat[t] = pos < beat_len[i];
+        in_beat[t] = pos < model.beat_len[i];
         if t == 0 {
             break;
         }
         if pos > 0 {
             pos -= 1;
         } else {
-            i = usize::from(back[t * n_tau + i]);
+            i = best_source(&model, i, &lasts[t * n_tau..(t + 1) * n_tau]);
             pos = lo + i - 1;
         }
     }
@@ -194,40 +145,169 @@ pub fn decode(activation: &[f32], cfg: &DbnConfig) -> Result<Vec<usize>, AudioEr
     Ok(beats)
 }
 
-/// `i % n` for `i < 2n`, without a division.
-#[inline(always)]
-fn wrap(i: usize, n: usize) -> usize {
-    if i >= n { i - n } else { i }
+/// The state space and its transitions, in the flat layout the forward pass reads.
+struct Model {
+    /// Beat interval (frames) of each tempo state, ascending.
+    taus: Vec<usize>,
+    /// Positions of each interval that are "the beat".
+    beat_len: Vec<usize>,
+    /// Where each interval's ring of beat starts begins in the flat ring array.
+    ring_start: Vec<usize>,
+    /// Sum of the intervals: every (interval, position) state.
+    n_states: usize,
+    /// Per new interval: its first source interval, its number of sources and its range in
+    /// `costs` (padded to whole lanes).
+    incoming: Vec<(usize, usize, std::ops::Range<usize>)>,
+    /// log p(tau | tau') minus the tempo prior, sources in order, each interval's run padded
+    /// with -inf to a multiple of [`LANES`].
+    costs: Vec<f32>,
 }
 
-avx2_dispatch! {
-    /// The largest `last[j] + costs[j]` and the first `j` that reaches it (as a plain scan
-    /// would pick), vectorised: the maximum first, in lanes, then its first position.
-    fn best_source(last: &[f64], costs: &[f64]) -> (f64, usize) {
-        let mut lanes = [f64::NEG_INFINITY; 4];
-        let (lc, cc) = (last.chunks_exact(4), costs.chunks_exact(4));
-        let mut best = lc
-            .remainder()
-            .iter()
-            .zip(cc.remainder())
-            .map(|(l, c)| l + c)
-            .fold(f64::NEG_INFINITY, |m, v| if v > m { v } else { m });
-        for (l, c) in lc.zip(cc) {
-            for ((m, l), c) in lanes.iter_mut().zip(l).zip(c) {
-                let v = l + c;
-                *m = if v > *m { v } else { *m };
+impl Model {
+    fn new(lo: usize, hi: usize, cfg: &DbnConfig) -> Self {
+        let taus: Vec<usize> = (lo..=hi).collect();
+        let n_tau = taus.len();
+        let prior_cost = |tau: usize| match cfg.tempo_prior {
+            Some((centre, width)) => {
+                let bpm = 60.0 * cfg.fps / tau as f64;
+                0.5 * ((bpm / centre).log2() / width).powi(2)
+            }
+            None => 0.0,
+        };
+        // log p(tau | tau') per previous tau', normalised over the reachable tau.
+        let lambda = cfg.transition_lambda;
+        let mut by_target: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n_tau];
+        for from in 0..n_tau {
+            let prev = (lo + from) as f64;
+            let row: Vec<(usize, f64)> = (0..n_tau)
+                .filter_map(|to| {
+                    let change = ((lo + to) as f64 / prev - 1.0).abs();
+                    (change <= MAX_RELATIVE_CHANGE).then_some((to, -lambda * change))
+                })
+                .collect();
+            let norm = row.iter().map(|&(_, l)| l.exp()).sum::<f64>().ln();
+            for (to, l) in row {
+                by_target[to].push((from, l - norm - prior_cost(lo + to)));
             }
         }
-        for m in lanes {
-            best = if m > best { m } else { best };
+        // The sources of one tau are a contiguous range of previous taus (those within
+        // MAX_RELATIVE_CHANGE), so each new beat start takes one max over a slice.
+        let mut incoming = Vec::with_capacity(n_tau);
+        let mut costs = Vec::new();
+        for sources in &by_target {
+            let first = sources.first().map_or(0, |s| s.0);
+            debug_assert!(sources.iter().enumerate().all(|(k, s)| s.0 == first + k));
+            let padded = sources.len().div_ceil(LANES) * LANES;
+            let range = costs.len()..costs.len() + padded;
+            costs.extend(sources.iter().map(|&(_, l)| l as f32));
+            costs.resize(range.end, f32::NEG_INFINITY);
+            incoming.push((first, sources.len(), range));
         }
-        let from = last
+        let beat_len = taus
             .iter()
-            .zip(costs)
-            .position(|(l, c)| l + c == best)
-            .unwrap_or(0);
-        (best, from)
+            .map(|&tau| ((tau as f64 / cfg.observation_lambda).ceil() as usize).clamp(1, tau))
+            .collect();
+        let mut ring_start = Vec::with_capacity(n_tau);
+        let mut n_states = 0;
+        for &tau in &taus {
+            ring_start.push(n_states);
+            n_states += tau;
+        }
+        Self {
+            taus,
+            beat_len,
+            ring_start,
+            n_states,
+            incoming,
+            costs,
+        }
     }
+}
+
+/// Renormalise the scores every this many frames, so f32 keeps its precision near the best.
+const RENORM_FRAMES: usize = 128;
+
+/// f32 lanes of the source maximum (an AVX2 register).
+const LANES: usize = 8;
+
+avx2_dispatch! {
+    /// The Viterbi forward pass. Each interval keeps a ring of its last `tau` beat starts (the
+    /// score of entering position 0 at that frame): the state at its last position one frame
+    /// ago entered `tau` frames ago, so its score is that start plus the boosts it collected
+    /// (`windows`), and the slot it read is the one this frame's start overwrites. Writes
+    /// those last-position scores of every frame to `lasts` (`frames * intervals`), from
+    /// which the backward pass finds each beat start's source.
+    fn forward(
+        model: &Model,
+        windows: &[Vec<f32>],
+        pad: usize,
+        rings: &mut [f32],
+        lasts: &mut [f32],
+    ) {
+        let n_tau = model.taus.len();
+        let frames = lasts.len() / n_tau.max(1);
+        // Padded so every source run reads whole lanes (the padding's costs are -inf).
+        let mut last = vec![f32::NEG_INFINITY; n_tau + LANES];
+        let mut starts = vec![0f32; n_tau];
+        let window: Vec<&[f32]> = model.beat_len.iter().map(|&len| &windows[len][..]).collect();
+        // cursor[k] = t mod tau_k.
+        let mut cursor: Vec<usize> = model.taus.iter().map(|&tau| 1 % tau).collect();
+        for t in 1..frames {
+            for (k, l) in last[..n_tau].iter_mut().enumerate() {
+                *l = rings[model.ring_start[k] + cursor[k]] + window[k][pad + t - model.taus[k]];
+            }
+            lasts[t * n_tau..(t + 1) * n_tau].copy_from_slice(&last[..n_tau]);
+            for ((first, _, range), start) in model.incoming.iter().zip(starts.iter_mut()) {
+                let sources = &last[*first..*first + range.len()];
+                *start = source_max(sources, &model.costs[range.clone()]);
+            }
+            for (k, &start) in starts.iter().enumerate() {
+                rings[model.ring_start[k] + cursor[k]] = start;
+                cursor[k] += 1;
+                if cursor[k] == model.taus[k] {
+                    cursor[k] = 0;
+                }
+            }
+            if t % RENORM_FRAMES == 0 {
+                let top = rings.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                if top.is_finite() {
+                    for v in rings.iter_mut() {
+                        *v -= top;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The largest `last[j] + costs[j]`, over whole lanes.
+#[inline(always)]
+fn source_max(last: &[f32], costs: &[f32]) -> f32 {
+    let mut lanes = [f32::NEG_INFINITY; LANES];
+    for (l, c) in last.chunks_exact(LANES).zip(costs.chunks_exact(LANES)) {
+        for j in 0..LANES {
+            let v = l[j] + c[j];
+            lanes[j] = if v > lanes[j] { v } else { lanes[j] };
+        }
+    }
+    lanes
+        .into_iter()
+        .fold(f32::NEG_INFINITY, |m, v| if v > m { v } else { m })
+}
+
+/// The source interval of a beat started in interval `to` at a frame whose last-position
+/// scores are `last`: the first that reaches the maximum the forward pass took.
+fn best_source(model: &Model, to: usize, last: &[f32]) -> usize {
+    let (first, count, range) = &model.incoming[to];
+    let costs = &model.costs[range.start..range.start + count];
+    let (mut best, mut from) = (f32::NEG_INFINITY, *first);
+    for (j, (l, c)) in last[*first..*first + count].iter().zip(costs).enumerate() {
+        let v = l + c;
+        if v > best {
+            (best, from) = (v, first + j);
+        }
+    }
+    from
 }
 
 /// The beat intervals (frames) of the tempo range, checked.
@@ -303,6 +383,127 @@ mod tests {
             t += period;
         }
         a
+    }
+
+    /// The decoder as first written: every state's score in f64, every beat position boosted
+    /// each frame. The forward pass must find the same beats.
+    fn reference(activation: &[f32], cfg: &DbnConfig) -> Vec<usize> {
+        let (lo, hi) = intervals(cfg).unwrap();
+        let n_tau = hi - lo + 1;
+        let frames = activation.len();
+        let model = Model::new(lo, hi, cfg);
+        let mut score: Vec<Vec<f64>> = (lo..=hi)
+            .map(|tau| vec![-((model.n_states) as f64).ln(); tau])
+            .collect();
+        let mut back = vec![0usize; frames * n_tau];
+        for (t, &a) in activation.iter().enumerate() {
+            let a = if a.is_finite() { f64::from(a) } else { 0.0 }.clamp(EPS, 1.0 - EPS);
+            let boost = a.ln() - ((1.0 - a) / (cfg.observation_lambda - 1.0)).ln();
+            if t > 0 {
+                let last: Vec<f64> = score.iter().map(|s| s[s.len() - 1]).collect();
+                for (to, (first, count, range)) in model.incoming.iter().enumerate() {
+                    let (mut best, mut from) = (f64::NEG_INFINITY, 0);
+                    for (j, c) in model.costs[range.start..range.start + count]
+                        .iter()
+                        .enumerate()
+                    {
+                        let v = last[first + j] + f64::from(*c);
+                        if v > best {
+                            (best, from) = (v, first + j);
+                        }
+                    }
+                    back[t * n_tau + to] = from;
+                    score[to].rotate_right(1);
+                    score[to][0] = best;
+                }
+            }
+            for (s, &len) in score.iter_mut().zip(&model.beat_len) {
+                for v in &mut s[..len] {
+                    *v += boost;
+                }
+            }
+        }
+        let (mut i, mut pos, mut best) = (0, 0, f64::NEG_INFINITY);
+        for (k, s) in score.iter().enumerate() {
+            for (p, &v) in s.iter().enumerate() {
+                if v > best {
+                    (best, i, pos) = (v, k, p);
+                }
+            }
+        }
+        let mut in_beat = vec![false; frames];
+        for t in (0..frames).rev() {
+            in_beat[t] = pos < model.beat_len[i];
+            if t == 0 {
+                break;
+            }
+            if pos > 0 {
+                pos -= 1;
+            } else {
+                i = back[t * n_tau + i];
+                pos = lo + i - 1;
+            }
+        }
+        let mut beats = Vec::new();
+        let mut t = 0;
+        while t < frames {
+            if !in_beat[t] {
+                t += 1;
+                continue;
+            }
+            let start = t;
+            while t < frames && in_beat[t] {
+                t += 1;
+            }
+            let peak = (start..t)
+                .max_by(|&x, &y| activation[x].total_cmp(&activation[y]).then(y.cmp(&x)))
+                .unwrap_or(start);
+            if start > 0 || activation[peak] > 0.0 {
+                beats.push(peak);
+            }
+        }
+        beats
+    }
+
+    #[test]
+    fn the_forward_pass_finds_the_reference_decoders_beats() {
+        // Noisy pulses whose tempo drifts and jumps, off-beats, dropouts and a silent gap.
+        let mut state = 7u64;
+        // splitmix64, as a uniform draw in lo..hi.
+        let mut uniform = |lo: f64, hi: f64| {
+            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            lo + (hi - lo) * ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for (case, bpm) in [70.0, 97.0, 121.0, 160.0, 203.0].into_iter().enumerate() {
+            let frames = 6000;
+            let mut act: Vec<f32> = (0..frames).map(|_| uniform(0.0, 0.15) as f32).collect();
+            let mut t = uniform(0.0, 30.0);
+            let mut period = 6000.0 / bpm;
+            while (t as usize) < frames {
+                let k = t.round() as usize;
+                if uniform(0.0, 1.0) > 0.1 && !(2500..2900).contains(&k) {
+                    act[k.min(frames - 1)] = uniform(0.4, 1.0) as f32;
+                }
+                let off = ((t + period / 2.0).round() as usize).min(frames - 1);
+                act[off] = act[off].max(uniform(0.0, 0.5) as f32);
+                period *= 1.0 + uniform(-0.01, 0.01);
+                if k > 4000 && k < 4000 + period as usize {
+                    period *= 0.85;
+                }
+                t += period;
+            }
+            let cfg = DbnConfig {
+                tempo_prior: (case % 2 == 0).then_some((120.0, 1.0)),
+                ..DbnConfig::new(100.0)
+            };
+            let ours = decode(&act, &cfg).unwrap();
+            let theirs = reference(&act, &cfg);
+            assert!(ours.len() > 50, "{bpm} BPM: {} beats", ours.len());
+            assert_eq!(ours, theirs, "{bpm} BPM");
+        }
     }
 
     #[test]
