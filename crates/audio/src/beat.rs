@@ -48,6 +48,9 @@ pub struct Beats {
     pub bpm: f64,
     /// Beat positions as frame indices of the envelope, increasing.
     pub frames: Vec<usize>,
+    /// The beats that start a bar (a subset of `frames`); empty when the tracker does not
+    /// find bars (librosa's does not).
+    pub downbeats: Vec<usize>,
 }
 
 /// Tracks beats in an onset envelope with `hop` samples per frame at `sample_rate` Hz.
@@ -57,12 +60,17 @@ pub fn beat_track(env: &[f32], sample_rate: u32, hop: f64, cfg: &BeatConfig) -> 
         return Beats {
             bpm: 0.0,
             frames: Vec::new(),
+            downbeats: Vec::new(),
         };
     }
     let bpm = tempo(env, sample_rate, hop, &cfg.tempo);
     let frame_rate = f64::from(sample_rate) / hop;
     let frames = track_with_tempo(env, frame_rate, bpm, cfg.tightness, cfg.trim);
-    Beats { bpm, frames }
+    Beats {
+        bpm,
+        frames,
+        downbeats: Vec::new(),
+    }
 }
 
 /// The DP given a tempo (librosa's `__beat_tracker`).
@@ -292,7 +300,8 @@ mod tests {
             b,
             Beats {
                 bpm: 0.0,
-                frames: vec![]
+                frames: vec![],
+                downbeats: vec![]
             }
         );
         assert!(

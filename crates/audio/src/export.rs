@@ -1,7 +1,8 @@
 //! Writing [`SongFeatures`] as a NumPy `.npz` archive (atomically).
 //!
 //! Arrays: `mfcc` (T, 13) f32, `mfcc_delta` (T, 13) f32, `mfcc26` (T, 26) f32, `onset` (T,) f32,
-//! `beat_flags` (T,) u8, `beat_frames` (B,) i64, `beat_times` (B,) f64 seconds, `fps` () f64,
+//! `beat_flags` (T,) u8, `beat_frames` (B,) i64, `beat_times` (B,) f64 seconds,
+//! `downbeat_times` (D,) f64 seconds (empty unless the tracker finds bars), `fps` () f64,
 //! `tempo_bpm` () f64. Load with `np.load("feats.npz")`.
 
 use std::io::Cursor;
@@ -55,6 +56,12 @@ pub fn write_npz(path: &Path, f: &SongFeatures) -> Result<(), AudioError> {
             &[f.beat_times.len() as u64],
             &f.beat_times,
         )?;
+        put(
+            &mut npz,
+            "downbeat_times",
+            &[f.downbeat_times.len() as u64],
+            &f.downbeat_times,
+        )?;
         put(&mut npz, "fps", &[], &[f.fps])?;
         put(&mut npz, "tempo_bpm", &[], &[f.tempo_bpm])?;
         let cursor = npz.zip_writer().finish().map_err(std::io::Error::other)?;
@@ -79,6 +86,7 @@ mod tests {
             tempo_bpm: 120.0,
             beat_times: vec![0.04],
             beat_frames: vec![1],
+            downbeat_times: vec![0.04],
         };
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("f.npz");
@@ -96,5 +104,12 @@ mod tests {
             .into_vec()
             .unwrap();
         assert_eq!(flags, vec![0, 1, 0]);
+        let downbeats: Vec<f64> = npz
+            .by_name("downbeat_times")
+            .unwrap()
+            .unwrap()
+            .into_vec()
+            .unwrap();
+        assert_eq!(downbeats, vec![0.04]);
     }
 }

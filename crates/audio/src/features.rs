@@ -119,6 +119,9 @@ pub struct SongFeatures {
     pub beat_times: Vec<f64>,
     /// Beats on the feature grid (`round(t * fps)`), increasing, without duplicates.
     pub beat_frames: Vec<usize>,
+    /// The beat times that start a bar (s), a subset of `beat_times`; empty when the tracker
+    /// does not find bars (the librosa-equivalent one).
+    pub downbeat_times: Vec<f64>,
 }
 
 impl SongFeatures {
@@ -157,6 +160,12 @@ impl SongFeatures {
                 .iter()
                 .filter(|&&f| f >= start)
                 .map(|f| f - start)
+                .collect(),
+            downbeat_times: self
+                .downbeat_times
+                .iter()
+                .filter(|&&t| t >= offset)
+                .map(|t| t - offset)
                 .collect(),
         }
     }
@@ -447,11 +456,9 @@ impl FeatureExtractor {
         let (beat_onset, beats) = beat_result?;
         let mfcc_delta = delta(&mfcc, cfg.delta_width)?;
         // librosa.frames_to_time: frame * hop / sr.
-        let beat_times: Vec<f64> = beats
-            .frames
-            .iter()
-            .map(|&f| f as f64 * beat_hop / f64::from(sample_rate))
-            .collect();
+        let grid_time = |f: &usize| *f as f64 * beat_hop / f64::from(sample_rate);
+        let beat_times: Vec<f64> = beats.frames.iter().map(grid_time).collect();
+        let downbeat_times: Vec<f64> = beats.downbeats.iter().map(grid_time).collect();
         let mut beat_frames: Vec<usize> = beat_times
             .iter()
             .map(|&t| ((t * cfg.fps).round() as usize).min(num_frames.saturating_sub(1)))
@@ -467,6 +474,7 @@ impl FeatureExtractor {
                 tempo_bpm: beats.bpm,
                 beat_times,
                 beat_frames,
+                downbeat_times,
             },
             FeatureDetail {
                 mel_db,
@@ -488,14 +496,16 @@ fn learned_beats(db: &[f32], cfg: &FeatureConfig) -> Result<crate::beat::Beats, 
     }
     let input = crate::beat_input::from_mel_db(db, cfg.n_mels)?;
     let tracked = crate::beat_net::shipped()?.track(&input, &crate::beat_net::dbn_config())?;
-    let frames = tracked
-        .beats
-        .iter()
-        .map(|t| (t * cfg.beat_fps).round() as usize)
-        .collect();
+    let frames = |times: &[f64]| {
+        times
+            .iter()
+            .map(|t| (t * cfg.beat_fps).round() as usize)
+            .collect()
+    };
     Ok(crate::beat::Beats {
         bpm: tracked.tempo_bpm,
-        frames,
+        frames: frames(&tracked.beats),
+        downbeats: frames(&tracked.downbeats),
     })
 }
 
@@ -585,6 +595,7 @@ mod tests {
             tempo_bpm: 120.0,
             beat_times: vec![0.0, 2.0 / 24.0, 6.0 / 24.0, 9.0 / 24.0],
             beat_frames: vec![0, 2, 6, 9],
+            downbeat_times: vec![0.0, 6.0 / 24.0],
         };
         let late = song.from_frame(4);
         assert_eq!(late.num_frames, 6);
@@ -592,6 +603,8 @@ mod tests {
         assert_eq!(late.mfcc26(5)[N_MFCC], -9.0);
         assert_eq!(late.onset, vec![2.0, 2.5, 3.0, 3.5, 4.0, 4.5]);
         assert_eq!(late.beat_frames, vec![2, 5]);
+        assert_eq!(late.downbeat_times.len(), 1);
+        assert!((late.downbeat_times[0] - 2.0 / 24.0).abs() < 1e-12);
         assert_eq!(
             late.beat_flags(),
             vec![false, false, true, false, false, true]

@@ -36,6 +36,8 @@ fn streaming_and_standalone_paths_find_the_same_beats() {
         .track(&beat_input(&audio).unwrap(), &dbn_config())
         .unwrap();
     assert_eq!(features.beat_times, standalone.beats);
+    assert_eq!(features.downbeat_times, standalone.downbeats);
+    assert!(features.downbeat_times.len() >= features.beat_times.len() / 5);
     assert!((features.tempo_bpm - standalone.tempo_bpm).abs() < 1e-9);
     assert!(features.beat_frames.len() > 40);
 }

@@ -9,7 +9,7 @@
 //!    random stream seeded by the build seed and the song name only, so a song's dance does
 //!    not change when other songs are added or removed.
 
-use crate::choreograph::{ChoreoParams, choreograph_to_music};
+use crate::choreograph::{ChoreoParams, MusicCues, choreograph_to_music};
 use crate::corpus::{ClipEntry, Corpus, PairedSong, SkippedSong, Split};
 use crate::expression::{ExpressionParams, express};
 use crate::graph::{ClipInput, LibraryParams, MoveLibrary};
@@ -344,6 +344,7 @@ pub fn build(
             music.mfcc.truncate(frames);
             music.beat_frames.retain(|&f| f < frames);
             music.beat_times.retain(|&t| t < max);
+            music.downbeat_times.retain(|&t| t < max);
         }
         if music.beat_times.len() < cfg.min_beats {
             let reason = format!("only {} beats detected", music.beat_times.len());
@@ -358,11 +359,15 @@ pub fn build(
         let allowed = |v: &crate::graph::Variant| pool.clips.contains(&v.clip);
         // MFCC 0 is the frame's mean log-mel power: the loudness the moves' energy follows.
         let loudness: Vec<f64> = music.mfcc.iter().map(|m| f64::from(m[0])).collect();
+        let cues = MusicCues {
+            beats: &music.beat_times,
+            downbeats: &music.downbeat_times,
+            loudness: &loudness,
+        };
         let mut dance = match choreograph_to_music(
             &library,
             &allowed,
-            &music.beat_times,
-            &loudness,
+            &cues,
             duration,
             &cfg.choreo,
             &mut rng,

@@ -55,6 +55,11 @@ pub struct ChoreoParams {
     /// Standard deviation of the Gaussian that smooths the loudness before it is ranked, in
     /// seconds (default 0.5 s: a phrase's level, not a single drum hit).
     pub loudness_smooth_seconds: f64,
+    /// Cost, in metres of pose distance, of a move that runs across a bar line without
+    /// starting and ending on one, when the song's bars are known (default 0.05 m, the draw's
+    /// temperature: moves fill bars the way a dancer counts them, and a poor join still loses
+    /// to a good one). 0 ignores the bars.
+    pub bar_penalty_m: f64,
 }
 
 impl Default for ChoreoParams {
@@ -71,6 +76,7 @@ impl Default for ChoreoParams {
             memory: 6,
             intensity_weight_m: 0.3,
             loudness_smooth_seconds: LEVEL_SMOOTH_SECONDS,
+            bar_penalty_m: 0.05,
         }
     }
 }
@@ -170,6 +176,18 @@ impl Intensity {
     }
 }
 
+/// What the choreographer hears of a song.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MusicCues<'a> {
+    /// Beat times (s).
+    pub beats: &'a [f64],
+    /// The beats that start a bar (s); empty when the bars are not known.
+    pub downbeats: &'a [f64],
+    /// One loudness value per output frame at [`ChoreoParams::fps`], any monotone scale such
+    /// as dB or MFCC 0; empty: timing only.
+    pub loudness: &'a [f64],
+}
+
 /// Synthesises `duration` seconds of dance to the music `beats` (seconds) from moves of
 /// `library` whose variant satisfies `allowed` (e.g. one style pool), timing only: which move
 /// comes next does not depend on the music. Deterministic for a given `rng` state.
@@ -181,21 +199,24 @@ pub fn choreograph(
     params: &ChoreoParams,
     rng: &mut impl Rng,
 ) -> Result<Choreography, DataError> {
-    choreograph_to_music(library, allowed, beats, &[], duration, params, rng)
+    let cues = MusicCues {
+        beats,
+        ..MusicCues::default()
+    };
+    choreograph_to_music(library, allowed, &cues, duration, params, rng)
 }
 
-/// [`choreograph`] that also matches each move's energy to the music's `loudness` (one value
-/// per output frame at `params.fps`, any monotone loudness scale such as dB or MFCC 0; empty:
-/// timing only).
+/// [`choreograph`] that also matches each move's energy to the music's loudness and, when the
+/// bars are known, keeps moves inside bars ([`ChoreoParams::bar_penalty_m`]).
 pub fn choreograph_to_music(
     library: &MoveLibrary,
     allowed: &dyn Fn(&crate::graph::Variant) -> bool,
-    beats: &[f64],
-    loudness: &[f64],
+    music: &MusicCues<'_>,
     duration: f64,
     params: &ChoreoParams,
     rng: &mut impl Rng,
 ) -> Result<Choreography, DataError> {
+    let (beats, loudness) = (music.beats, music.loudness);
     let song_err = |problem: String| DataError::Song {
         song: "(beats)".into(),
         problem,
@@ -204,6 +225,14 @@ pub fn choreograph_to_music(
         return Err(song_err(format!("duration {duration} s is not positive")));
     }
     let grid = half_beat_grid(beats, duration).map_err(song_err)?;
+    // Which half beats of the grid start a bar (the grid keeps the beats it was given).
+    let bar_lines: Vec<bool> = if music.downbeats.is_empty() || params.bar_penalty_m <= 0.0 {
+        Vec::new()
+    } else {
+        grid.iter()
+            .map(|&t| music.downbeats.iter().any(|&d| (d - t).abs() < 1e-3))
+            .collect()
+    };
     let pool: Vec<usize> = (0..library.moves.len())
         .filter(|&m| allowed(&library.variants[library.moves[m].variant]))
         .collect();
@@ -237,6 +266,7 @@ pub fn choreograph_to_music(
             last_move,
             &recent,
             intensity.as_ref(),
+            &bar_lines,
             params,
         );
         let chosen = pick(&fits, params, rng);
@@ -352,6 +382,7 @@ fn feasible(
     last_move: Option<usize>,
     recent: &[usize],
     intensity: Option<&Intensity>,
+    bar_lines: &[bool],
     params: &ChoreoParams,
 ) -> Vec<Fit> {
     let mut fits = Vec::new();
@@ -381,10 +412,16 @@ fn feasible(
                 };
             // Timing cost is dimensionless; 0.1 of it weighs like 1 cm of pose distance.
             let ranks = intensity.map(|i| i.ranks(&mv.beats, &out, mv.speed_mps));
+            let end = cursor + intervals * step;
             let cost = 0.1 * timing
                 + ranks.map_or(0.0, |(music, energy)| {
                     params.intensity_weight_m * (music - energy).abs()
-                });
+                })
+                + if crosses_bar(bar_lines, cursor, end) {
+                    params.bar_penalty_m
+                } else {
+                    0.0
+                };
             if best.is_none_or(|(_, c, _)| cost < c) {
                 best = Some((step, cost, ranks));
             }
@@ -401,6 +438,14 @@ fn feasible(
         }
     }
     fits
+}
+
+/// Whether a move over grid half beats `start..=end` runs across a bar line without starting
+/// and ending on one (never, when `bar_lines` is empty: the bars are not known).
+fn crosses_bar(bar_lines: &[bool], start: usize, end: usize) -> bool {
+    let on = |i: usize| bar_lines.get(i).copied().unwrap_or(false);
+    let inside = (start + 1..end).any(on);
+    inside && !(on(start) && on(end))
 }
 
 /// Draws among the cheapest candidates with weights `exp(-cost / temperature)`.
@@ -517,11 +562,15 @@ mod tests {
             speed[a..b].iter().sum::<f64>() / (b - a) as f64
         };
         let params = ChoreoParams::default();
+        let cues = MusicCues {
+            beats: &beats,
+            loudness: &loudness,
+            ..MusicCues::default()
+        };
         let matched = choreograph_to_music(
             &lib,
             &|_| true,
-            &beats,
-            &loudness,
+            &cues,
             duration,
             &params,
             &mut ChaCha8Rng::seed_from_u64(3),
@@ -546,6 +595,44 @@ mod tests {
             loud / quiet > 1.15 * (l / q),
             "matched: quiet half {quiet:.3} m/s, loud half {loud:.3} m/s; timing only: {q:.3}, {l:.3}"
         );
+    }
+
+    /// With the bars known (a downbeat every 4 beats) moves stay inside a bar or fill whole
+    /// bars; without them they run across bar lines freely.
+    #[test]
+    fn known_bars_keep_moves_inside_them() {
+        let lib = library();
+        let duration = 40.0;
+        let beats = song(110.0, 0.2, duration);
+        let downbeats: Vec<f64> = beats.iter().copied().step_by(4).collect();
+        let bar_frames: Vec<usize> = downbeats
+            .iter()
+            .map(|d| (d * 24.0).ceil() as usize)
+            .collect();
+        let crossing = |dance: &Choreography| {
+            let crosses = |p: &&Placement| {
+                let on = |f: usize| bar_frames.contains(&f);
+                let inside = bar_frames
+                    .iter()
+                    .any(|&f| f > p.start_frame && f < p.end_frame);
+                inside && !(on(p.start_frame) && on(p.end_frame))
+            };
+            let n = dance.placements.iter().filter(crosses).count();
+            n as f64 / dance.placements.len() as f64
+        };
+        let params = ChoreoParams::default();
+        let dance = |downbeats: &[f64]| {
+            let cues = MusicCues {
+                beats: &beats,
+                downbeats,
+                ..MusicCues::default()
+            };
+            let mut rng = ChaCha8Rng::seed_from_u64(5);
+            choreograph_to_music(&lib, &|_| true, &cues, duration, &params, &mut rng).unwrap()
+        };
+        let (with_bars, without) = (crossing(&dance(&downbeats)), crossing(&dance(&[])));
+        eprintln!("moves across a bar line: {with_bars:.2} with bars, {without:.2} without");
+        assert!(with_bars < 0.1 && without > 0.2, "{with_bars} vs {without}");
     }
 
     #[test]

@@ -93,6 +93,8 @@ pub struct Music {
     pub mfcc: Vec<[f32; 26]>,
     pub beat_times: Vec<f64>,
     pub beat_frames: Vec<usize>,
+    /// The beats that start a bar (s); empty when the tracker does not find bars.
+    pub downbeat_times: Vec<f64>,
     pub tempo_bpm: f64,
 }
 
@@ -475,6 +477,7 @@ mod tests {
                 mfcc: (0..frames).map(|f| [f as f32; 26]).collect(),
                 beat_times: vec![],
                 beat_frames: (0..frames).step_by(12).collect(),
+                downbeat_times: vec![],
                 tempo_bpm: 120.0,
             },
             dance: Choreography {

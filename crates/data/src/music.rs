@@ -15,7 +15,7 @@ use npyz::WriterBuilder;
 use std::path::{Path, PathBuf};
 
 /// Bump when the feature settings or the cache layout change.
-const CACHE_VERSION: u32 = 1;
+const CACHE_VERSION: u32 = 2;
 
 /// Where a song's audio comes from.
 #[derive(Debug, Clone, PartialEq)]
@@ -110,6 +110,7 @@ pub fn analyze(
         mfcc: (0..f.num_frames).map(|k| f.mfcc26(k)).collect(),
         beat_times: f.beat_times.clone(),
         beat_frames: f.beat_frames.clone(),
+        downbeat_times: f.downbeat_times.clone(),
         tempo_bpm: f.tempo_bpm,
     };
     let song = AnalysedSong {
@@ -182,6 +183,7 @@ fn write_cache(path: &Path, song: &AnalysedSong) -> Result<(), DataError> {
         a.finish()?;
         for (name, values) in [
             ("beat_times", &m.beat_times),
+            ("downbeat_times", &m.downbeat_times),
             ("reference_beats", &song.reference_beats),
             ("tempo_bpm", &vec![m.tempo_bpm]),
         ] {
@@ -209,6 +211,7 @@ fn read_cache(path: &Path) -> Result<AnalysedSong, DataError> {
     let mut npz = npyz::npz::NpzArchive::open(path).map_err(|e| DataError::io(path, e))?;
     let mfcc: Vec<f32> = read_vec(&mut npz, path, "mfcc")?;
     let beat_times: Vec<f64> = read_vec(&mut npz, path, "beat_times")?;
+    let downbeat_times: Vec<f64> = read_vec(&mut npz, path, "downbeat_times")?;
     let reference_beats: Vec<f64> = read_vec(&mut npz, path, "reference_beats")?;
     let tempo: Vec<f64> = read_vec(&mut npz, path, "tempo_bpm")?;
     let beat_frames: Vec<u64> = read_vec(&mut npz, path, "beat_frames")?;
@@ -223,6 +226,7 @@ fn read_cache(path: &Path) -> Result<AnalysedSong, DataError> {
                 .collect(),
             beat_times,
             beat_frames: beat_frames.into_iter().map(|f| f as usize).collect(),
+            downbeat_times,
             tempo_bpm: tempo.first().copied().unwrap_or(0.0),
         },
         reference_beats,
@@ -271,6 +275,7 @@ mod tests {
                 mfcc: vec![[0.5; 26], [-1.0; 26]],
                 beat_times: vec![0.1, 0.6],
                 beat_frames: vec![2, 14],
+                downbeat_times: vec![0.1],
                 tempo_bpm: 120.0,
             },
             reference_beats: vec![0.125],

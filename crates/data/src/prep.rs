@@ -379,6 +379,7 @@ mod tests {
                         mfcc: (0..720).map(|f| [f as f32 * 0.01 + i as f32; 26]).collect(),
                         beat_times: beats.clone(),
                         beat_frames: beats.iter().map(|b| (b * 24.0).round() as usize).collect(),
+                        downbeat_times: vec![],
                         tempo_bpm: 120.0,
                     },
                     dance,

@@ -73,6 +73,7 @@ mod tests {
             tempo_bpm: 0.0,
             beat_times: Vec::new(),
             beat_frames: Vec::new(),
+            downbeat_times: Vec::new(),
         }))
     }
 
