@@ -22,7 +22,8 @@ pub enum Command {
     ///
     /// Frame k is centred at k/fps seconds (exact, fractional hop). Arrays: mfcc (T,13),
     /// mfcc_delta (T,13), mfcc26 (T,26), onset (T), beat_flags (T), beat_frames, beat_times (s),
-    /// fps, tempo_bpm. Load with numpy: `np.load("feats.npz")`.
+    /// downbeat_times (s; `--tracker learned` only), fps, tempo_bpm. Load with numpy:
+    /// `np.load("feats.npz")`.
     Features {
         /// The song.
         file: PathBuf,
@@ -32,6 +33,10 @@ pub enum Command {
         /// Feature frames per second (the motion frame rate).
         #[arg(long, default_value_t = 24.0)]
         fps: f64,
+        /// Which beat tracker marks the beats: `librosa` (what the shipped dance model was
+        /// trained on, so what `generate` hears) or `learned` (also finds the bars).
+        #[arg(long, value_enum, default_value_t = Tracker::Librosa)]
+        tracker: Tracker,
     },
     /// Track the beats of a song and print their times; optionally write a click track.
     ///
@@ -46,10 +51,11 @@ pub enum Command {
         /// Frame rate of the printed beat frames.
         #[arg(long, default_value_t = 24.0)]
         fps: f64,
-        /// Which tracker: `librosa` (librosa's dynamic programming, reproduced exactly; what
-        /// `generate` and the corpus use today) or `learned` (choreo's beat network and a
-        /// tempo/phase DBN; also prints downbeats).
-        #[arg(long, value_enum, default_value_t = Tracker::Librosa)]
+        /// Which tracker: `learned` (choreo's beat network and a tempo/phase DBN, also prints
+        /// downbeats; the more accurate one, `models/beats/README.md`) or `librosa`
+        /// (librosa's dynamic programming, reproduced exactly; what `generate` and the corpus
+        /// use by default, because the shipped dance model was trained on its beats).
+        #[arg(long, value_enum, default_value_t = Tracker::Learned)]
         tracker: Tracker,
     },
     /// Train the learned beat tracker on MIDI songs (see `beat-train --help`).
@@ -79,7 +85,12 @@ impl From<Tracker> for choreo_audio::BeatTracker {
 pub fn run(cmd: Command) -> anyhow::Result<()> {
     match cmd {
         Command::Info { file } => info(&file),
-        Command::Features { file, output, fps } => features(&file, &output, fps),
+        Command::Features {
+            file,
+            output,
+            fps,
+            tracker,
+        } => features(&file, &output, fps, tracker),
         Command::Beats {
             file,
             click,
@@ -102,11 +113,14 @@ fn bar(msg: &str) -> ProgressBar {
     pb
 }
 
-fn analyze(file: &Path, fps: f64) -> anyhow::Result<choreo_audio::FileAnalysis> {
+fn analyze(file: &Path, fps: f64, tracker: Tracker) -> anyhow::Result<choreo_audio::FileAnalysis> {
     let pb = bar("analysing");
     let res = analyze_file_with(
         file,
-        &FeatureConfig::new(fps),
+        &FeatureConfig {
+            tracker: tracker.into(),
+            ..FeatureConfig::new(fps)
+        },
         &NormalizeConfig::default(),
         &mut |f| pb.set_position((f * 1000.0) as u64),
     );
@@ -123,16 +137,20 @@ fn analyze(file: &Path, fps: f64) -> anyhow::Result<choreo_audio::FileAnalysis> 
 }
 
 fn info(file: &Path) -> anyhow::Result<()> {
-    let a = analyze(file, 24.0)?;
+    let a = analyze(file, 24.0, Tracker::Librosa)?;
     print!("{}", a.summary(file));
     Ok(())
 }
 
-fn features(file: &Path, output: &Path, fps: f64) -> anyhow::Result<()> {
-    let a = analyze(file, fps)?;
+fn features(file: &Path, output: &Path, fps: f64, tracker: Tracker) -> anyhow::Result<()> {
+    let a = analyze(file, fps, tracker)?;
     choreo_audio::export::write_npz(output, &a.features)?;
+    let bars = match tracker {
+        Tracker::Learned => format!(", {} downbeats", a.features.downbeat_times.len()),
+        Tracker::Librosa => String::new(),
+    };
     println!(
-        "{}: {} frames at {fps} fps, {:.2} BPM, {} beats -> {}",
+        "{}: {} frames at {fps} fps, {:.2} BPM, {} beats{bars} -> {}",
         file.display(),
         a.features.num_frames,
         a.features.tempo_bpm,
@@ -145,7 +163,7 @@ fn features(file: &Path, output: &Path, fps: f64) -> anyhow::Result<()> {
 fn beats(file: &Path, click: Option<&Path>, fps: f64, tracker: Tracker) -> anyhow::Result<()> {
     let times = match tracker {
         Tracker::Librosa => {
-            let a = analyze(file, fps)?;
+            let a = analyze(file, fps, tracker)?;
             print!("{}", a.features.beat_table());
             a.features.beat_times
         }

@@ -1,13 +1,13 @@
-//! `choreo audio beats --tracker learned`, `beat-train` and `beat-eval` end to end: the shipped
-//! beat network on the sample song, a tiny network trained on two rendered MIDI songs and
-//! scored, and the errors a user meets.
+//! `choreo audio beats` (the learned tracker by default), `beat-train` and `beat-eval` end to
+//! end: the shipped beat network on the sample song, a tiny network trained on two rendered
+//! MIDI songs and scored, and the errors a user meets.
 
 mod common;
 
 use common::{choreo, sample_song, succeeds, text};
 
 #[test]
-fn learned_beats_of_the_sample_song_with_downbeats_and_a_click_track() {
+fn learned_beats_by_default_of_the_sample_song_with_downbeats_and_a_click_track() {
     let dir = tempfile::tempdir().unwrap();
     let song = sample_song();
     let o = succeeds(
@@ -15,8 +15,6 @@ fn learned_beats_of_the_sample_song_with_downbeats_and_a_click_track() {
             "audio",
             "beats",
             song.to_str().unwrap(),
-            "--tracker",
-            "learned",
             "--click",
             "click.wav",
         ],
