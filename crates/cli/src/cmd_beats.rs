@@ -28,6 +28,11 @@ pub struct TrainArgs {
     /// SoundFont(s) to render with (e.g. TimGM6mb.sf2); give several for more timbres.
     #[arg(long, required = true)]
     pub soundfont: Vec<PathBuf>,
+    /// More MIDI files or folders that every network trains on and none is scored on (e.g.
+    /// the accompaniment songs of `scripts/make-grooves`). Each is rendered once, as written,
+    /// with one of the SoundFonts in turn.
+    #[arg(long)]
+    pub extra: Vec<PathBuf>,
     /// Leave-songs-out folds (0: only the network on all songs).
     #[arg(long, default_value_t = 0)]
     pub folds: usize,
@@ -108,6 +113,35 @@ fn render_all<T: Send>(
     Ok(out)
 }
 
+/// The training-only songs of `inputs`, song i rendered as written with soundfont i mod n.
+fn render_extra(
+    inputs: &[PathBuf],
+    soundfonts: &[PathBuf],
+) -> anyhow::Result<Vec<choreo_train::beat_net::BeatExample>> {
+    if inputs.is_empty() {
+        return Ok(Vec::new());
+    }
+    let files = midi_files(inputs)?;
+    let pb = progress(files.len(), "rendering extra songs");
+    let mut out = Vec::with_capacity(files.len());
+    for (k, sf) in soundfonts.iter().enumerate() {
+        let jobs: Vec<(PathBuf, Variation)> = files
+            .iter()
+            .skip(k)
+            .step_by(soundfonts.len())
+            .map(|f| (f.clone(), Variation::ORIGINAL))
+            .collect();
+        let renderer = MidiRenderer::new(sf)?;
+        out.extend(render_jobs(
+            &jobs,
+            &|midi, v| render_example(&renderer, midi, v),
+            &|| pb.inc(1),
+        )?);
+    }
+    pb.finish_and_clear();
+    Ok(out)
+}
+
 pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
     let files = midi_files(&args.midi)?;
     let songs = render_all(
@@ -116,6 +150,7 @@ pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
         &training_variations,
         &render_example,
     )?;
+    let extra = render_extra(&args.extra, &args.soundfont)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let cfg = BeatNetConfig {
@@ -130,6 +165,7 @@ pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
             .iter()
             .filter(|(i, _)| run.is_none_or(|k| !in_fold(*i, k, args.folds)))
             .map(|(_, s)| s)
+            .chain(&extra)
             .collect();
         let name = run.map_or("all".to_string(), |k| format!("fold{k}"));
         let pb = progress(

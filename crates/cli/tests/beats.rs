@@ -55,13 +55,16 @@ fn a_tiny_network_trains_on_two_songs_and_is_scored_per_fold() {
     let dir = tempfile::tempdir().unwrap();
     let midi = |name: &str| choreo_testdata::path(&format!("music/openmsx/{name}.mid"));
     let (a, b) = (midi("no_work_song_redfarn"), midi("city_blues_redfarn"));
+    let extra = midi("moo_redfarn");
     let sf = choreo_testdata::path("music/TimGM6mb.sf2");
-    succeeds(
+    let trained = succeeds(
         &[
             "audio",
             "beat-train",
             a.to_str().unwrap(),
             b.to_str().unwrap(),
+            "--extra",
+            extra.to_str().unwrap(),
             "--soundfont",
             sf.to_str().unwrap(),
             "--folds",
@@ -75,11 +78,19 @@ fn a_tiny_network_trains_on_two_songs_and_is_scored_per_fold() {
         ],
         dir.path(),
     );
-    for name in ["fold0", "fold1", "all"] {
+    // Each fold network hears the other song's five versions and the extra song; the
+    // network on all songs both songs' ten and the extra song.
+    let log = String::from_utf8_lossy(&trained.stdout);
+    for (name, renders) in [("fold0", 6), ("fold1", 6), ("all", 11)] {
         assert!(
             dir.path()
                 .join(format!("nets/{name}.safetensors"))
                 .is_file()
+        );
+        assert!(
+            log.lines().any(|l| l.starts_with(&format!("{name}: "))
+                && l.contains(&format!(", {renders} renders -> "))),
+            "{log}"
         );
     }
     let o = succeeds(
