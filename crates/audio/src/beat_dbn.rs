@@ -110,6 +110,21 @@ pub fn decode(activation: &[f32], cfg: &DbnConfig) -> Result<Vec<usize>, AudioEr
             }
         }
     }
+    let in_beat = walk_back(&model, frames, (i, pos), |t, i| {
+        best_source(&model, i, &lasts[t * n_tau..(t + 1) * n_tau])
+    });
+    Ok(peaks(&in_beat, activation))
+}
+
+/// Which frames the path ending in state `(interval index, position)` at the last frame spends
+/// in beat positions; `source(t, i)` is the interval a beat started at frame `t` in interval
+/// `i` came from.
+fn walk_back(
+    model: &Model,
+    frames: usize,
+    (mut i, mut pos): (usize, usize),
+    mut source: impl FnMut(usize, usize) -> usize,
+) -> Vec<bool> {
     let mut in_beat = vec![false; frames];
     for t in (0..frames).rev() {
         in_beat[t] = pos < model.beat_len[i];
@@ -119,10 +134,17 @@ pub fn decode(activation: &[f32], cfg: &DbnConfig) -> Result<Vec<usize>, AudioEr
         if pos > 0 {
             pos -= 1;
         } else {
-            i = best_source(&model, i, &lasts[t * n_tau..(t + 1) * n_tau]);
-            pos = lo + i - 1;
+            i = source(t, i);
+            pos = model.taus[i] - 1;
         }
     }
+    in_beat
+}
+
+/// One beat per stretch of frames the path spends in beat positions: the stretch's frame of
+/// highest activation (the first of equals).
+fn peaks(in_beat: &[bool], activation: &[f32]) -> Vec<usize> {
+    let frames = in_beat.len();
     let mut beats = Vec::new();
     let mut t = 0;
     while t < frames {
@@ -142,7 +164,7 @@ pub fn decode(activation: &[f32], cfg: &DbnConfig) -> Result<Vec<usize>, AudioEr
             beats.push(peak);
         }
     }
-    Ok(beats)
+    beats
 }
 
 /// The state space and its transitions, in the flat layout the forward pass reads.
@@ -386,7 +408,7 @@ mod tests {
     }
 
     /// The decoder as first written: every state's score in f64, every beat position boosted
-    /// each frame. The forward pass must find the same beats.
+    /// each frame, a backpointer per beat start. The forward pass must find the same path.
     fn reference(activation: &[f32], cfg: &DbnConfig) -> Vec<usize> {
         let (lo, hi) = intervals(cfg).unwrap();
         let n_tau = hi - lo + 1;
@@ -431,38 +453,8 @@ mod tests {
                 }
             }
         }
-        let mut in_beat = vec![false; frames];
-        for t in (0..frames).rev() {
-            in_beat[t] = pos < model.beat_len[i];
-            if t == 0 {
-                break;
-            }
-            if pos > 0 {
-                pos -= 1;
-            } else {
-                i = back[t * n_tau + i];
-                pos = lo + i - 1;
-            }
-        }
-        let mut beats = Vec::new();
-        let mut t = 0;
-        while t < frames {
-            if !in_beat[t] {
-                t += 1;
-                continue;
-            }
-            let start = t;
-            while t < frames && in_beat[t] {
-                t += 1;
-            }
-            let peak = (start..t)
-                .max_by(|&x, &y| activation[x].total_cmp(&activation[y]).then(y.cmp(&x)))
-                .unwrap_or(start);
-            if start > 0 || activation[peak] > 0.0 {
-                beats.push(peak);
-            }
-        }
-        beats
+        let in_beat = walk_back(&model, frames, (i, pos), |t, i| back[t * n_tau + i]);
+        peaks(&in_beat, activation)
     }
 
     #[test]

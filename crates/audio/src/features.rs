@@ -142,6 +142,13 @@ impl SongFeatures {
     pub fn from_frame(&self, start: usize) -> SongFeatures {
         let start = start.min(self.num_frames);
         let offset = start as f64 / self.fps;
+        let later = |times: &[f64]| -> Vec<f64> {
+            times
+                .iter()
+                .filter(|&&t| t >= offset)
+                .map(|t| t - offset)
+                .collect()
+        };
         SongFeatures {
             fps: self.fps,
             num_frames: self.num_frames - start,
@@ -149,24 +156,14 @@ impl SongFeatures {
             mfcc_delta: self.mfcc_delta.get(start..).unwrap_or_default().to_vec(),
             onset: self.onset.get(start..).unwrap_or_default().to_vec(),
             tempo_bpm: self.tempo_bpm,
-            beat_times: self
-                .beat_times
-                .iter()
-                .filter(|&&t| t >= offset)
-                .map(|t| t - offset)
-                .collect(),
+            beat_times: later(&self.beat_times),
             beat_frames: self
                 .beat_frames
                 .iter()
                 .filter(|&&f| f >= start)
                 .map(|f| f - start)
                 .collect(),
-            downbeat_times: self
-                .downbeat_times
-                .iter()
-                .filter(|&&t| t >= offset)
-                .map(|t| t - offset)
-                .collect(),
+            downbeat_times: later(&self.downbeat_times),
         }
     }
 
