@@ -104,7 +104,7 @@ pub fn decode(activation: &[f32], cfg: &DbnConfig) -> Result<Vec<usize>, AudioEr
             let entered = hi + last_frame - p;
             let collected = (p + 1).min(model.beat_len[k]);
             let v = rings[model.ring_start[k] + (last_frame + tau - p) % tau]
-                + boost[entered..entered + collected].iter().sum::<f32>();
+                + windows[collected][entered];
             if v > best {
                 (best, i, pos) = (v, k, p);
             }

@@ -122,23 +122,22 @@ fn render_extra(
         return Ok(Vec::new());
     }
     let files = midi_files(inputs)?;
-    let pb = progress(files.len(), "rendering extra songs");
     let mut out = Vec::with_capacity(files.len());
     for (k, sf) in soundfonts.iter().enumerate() {
-        let jobs: Vec<(PathBuf, Variation)> = files
+        let share: Vec<PathBuf> = files
             .iter()
             .skip(k)
             .step_by(soundfonts.len())
-            .map(|f| (f.clone(), Variation::ORIGINAL))
+            .cloned()
             .collect();
-        let renderer = MidiRenderer::new(sf)?;
-        out.extend(render_jobs(
-            &jobs,
-            &|midi, v| render_example(&renderer, midi, v),
-            &|| pb.inc(1),
-        )?);
+        let songs = render_all(
+            &share,
+            std::slice::from_ref(sf),
+            &|_| vec![Variation::ORIGINAL],
+            &render_example,
+        )?;
+        out.extend(songs.into_iter().map(|(_, song)| song));
     }
-    pb.finish_and_clear();
     Ok(out)
 }
 
