@@ -4,6 +4,7 @@ use anyhow::Context;
 use choreo_data::Corpus;
 use choreo_data::build::{BuildConfig, BuildEvent, build, default_data_dir, default_sources};
 use choreo_data::ceiling::ceiling;
+use choreo_data::expression::HitTiming;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -70,16 +71,26 @@ pub struct BuildArgs {
     /// pelvis bounce on the beat (the moves are still chosen by --intensity-weight).
     #[arg(long)]
     no_expression: bool,
-    /// Add hits to the expression pass: on the strongest onsets the arms snap to a pose the
-    /// music's brightness picks and the knees drop (an experiment: the network trained on it
-    /// still did not listen, and the dance lands fewer motion beats on the beat; see
-    /// models/default/README.md).
-    #[arg(long, conflicts_with = "no_expression")]
-    hits: bool,
+    /// Add hits to the expression pass: on the strongest onsets the arms take a pose the
+    /// music's brightness picks and the knees drop. `--hits` or `--hits onsets` snaps on the
+    /// onset itself (an experiment: the dance lands fewer motion beats on the beat);
+    /// `--hits beats` lands the pose on each beat that has an onset, easing in over the four
+    /// frames before it. See models/default/README.md for what each did to the network.
+    #[arg(long, value_enum, num_args = 0..=1, default_missing_value = "onsets", conflicts_with = "no_expression")]
+    hits: Option<HitsArg>,
     /// Beat tracker of every song: `librosa` (the shipped corpus) or `learned` (choreo's beat
     /// network; see `choreo audio beats --help`). Its beats place every move.
     #[arg(long, value_enum, default_value_t = crate::cmd_audio::Tracker::Librosa)]
     beats: crate::cmd_audio::Tracker,
+}
+
+/// When the hits of `choreo data build --hits` happen.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum HitsArg {
+    /// The arms snap on the onset itself.
+    Onsets,
+    /// The arms land the pose on a beat that has an onset.
+    Beats,
 }
 
 pub fn run(cmd: Command) -> anyhow::Result<()> {
@@ -114,10 +125,14 @@ fn build_cmd(args: BuildArgs) -> anyhow::Result<()> {
     if args.no_expression {
         cfg.expression = None;
     }
-    if args.hits
+    if let Some(hits) = args.hits
         && let Some(expression) = &mut cfg.expression
     {
         expression.hit_strength = choreo_data::expression::HITS_STRENGTH;
+        expression.hit_timing = match hits {
+            HitsArg::Onsets => HitTiming::Onset,
+            HitsArg::Beats => HitTiming::Beat,
+        };
     }
     let started = Instant::now();
     let bar = ProgressBar::new(sources.songs.len() as u64);

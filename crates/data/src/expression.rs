@@ -60,6 +60,22 @@ pub struct ExpressionParams {
     pub hit_dip_m: f64,
     /// Shortest time between two hits, seconds (default 0.5 s).
     pub hit_min_gap_seconds: f64,
+    /// Whether a hit starts on its onset or lands on an accented beat (default
+    /// [`HitTiming::Onset`]).
+    pub hit_timing: HitTiming,
+}
+
+/// When a hit happens.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum HitTiming {
+    /// The arms start moving on the onset itself (the first hits experiment): the snap's
+    /// fastest frames fall where the music hits, which moves the speed minima off the beat.
+    #[default]
+    Onset,
+    /// On a beat with an onset (an accented beat) the arms land the pose on the beat, as a
+    /// dancer does: they snap into it over the four frames before, hold it on the beat and
+    /// ease out of it until the beat after, so the hit stops on the beat.
+    Beat,
 }
 
 impl Default for ExpressionParams {
@@ -76,6 +92,7 @@ impl Default for ExpressionParams {
             hit_threshold: 0.5,
             hit_dip_m: 0.06,
             hit_min_gap_seconds: 0.5,
+            hit_timing: HitTiming::Onset,
         }
     }
 }
@@ -112,6 +129,36 @@ pub fn hits(
     min_gap: usize,
 ) -> Vec<Hit> {
     let n = loudness.len().min(rank.len()).min(timbre.len());
+    let frames: Vec<usize> = (1..n).collect();
+    pick_hits(loudness, rank, timbre, &frames, 0, threshold, min_gap)
+}
+
+/// The hits of a song that land on its beats: every beat (a frame of `beat_frames`) with an
+/// onset on it or one frame either side whose rise reaches `threshold` of the song's
+/// 95th-percentile rise, chosen, sized and posed as in [`hits`]. A hit's frame is its beat.
+pub fn beat_hits(
+    loudness: &[f64],
+    rank: &[f64],
+    timbre: &[f64],
+    beat_frames: &[usize],
+    threshold: f64,
+    min_gap: usize,
+) -> Vec<Hit> {
+    pick_hits(loudness, rank, timbre, beat_frames, 1, threshold, min_gap)
+}
+
+/// The hits among `frames`: a frame's rise is the largest within `reach` frames of it, and
+/// its pose is picked by the brightness where that rise is.
+fn pick_hits(
+    loudness: &[f64],
+    rank: &[f64],
+    timbre: &[f64],
+    frames: &[usize],
+    reach: usize,
+    threshold: f64,
+    min_gap: usize,
+) -> Vec<Hit> {
+    let n = loudness.len().min(rank.len()).min(timbre.len());
     if n < 2 {
         return Vec::new();
     }
@@ -122,22 +169,31 @@ pub fn hits(
     let mut bright: Vec<f64> = timbre[..n].to_vec();
     bright.sort_by(f64::total_cmp);
     let median = bright[n / 2];
+    // Each frame's strongest onset within reach: (frame, onset frame, rise).
+    let mut candidates: Vec<(usize, usize, f64)> = frames
+        .iter()
+        .filter(|&&t| t < n)
+        .filter_map(|&t| {
+            let onset = (t.saturating_sub(reach)..(t + reach + 1).min(n))
+                .max_by(|&a, &b| rise[a].total_cmp(&rise[b]).then(b.cmp(&a)))?;
+            (rise[onset] >= threshold * scale).then_some((t, onset, rise[onset]))
+        })
+        .collect();
     // Strongest candidates first; a candidate within `min_gap` of a taken hit is dropped.
-    let mut candidates: Vec<usize> = (1..n).filter(|&t| rise[t] >= threshold * scale).collect();
-    candidates.sort_by(|&a, &b| rise[b].total_cmp(&rise[a]).then(a.cmp(&b)));
-    let mut taken: Vec<usize> = Vec::new();
-    for t in candidates {
-        if taken.iter().all(|&h| h.abs_diff(t) >= min_gap.max(1)) {
-            taken.push(t);
+    candidates.sort_by(|a, b| b.2.total_cmp(&a.2).then(a.0.cmp(&b.0)));
+    let mut taken: Vec<(usize, usize, f64)> = Vec::new();
+    for c in candidates {
+        if taken.iter().all(|h| h.0.abs_diff(c.0) >= min_gap.max(1)) {
+            taken.push(c);
         }
     }
-    taken.sort_unstable();
+    taken.sort_unstable_by_key(|h| h.0);
     taken
         .into_iter()
-        .map(|t| Hit {
+        .map(|(t, onset, r)| Hit {
             frame: t,
-            strength: (rise[t] / scale).min(1.0) * (0.4 + 0.6 * rank[t]),
-            pose: if timbre[t] > median {
+            strength: (r / scale).min(1.0) * (0.4 + 0.6 * rank[t]),
+            pose: if timbre[onset] > median {
                 HitPose::ArmsUp
             } else {
                 HitPose::Punch
@@ -155,6 +211,60 @@ fn hit_envelope(age: usize) -> f64 {
         4..=16 => (-((age - 3) as f64) / 4.0).exp(),
         _ => 0.0,
     }
+}
+
+/// Longest ease of a landing hit into its pose or out of it, frames (one second at 24 fps):
+/// beats further apart than this start the ease this long before the beat.
+const LANDING_LONGEST: usize = 24;
+
+/// Frames a landing hit takes to reach its pose: a snap the pose history cannot foresee.
+const LANDING_ATTACK: usize = 4;
+
+/// Weight of a landing hit at frame `t`, for a hit on the beat at frame `beat` whose
+/// neighbouring beats are at `prev` and `next`: a smoothstep from 0 to 1 over the
+/// [`LANDING_ATTACK`] frames before the frame before the beat (never before `prev`), held on
+/// the beat, and a smoothstep back to 0 on the frame before `next`. So the hit adds no speed
+/// between the frame before a beat and the beat itself, and its motion beats are the music's.
+fn landing_envelope(t: usize, prev: usize, beat: usize, next: usize) -> f64 {
+    let prev = prev.max(beat.saturating_sub(1 + LANDING_ATTACK));
+    let smoothstep = |x: f64| x * x * (3.0 - 2.0 * x);
+    let ease = |from: usize, to: usize, t: usize| -> f64 {
+        if to <= from {
+            1.0
+        } else {
+            smoothstep((t - from) as f64 / (to - from) as f64)
+        }
+    };
+    let arrive = beat.saturating_sub(1).max(prev);
+    let leave = next.saturating_sub(1).max(beat);
+    if t <= prev || t >= leave {
+        0.0
+    } else if t < arrive {
+        ease(prev, arrive, t)
+    } else if t <= beat {
+        1.0
+    } else {
+        1.0 - ease(beat, leave, t)
+    }
+}
+
+/// The beats before and after the beat at `beat` among the sorted `beat_frames`, at most
+/// [`LANDING_LONGEST`] frames away (a song's first and last beat ease that long).
+fn neighbour_beats(beat_frames: &[usize], beat: usize) -> (usize, usize) {
+    let floor = beat.saturating_sub(LANDING_LONGEST);
+    let prev = beat_frames
+        .iter()
+        .copied()
+        .filter(|&b| b + 1 < beat)
+        .max()
+        .map_or(floor, |b| b.max(floor));
+    let next = beat_frames
+        .iter()
+        .copied()
+        .filter(|&b| b > beat + 1)
+        .min()
+        .map_or(beat + LANDING_LONGEST, |b| b.min(beat + LANDING_LONGEST));
+    (prev, next)
 }
 
 /// Each frame's loudness rise from the previous one (0 for a fall), and the 95th percentile of
@@ -264,21 +374,52 @@ pub fn express(
         &amplitude,
         params.base_smooth_seconds * fps,
     );
-    // Hit weight and pose of every frame (the latest hit wins where two overlap).
-    let mut hit_at: Vec<Option<(f64, HitPose)>> = vec![None; frames];
+    // Hit weights and poses of every frame, in the order they apply.
+    let mut hit_at: Vec<Vec<(f64, HitPose)>> = vec![Vec::new(); frames];
     if params.hit_strength > 0.0 {
         let min_gap = (params.hit_min_gap_seconds * fps).round() as usize;
-        for hit in hits(loudness, &rank, timbre, params.hit_threshold, min_gap) {
-            for (age, slot) in hit_at.iter_mut().skip(hit.frame).enumerate() {
-                let w = hit_envelope(age);
-                if w == 0.0 {
-                    break;
+        match params.hit_timing {
+            HitTiming::Onset => {
+                for hit in hits(loudness, &rank, timbre, params.hit_threshold, min_gap) {
+                    for (age, slot) in hit_at.iter_mut().skip(hit.frame).enumerate() {
+                        let w = hit_envelope(age);
+                        if w == 0.0 {
+                            break;
+                        }
+                        // The latest onset's hit wins where two overlap.
+                        *slot = vec![(w * hit.strength, hit.pose)];
+                    }
                 }
-                *slot = Some((w * hit.strength, hit.pose));
+            }
+            HitTiming::Beat => {
+                let beat_frames: Vec<usize> = beats
+                    .iter()
+                    .filter(|b| b.is_finite() && **b >= 0.0)
+                    .map(|b| (b * fps).round() as usize)
+                    .collect();
+                let found = beat_hits(
+                    loudness,
+                    &rank,
+                    timbre,
+                    &beat_frames,
+                    params.hit_threshold,
+                    min_gap,
+                );
+                for hit in found {
+                    let (prev, next) = neighbour_beats(&beat_frames, hit.frame);
+                    for (t, slot) in hit_at.iter_mut().enumerate().take(next).skip(prev) {
+                        let w = landing_envelope(t, prev, hit.frame, next);
+                        // Where a release meets the next attack, the next pose is turned
+                        // to from the last one's, so the arms never jump.
+                        if w > 0.0 {
+                            slot.push((w * hit.strength, hit.pose));
+                        }
+                    }
+                }
             }
         }
         for (t, slot) in hit_at.iter().enumerate() {
-            if let Some((w, pose)) = slot {
+            for (w, pose) in slot {
                 strike(
                     &mut positions[t * joints..(t + 1) * joints],
                     *pose,
@@ -299,9 +440,8 @@ pub fn express(
                 params.bounce_m * (params.quiet_bounce + (1.0 - params.quiet_bounce) * rank[t]);
             dip += depth * 0.5 * (1.0 + (std::f64::consts::TAU * phase[t]).cos());
         }
-        if let Some((w, _)) = hit_at[t] {
-            dip += params.hit_dip_m * w;
-        }
+        let hit = hit_at[t].iter().map(|(w, _)| *w).fold(0.0, f64::max);
+        dip += params.hit_dip_m * hit;
         bend_knees(&mut positions[t * joints..(t + 1) * joints], dip as f32);
     }
 }
@@ -710,6 +850,119 @@ mod tests {
             }
             assert_eq!(p[65 * 17..96 * 17], captured[65 * 17..96 * 17], "released");
         }
+    }
+
+    /// An onset on a beat (or a frame beside it) is a landing hit: the arms start moving five
+    /// frames before the beat, arrive at the pose on the frame before it and hold it on the
+    /// beat, and are back as captured on the frame before the next beat. An onset between beats is no
+    /// hit, and where one hit's release meets the next one's attack the arms turn from pose to
+    /// pose without a jump.
+    #[test]
+    fn an_accented_beat_lands_the_pose_on_the_beat() {
+        let motion = swing(FPS, 6.0, 0.0);
+        let captured = motion.positions().to_vec();
+        let frames = captured.len() / 17;
+        let beats: Vec<f64> = (0..12).map(|k| f64::from(k) * 0.5).collect();
+        // Onsets one frame after the beat at frame 48 and between the beats at 72 and 84.
+        let loudness: Vec<f64> = (0..frames)
+            .map(|t| match t {
+                49..=60 => -10.0,
+                78..=90 => -12.0,
+                _ => -30.0,
+            })
+            .collect();
+        let bright: Vec<f64> = (0..frames)
+            .map(|t| if (47..=50).contains(&t) { 1.0 } else { 0.0 })
+            .collect();
+        let beat_frames: Vec<usize> = (0..12).map(|k| k * 12).collect();
+        let found = beat_hits(
+            &loudness,
+            &vec![1.0; frames],
+            &bright,
+            &beat_frames,
+            0.5,
+            12,
+        );
+        assert_eq!(found.len(), 1, "{found:?}");
+        assert_eq!(found[0].frame, 48);
+        let params = ExpressionParams {
+            quiet_amplitude: 1.0,
+            accent_gain: 0.0,
+            bounce_m: 0.0,
+            hit_strength: 1.0,
+            hit_timing: HitTiming::Beat,
+            ..ExpressionParams::default()
+        };
+        let mut p = captured.clone();
+        express(&mut p, FPS, &beats, &loudness, &bright, &params);
+        let at = |t: usize, j: usize| to64(p[t * 17 + j]);
+        assert_eq!(p[..44 * 17], captured[..44 * 17], "still until the attack");
+        let forearm = sub(at(48, h36m::LWRIST), at(48, h36m::LELBOW));
+        assert!(forearm[1] / norm(forearm) > 0.9, "on the pose: {forearm:?}");
+        // Speed into frame t, as BAS reads it.
+        let speed = |t: usize| norm(sub(at(t, h36m::LWRIST), at(t - 1, h36m::LWRIST)));
+        assert!(speed(45) > 0.05, "snapping: {}", speed(45));
+        assert!(speed(48) < 1e-6, "held on the beat: {}", speed(48));
+        assert!(
+            speed(47) < speed(45) / 2.0 && speed(49) < speed(54) / 4.0,
+            "easing in and out: {} {} {} {}",
+            speed(45),
+            speed(47),
+            speed(49),
+            speed(54)
+        );
+        assert_eq!(
+            p[59 * 17..],
+            captured[59 * 17..],
+            "released, no hit off the beat"
+        );
+        for t in 0..frames {
+            let (a, b) = (&captured[t * 17..(t + 1) * 17], &p[t * 17..(t + 1) * 17]);
+            for j in 1..17 {
+                assert!((bone_length(a, j) - bone_length(b, j)).abs() < 1e-4);
+            }
+        }
+
+        // Two accented beats 12 frames apart, bright then dark: the second snap starts while
+        // the first pose is released, without a jump.
+        let loudness: Vec<f64> = (0..frames)
+            .map(|t| match t {
+                48..=59 => -10.0,
+                60..=70 => 10.0,
+                _ => -30.0,
+            })
+            .collect();
+        let timbre: Vec<f64> = (0..frames)
+            .map(|t| if t < 55 { 1.0 } else { -1.0 })
+            .collect();
+        let found = beat_hits(
+            &loudness,
+            &vec![1.0; frames],
+            &timbre,
+            &beat_frames,
+            0.5,
+            12,
+        );
+        let poses: Vec<(usize, HitPose)> = found.iter().map(|h| (h.frame, h.pose)).collect();
+        assert_eq!(poses, [(48, HitPose::ArmsUp), (60, HitPose::Punch)]);
+        let mut p = captured.clone();
+        express(&mut p, FPS, &beats, &loudness, &timbre, &params);
+        let at = |t: usize, j: usize| to64(p[t * 17 + j]);
+        let forearm = sub(at(60, h36m::LWRIST), at(60, h36m::LELBOW));
+        assert!(
+            forearm[2] / norm(forearm) > 0.9,
+            "punch on its beat: {forearm:?}"
+        );
+        let speed = |t: usize| norm(sub(at(t, h36m::LWRIST), at(t - 1, h36m::LWRIST)));
+        let change = norm(sub(at(60, h36m::LWRIST), at(48, h36m::LWRIST)));
+        let largest = (37..72).map(speed).fold(0.0, f64::max);
+        // The attack's smoothstep moves 0.344 of the way in its fastest frame, the release
+        // adds a little; a jump would move most of the way at once.
+        assert!(
+            largest < 0.45 * change,
+            "largest wrist step {largest} m of a {change} m pose change"
+        );
+        assert!(speed(60) < 1e-6, "held on the second beat");
     }
 
     /// Accents follow rises of the loudness and decay; a flat song has none.
