@@ -334,6 +334,7 @@ mod tests {
             ("default-stage2.toml", "train-stage2.toml"),
             ("default-stage3.toml", "train-stage3.toml"),
             ("default-stage4.toml", "train-stage4.toml"),
+            ("default-stage5.toml", "train-stage5.toml"),
             ("default.toml", "train.toml"),
         ] {
             let a = std::fs::read_to_string(root.join("configs").join(config)).unwrap();

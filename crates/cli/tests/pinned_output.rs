@@ -2,8 +2,9 @@
 //! every output format is pinned to the SHA-256 of what the code wrote before the pipeline moved from the
 //! binary into the `choreo` library (retaken when the BVH root began to carry the pelvis's
 //! rotation, limbs lost their twist, feet got toes, every format was written from one rigid
-//! skeleton and its pelvis became rigid, when the default model became one that listens, and
-//! when it began to hear the song-level loudness and to be sampled with music guidance 3;
+//! skeleton and its pelvis became rigid, when the default model became one that listens,
+//! when it began to hear the song-level loudness and to be sampled with music guidance 3, and
+//! when it learned the hits that land on the beat;
 //! VRMA and VMD pinned when they were added), with `--path fixed` since the root path became
 //! anchored on the feet; the defaults, `--precision auto` and the anchored path, are pinned too. A
 //! refactor that changes a single sample, a float's last bit or the file layout fails here.
@@ -11,6 +12,8 @@
 //! Floating-point sums differ in their last bits between instruction sets (FMA or not, 8 or 16
 //! lanes), so the pins hold for the x86-64 AVX2 + FMA tier (without AVX-512) they were taken
 //! on. On any other CPU the test checks what still holds there: two runs write the same bytes.
+//! An AVX-512 machine can retake them by running each pin's `choreo generate` under
+//! `qemu-x86_64 -cpu Haswell` (AVX2 + FMA), which reproduces this tier's bytes exactly.
 
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
@@ -21,27 +24,27 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "dance.bvh",
         &["--precision", "f32", "--path", "fixed"],
-        &["0faa24ffffb5596b595f1968ca8c4d4e441e434bc81a2aff5f34ee0a6ed8f026"],
+        &["f6a2c6ad40376f47dcd6ccf4b70c1215e5497bdb0f9fab5fa3ff3cadad973549"],
     ),
     (
         "dance.npz",
         &["--precision", "f32", "--path", "fixed"],
-        &["30a6bb3937bacdf5cf5db2425625e34f46eeb8dfb05904561c63743490ee0d34"],
+        &["b1ada2239876d699843bd84575a3f6279787e7a7f80fb3945ecb3e387b6d7651"],
     ),
     (
         "dance.json",
         &["--precision", "f32", "--path", "fixed"],
-        &["99f34e9ec8d7f215b1fd8880b3c25b9277291f18356b918c614ce8e2721acaa8"],
+        &["2de21e5457207c49838154b5419ce6788b21f19cc35194ce7a2ec44f423f15d5"],
     ),
     (
         "dance.vrma",
         &["--precision", "f32", "--path", "fixed"],
-        &["c33efe3ba67c5285e317596f33bad916f8a614fe7210642c5d66f058844dc1eb"],
+        &["59b63a1b4915bbe40d6bb067c4ecfbdd1f33c7eb0a6fee680cdb0bb23609f568"],
     ),
     (
         "dance.vmd",
         &["--precision", "f32", "--path", "fixed"],
-        &["ba5aff4f94d8d5ca80cac22ac156e19ffe57d04e9ab43c37e275a8e312e041d8"],
+        &["0d9d53a83b58707cc75b6d206162e6967317f696db7a01d1aecc942c622d6170"],
     ),
     (
         "crowd.bvh",
@@ -56,8 +59,8 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
             "fixed",
         ],
         &[
-            "16372684044cb33f27864088737060f005212444f31ba20e7a3cf352f4957513",
-            "1143fb918396ce3705f298c5cef14068bf385fa8e0a06928a0dfe0581bc0505a",
+            "a197269ec75d570ad088adcbb92c2f9ecf5229bf43d9ea10dd92ba9566af30aa",
+            "79e3ff609a98ef192e6582b4bee6b7a352d8c0cf65b87a70ce6159dd682ddb81",
         ],
     ),
     // `--precision auto`, which on this tier samples in int8 (the AVX2 kernels), pinned when
@@ -65,14 +68,14 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "int8.bvh",
         &["--precision", "int8", "--path", "fixed"],
-        &["90f2596b03c62a320bb04797c67bc0b019bfd508991c6b34301b34e2152ced21"],
+        &["19d38904e9edfc79e11dff3d1401dfaed5665ad06e42bdc78b5e02555afec0a1"],
     ),
     (
         "fixed-crowd.bvh",
         &["--dancers", "2", "--seconds", "10", "--path", "fixed"],
         &[
-            "d4d2b55296f5ec406c836c6fc91fa517f24fff960db59a76e99d9eb2a26f59c6",
-            "67ba47fee1a9a83cb777565379ab4089653b5f77a1e77039f0f334c7782e37b8",
+            "2edef6779d7db40cde5647ecced0d0ad5827390ac642569c16955f1035786c1a",
+            "80e2485d26e12c9fd78f83c92fa1d4209f2f610fb4513cc676d6c245bad530a5",
         ],
     ),
     // What users get: auto precision and the root path anchored on the planted feet, pinned
@@ -80,19 +83,19 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "auto.bvh",
         &[],
-        &["b53ee566166f55cb374dabcc2ca01acf4f3e4d65828f03c4c9b70a4fcb91beb0"],
+        &["1cec83585333cd05b128ea805cc075b97abd912b8edac0b9761218a36776d728"],
     ),
     (
         "anchored.npz",
         &["--precision", "f32"],
-        &["d631eb3f3daf0ea1d48c88d0f8ae58826ce2e217e233192a7199c6865921ed10"],
+        &["4eef4635353b780b854cdfcb69cadd7392dcbc4a3344701626a5be2f4ea4843e"],
     ),
     (
         "auto-crowd.bvh",
         &["--dancers", "2", "--seconds", "10"],
         &[
-            "4e86c91fc036f62de4993a38650dbca0b546c51b11f1c084272590b6b5440485",
-            "1ae20e9375727f5282d7de002daa0a54a874c0e141627cbe17a0f6290580766b",
+            "bef200faf623354c033b50f71554c85bc43c9c709416b0e085db5cb5981d6738",
+            "92fdf76ff82120d303b757a8f295f62655eee53f81e273de33d6b1a76c04d6e4",
         ],
     ),
 ];
