@@ -17,11 +17,13 @@
 //!   they were and the knees bend (two-bone IK), so the bounce is a knee bend, not a sink into
 //!   the floor.
 //!
-//! - **hits** (off by default; `choreo data build --hits`): on the strongest onsets (a sudden rise of the loudness, which the motion's own
-//!   past cannot foresee) the arms snap to a pose within two frames and the knees drop, then
-//!   release over a third of a second; the music's brightness at the onset decides which pose
+//! - **hits** (off by default; `choreo data build --hits onsets|beats`): on the strongest
+//!   onsets (a sudden rise of the loudness, which the motion's own past cannot foresee) the arms
+//!   snap to a pose and the knees drop; the music's brightness at the onset decides which pose
 //!   (arms up in a V for a bright onset, a forward punch for a dark one). These are the frames
 //!   where only the music says what comes next, the kind of cue a next-frame model can learn.
+//!   [`HitTiming::Onset`] snaps on the onset itself; [`HitTiming::Beat`] (the default model's
+//!   last stage) snaps into the pose just before an accented beat and holds it on the beat.
 //!
 //! The legs are never scaled, so foot contacts of the mocap survive.
 
@@ -50,8 +52,8 @@ pub struct ExpressionParams {
     /// Fraction of the dip that remains in the quietest passage (default 0.3).
     pub quiet_bounce: f64,
     /// How far the arms move towards the hit pose on the strongest onset of a loud passage,
-    /// 0 to 1 (default 0: no hits; [`HITS_STRENGTH`] with `choreo data build --hits`, an
-    /// experiment that did not make the network listen, models/default/README.md).
+    /// 0 to 1 (default 0: no hits; [`HITS_STRENGTH`] with `choreo data build --hits`; what
+    /// each [`HitTiming`] did to the network is in models/default/README.md).
     pub hit_strength: f64,
     /// Onset strength, as a fraction of the song's 95th-percentile loudness rise, from which an
     /// onset is a hit (default 0.5).
@@ -97,7 +99,7 @@ impl Default for ExpressionParams {
     }
 }
 
-/// The hit strength of the hits experiment (`choreo data build --hits`).
+/// The hit strength of `choreo data build --hits`.
 pub const HITS_STRENGTH: f64 = 0.8;
 
 /// Which pose a hit snaps the arms to.
