@@ -74,8 +74,8 @@ pub struct BuildArgs {
     /// Add hits to the expression pass: on the strongest onsets the arms take a pose the
     /// music's brightness picks and the knees drop. `--hits` or `--hits onsets` snaps on the
     /// onset itself (an experiment: the dance lands fewer motion beats on the beat);
-    /// `--hits beats` lands the pose on each beat that has an onset, easing in over the four
-    /// frames before it. See models/default/README.md for what each did to the network.
+    /// `--hits beats` lands the pose on each beat that has an onset: the arms snap into it
+    /// over the four frames before and hold it on the beat. See models/default/README.md for what each did to the network.
     #[arg(long, value_enum, num_args = 0..=1, default_missing_value = "onsets", conflicts_with = "no_expression")]
     hits: Option<HitsArg>,
     /// Beat tracker of every song: `librosa` (the shipped corpus) or `learned` (choreo's beat

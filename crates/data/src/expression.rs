@@ -28,6 +28,7 @@
 //! The legs are never scaled, so foot contacts of the mocap survive.
 
 use crate::song_cues::{half_beat_grid, loudness_rank};
+use choreo_eval::bas::music_beat_frames;
 use choreo_motion::h36m;
 use choreo_motion::signal::{GaussianKernel, gaussian_smooth};
 
@@ -394,11 +395,8 @@ pub fn express(
                 }
             }
             HitTiming::Beat => {
-                let beat_frames: Vec<usize> = beats
-                    .iter()
-                    .filter(|b| b.is_finite() && **b >= 0.0)
-                    .map(|b| (b * fps).round() as usize)
-                    .collect();
+                // Unbounded: a beat past the last frame still says when the last release ends.
+                let beat_frames = music_beat_frames(beats, fps, usize::MAX);
                 let found = beat_hits(
                     loudness,
                     &rank,
