@@ -401,15 +401,20 @@ impl Dancer {
         &self.sampler
     }
 
+    /// The beat tracker the model's training corpus took its beats from.
+    pub fn beat_tracker(&self) -> BeatTracker {
+        self.prep.beat_tracker.into()
+    }
+
     /// Decodes and analyses a song on the model's frame grid (44.1 kHz, -23 LUFS, MFCC + delta
-    /// and beats by the librosa tracker, as the shipped model was trained); `progress(fraction)`
-    /// follows the decoding.
+    /// and beats by [`Dancer::beat_tracker`], the tracker the model was trained with);
+    /// `progress(fraction)` follows the decoding.
     pub fn analyze(
         &self,
         song: &Path,
         progress: &mut dyn FnMut(f64),
     ) -> Result<FileAnalysis, ChoreoError> {
-        self.analyze_with(song, BeatTracker::Librosa, None, progress)
+        self.analyze_with(song, self.beat_tracker(), None, progress)
     }
 
     /// [`Dancer::analyze`] with the beats of `tracker`. With `dance_seconds`, only that much

@@ -22,7 +22,7 @@ pub enum Command {
     ///
     /// Frame k is centred at k/fps seconds (exact, fractional hop). Arrays: mfcc (T,13),
     /// mfcc_delta (T,13), mfcc26 (T,26), onset (T), beat_flags (T), beat_frames, beat_times (s),
-    /// downbeat_times (s; `--tracker learned` only), fps, tempo_bpm. Load with numpy:
+    /// downbeat_times (s; empty with `--tracker librosa`), fps, tempo_bpm. Load with numpy:
     /// `np.load("feats.npz")`.
     Features {
         /// The song.
@@ -33,9 +33,10 @@ pub enum Command {
         /// Feature frames per second (the motion frame rate).
         #[arg(long, default_value_t = 24.0)]
         fps: f64,
-        /// Which beat tracker marks the beats: `librosa` (what the shipped dance model was
-        /// trained on, so what `generate` hears) or `learned` (also finds the bars).
-        #[arg(long, value_enum, default_value_t = Tracker::Librosa)]
+        /// Which beat tracker marks the beats: `learned` (choreo's beat network, what the
+        /// shipped dance model was trained on last, so what `generate` hears; also finds the
+        /// bars) or `librosa` (librosa's `beat_track` reproduced exactly).
+        #[arg(long, value_enum, default_value_t = Tracker::Learned)]
         tracker: Tracker,
     },
     /// Track the beats of a song and print their times; optionally write a click track.

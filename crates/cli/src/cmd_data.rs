@@ -2,7 +2,9 @@
 
 use anyhow::Context;
 use choreo_data::Corpus;
-use choreo_data::build::{BuildConfig, BuildEvent, build, default_data_dir, default_sources};
+use choreo_data::build::{
+    BuildConfig, BuildEvent, StyleRule, build, default_data_dir, default_sources,
+};
 use choreo_data::ceiling::ceiling;
 use choreo_data::expression::HitTiming;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -78,10 +80,27 @@ pub struct BuildArgs {
     /// over the four frames before and hold it on the beat. See models/default/README.md for what each did to the network.
     #[arg(long, value_enum, num_args = 0..=1, default_missing_value = "onsets", conflicts_with = "no_expression")]
     hits: Option<HitsArg>,
-    /// Beat tracker of every song: `librosa` (the shipped corpus) or `learned` (choreo's beat
-    /// network; see `choreo audio beats --help`). Its beats place every move.
-    #[arg(long, value_enum, default_value_t = crate::cmd_audio::Tracker::Librosa)]
+    /// Beat tracker of every song: `learned` (choreo's beat network, what the shipped model's
+    /// last stage was trained on; see `choreo audio beats --help`) or `librosa` (its earlier
+    /// stages). Its beats place every move, and a model trained on the corpus records it, so
+    /// `choreo generate` hears new songs' beats from the same tracker.
+    #[arg(long, value_enum, default_value_t = crate::cmd_audio::Tracker::Learned)]
     beats: crate::cmd_audio::Tracker,
+    /// How each song gets its move pool (dance, martial, freestyle): `shuffled` deals the pools
+    /// out at random, balanced; `music` picks them from the song's tempo and timbre, calm music
+    /// the calmest pool and driving music the liveliest (songs clustered on the training
+    /// songs' traits), so the music says which moves a song gets.
+    #[arg(long, value_enum, default_value_t = StylesArg::Shuffled)]
+    styles: StylesArg,
+}
+
+/// How `choreo data build --styles` gives each song a pool.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum StylesArg {
+    /// Pools dealt out in turn over a seeded shuffle of the songs.
+    Shuffled,
+    /// Pools chosen from the music's tempo and timbre.
+    Music,
 }
 
 /// When the hits of `choreo data build --hits` happen.
@@ -118,6 +137,10 @@ fn build_cmd(args: BuildArgs) -> anyhow::Result<()> {
         seed: args.seed,
         max_song_seconds: args.max_seconds,
         beats: args.beats.into(),
+        styles: match args.styles {
+            StylesArg::Shuffled => StyleRule::Shuffled,
+            StylesArg::Music => StyleRule::Music,
+        },
         cache_dir: Some(args.cache.unwrap_or_else(|| args.out.join("cache"))),
         ..BuildConfig::default()
     };
@@ -135,7 +158,8 @@ fn build_cmd(args: BuildArgs) -> anyhow::Result<()> {
         };
     }
     let started = Instant::now();
-    let bar = ProgressBar::new(sources.songs.len() as u64);
+    // Each song is counted twice: once when its music is analysed, once when it is danced.
+    let bar = ProgressBar::new(2 * sources.songs.len() as u64);
     bar.set_style(
         ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
@@ -146,6 +170,13 @@ fn build_cmd(args: BuildArgs) -> anyhow::Result<()> {
         }
         BuildEvent::ClipSkipped { name, reason } => {
             bar.println(format!("skipped clip {name}: {reason}"));
+        }
+        BuildEvent::SongAnalysed { name, cached, .. } => {
+            bar.inc(1);
+            bar.set_message(format!(
+                "analysed {name}{}",
+                if *cached { " (cached)" } else { "" }
+            ));
         }
         BuildEvent::SongDone { name, cached, .. } => {
             bar.inc(1);

@@ -100,11 +100,12 @@ pub struct Args {
     /// model, measured in its model card), else 1.
     #[arg(long)]
     music_guidance: Option<f32>,
-    /// Beat tracker: `librosa` (what the shipped model was trained with) or `learned` (choreo's
-    /// beat network; fewer tempo-octave and off-beat errors, see `choreo audio beats --help`).
-    /// The beats feed the model and the retiming onto the music.
-    #[arg(long, value_enum, default_value_t = crate::cmd_audio::Tracker::Librosa)]
-    beats: crate::cmd_audio::Tracker,
+    /// Beat tracker: `learned` (choreo's beat network; fewer tempo-octave and off-beat errors,
+    /// see `choreo audio beats --help`) or `librosa`. The beats feed the model and the retiming
+    /// onto the music. Default: the tracker the model was trained with (its
+    /// `preprocessing.json`), so the model hears beats placed as in its training corpus.
+    #[arg(long, value_enum)]
+    beats: Option<crate::cmd_audio::Tracker>,
     /// How each dancer crosses the floor. `anchored`: the root moves by what keeps the planted
     /// feet still (a foot within 4 cm of the floor is planted), and each planted foot is held
     /// on its spot by inverse kinematics on the leg, so the dancer steps, travels and turns
@@ -207,7 +208,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None,
     );
     bar.set_message("analysing");
-    let song = dancer.analyze_with(&args.music, args.beats.into(), args.seconds, &mut |f| {
+    let tracker = args.beats.map_or_else(|| dancer.beat_tracker(), Into::into);
+    let song = dancer.analyze_with(&args.music, tracker, args.seconds, &mut |f| {
         bar.set_position((f * 1000.0) as u64)
     })?;
     let analysed_s = started.elapsed().as_secs_f64();
@@ -253,7 +255,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut beat_note = if beats == 0 {
         "no beats detected (silent or beatless music)".to_string()
     } else {
-        format!("{:.1} BPM, {beats} beats", feats.tempo_bpm)
+        let by = match tracker {
+            choreo_audio::BeatTracker::Learned => "learned",
+            choreo_audio::BeatTracker::Librosa => "librosa",
+        };
+        format!("{:.1} BPM, {beats} beats ({by} tracker)", feats.tempo_bpm)
     };
     if opts.beat_sync {
         beat_note += &format!(

@@ -1,5 +1,5 @@
-//! End-to-end `choreo data build` -> `choreo train` (with a resume) -> `--export-only` ->
-//! `choreo generate --model` on a small real corpus and the tiny model preset.
+//! End-to-end `choreo data build` (learned beats) -> `choreo train` (with a resume) ->
+//! `--export-only` -> `choreo generate --model` on a small real corpus and the tiny model preset.
 
 mod common;
 
@@ -48,6 +48,10 @@ fn build_train_resume_export_generate() {
     let log = std::fs::read_to_string(dir.path().join("run/progress.csv")).unwrap();
     assert_eq!(log.lines().count(), 1 + 3, "{log}");
     assert!(dir.path().join("model/weights.safetensors").is_file());
+    // `data build` takes the learned tracker's beats by default, and the model remembers it so
+    // `generate` hears new songs' beats from the same tracker.
+    let prep = std::fs::read_to_string(dir.path().join("model/preprocessing.json")).unwrap();
+    assert!(prep.contains("\"beat_tracker\": \"learned\""), "{prep}");
 
     let song = sample_song();
     let generated = text(&succeeds(
@@ -64,6 +68,7 @@ fn build_train_resume_export_generate() {
         dir.path(),
     ));
     assert!(generated.contains("72 frames"), "{generated}");
+    assert!(generated.contains("(learned tracker)"), "{generated}");
     let m = choreo_motion::io::read(&dir.path().join("d.bvh")).unwrap();
     assert_eq!(m.num_frames(), 72);
 }

@@ -4,7 +4,9 @@
 //!    [`MoveLibrary`].
 //! 2. Every song is analysed (cached, see [`crate::music`]).
 //! 3. Songs are split 80/20 by song, stratified by source group ([`crate::split`]), and each
-//!    song gets a style pool, round-robin over a seeded shuffle so pools are balanced.
+//!    song gets a style pool: round-robin over a seeded shuffle so pools are balanced
+//!    ([`StyleRule::Shuffled`]), or from its music's tempo and timbre ([`StyleRule::Music`],
+//!    [`crate::style_match`]).
 //! 4. Each song's dance is synthesised from its pool's moves ([`crate::choreograph`]) with a
 //!    random stream seeded by the build seed and the song name only, so a song's dance does
 //!    not change when other songs are added or removed.
@@ -14,6 +16,7 @@ use crate::corpus::{ClipEntry, Corpus, PairedSong, SkippedSong, Split};
 use crate::expression::{ExpressionParams, express};
 use crate::graph::{ClipInput, LibraryParams, MoveLibrary};
 use crate::music::{MusicSource, analyze};
+use crate::style_match::{SongTraits, pools_from_music};
 use crate::{DataError, split};
 use choreo_motion::{Motion, h36m};
 use rand::SeedableRng;
@@ -95,6 +98,20 @@ pub struct BuildConfig {
     pub min_beats: usize,
     /// The beat tracker every song's beats come from (default: librosa's).
     pub beats: choreo_audio::BeatTracker,
+    /// How each song's move pool is chosen (default: shuffled, as the corpora before
+    /// [`StyleRule::Music`]).
+    pub styles: StyleRule,
+}
+
+/// How [`build`] gives each song a style (move pool).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum StyleRule {
+    /// Round-robin over a seeded shuffle of the songs: balanced, and unrelated to the music.
+    #[default]
+    Shuffled,
+    /// From the music's tempo and timbre ([`crate::style_match`]): calm music gets the calmest
+    /// pool, driving music the liveliest.
+    Music,
 }
 
 impl Default for BuildConfig {
@@ -110,6 +127,7 @@ impl Default for BuildConfig {
             cache_dir: None,
             min_beats: 8,
             beats: choreo_audio::BeatTracker::Librosa,
+            styles: StyleRule::Shuffled,
         }
     }
 }
@@ -233,6 +251,14 @@ pub enum BuildEvent {
         name: String,
         reason: String,
     },
+    /// A song's music was analysed (first pass, every song).
+    SongAnalysed {
+        index: usize,
+        total: usize,
+        name: String,
+        cached: bool,
+    },
+    /// A song was danced (second pass).
     SongDone {
         index: usize,
         total: usize,
@@ -312,9 +338,10 @@ pub fn build(
         .map(|s| (s.source.name(), s.group.clone()))
         .collect();
     let splits = split::assign(&names, cfg.test_fraction, cfg.seed);
-    let styles = assign_styles(&names, &cfg.pools, cfg.seed);
 
-    let mut paired = Vec::new();
+    // First every song's music (a song that cannot be analysed is skipped), since a style
+    // chosen from the music needs all songs' traits before the first dance.
+    let mut analysed_songs = Vec::new();
     let mut skipped = Vec::new();
     let total = sources.songs.len();
     for (i, song) in sources.songs.iter().enumerate() {
@@ -351,7 +378,56 @@ pub fn build(
             progress(&skip(reason, &mut skipped));
             continue;
         }
-        let Some(pool) = cfg.pools.iter().find(|p| p.name == styles[i]) else {
+        let Some(traits) = SongTraits::of(&music) else {
+            progress(&skip("no tempo or no frames".into(), &mut skipped));
+            continue;
+        };
+        progress(&BuildEvent::SongAnalysed {
+            index: i,
+            total,
+            name: name.clone(),
+            cached: analysed.cached,
+        });
+        analysed_songs.push((i, music, analysed.cached, traits));
+    }
+    let styles: Vec<String> = match cfg.styles {
+        StyleRule::Shuffled => {
+            let all = assign_styles(&names, &cfg.pools, cfg.seed);
+            analysed_songs
+                .iter()
+                .map(|(i, ..)| all[*i].clone())
+                .collect()
+        }
+        StyleRule::Music => {
+            let traits: Vec<SongTraits> = analysed_songs.iter().map(|a| a.3).collect();
+            let train: Vec<bool> = analysed_songs
+                .iter()
+                .map(|(i, ..)| splits[*i] == Split::Train)
+                .collect();
+            let energy: Vec<f64> = cfg.pools.iter().map(|p| pool_energy(&library, p)).collect();
+            pools_from_music(&traits, &train, &energy, cfg.seed)
+                .into_iter()
+                .map(|p| cfg.pools[p].name.clone())
+                .collect()
+        }
+    };
+
+    let mut paired = Vec::new();
+    for ((i, music, cached, _), style) in analysed_songs.into_iter().zip(styles) {
+        let name = names[i].0.clone();
+        let song = &sources.songs[i];
+        let skip = |reason: String, skipped: &mut Vec<SkippedSong>| {
+            let event = BuildEvent::SongSkipped {
+                name: name.clone(),
+                reason: reason.clone(),
+            };
+            skipped.push(SkippedSong {
+                song: name.clone(),
+                reason,
+            });
+            event
+        };
+        let Some(pool) = cfg.pools.iter().find(|p| p.name == style) else {
             continue;
         };
         let duration = music.mfcc.len() as f64 / crate::corpus::FPS;
@@ -394,7 +470,7 @@ pub fn build(
             index: i,
             total,
             name: name.clone(),
-            cached: analysed.cached,
+            cached,
         });
         paired.push(PairedSong {
             name,
@@ -412,6 +488,7 @@ pub fn build(
     }
     let mut corpus = Corpus::from_songs(&paired, cfg.seed, clip_entries);
     corpus.manifest.skipped = skipped;
+    corpus.manifest.beat_tracker = cfg.beats.into();
     Ok(corpus)
 }
 
@@ -489,6 +566,21 @@ pub fn tile_if_cyclic(motion: &Motion, min_seconds: f64) -> Result<Motion, DataE
         motion.skeleton().clone(),
         positions,
     )?)
+}
+
+/// Mean joint speed (m/s) of the moves `pool` may use: how lively its dancing is.
+pub fn pool_energy(library: &MoveLibrary, pool: &Pool) -> f64 {
+    let speeds: Vec<f64> = library
+        .moves
+        .iter()
+        .filter(|m| pool.clips.contains(&library.variants[m.variant].clip))
+        .map(|m| m.speed_mps)
+        .collect();
+    if speeds.is_empty() {
+        0.0
+    } else {
+        speeds.iter().sum::<f64>() / speeds.len() as f64
+    }
 }
 
 /// Style per song: songs sorted by name, shuffled by `seed`, then pools in turn.

@@ -14,6 +14,9 @@
 //!   nearest-centroid classifier on standardised features, trained on the training split's
 //!   bars and scored on the held-out split's. Chance is the held-out share of its most common
 //!   class. A corpus whose moves ignore the music scores chance here, whatever the model;
+//! - **a style probe**: the same kind of classifier from a window's broad timbre (MFCC 1-2
+//!   over the window) and beat interval to the style (move pool) its song was danced in, on
+//!   held-out songs: chance when pools are dealt out at random, high when the music picks them;
 //! - **a next-frame probe** ([`crate::next_frame_probe`]): the nats per coordinate that the music
 //!   adds to a linear prediction of the next frame from the pose history, the data-side
 //!   reference for a model's music gain.
@@ -62,6 +65,19 @@ pub struct BarClassifier {
     pub chance: f64,
 }
 
+/// The style probe's result: does a song's music tell which move pool it was danced in?
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StyleProbe {
+    /// Style labels in the training split.
+    pub styles: usize,
+    pub train_windows: usize,
+    pub test_windows: usize,
+    /// Share of held-out windows whose style was predicted.
+    pub accuracy: f64,
+    /// Share of the held-out split's most common style.
+    pub chance: f64,
+}
+
 /// [`ceiling`]'s report.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ceiling {
@@ -71,6 +87,8 @@ pub struct Ceiling {
     pub test: Following,
     /// Music -> energy class on held-out songs; None with too few bars.
     pub classifier: Option<BarClassifier>,
+    /// Music -> style on held-out songs; None with fewer than two styles or too few windows.
+    pub styles: Option<StyleProbe>,
     /// What the music adds to a linear next-frame prediction on held-out songs; None without
     /// frames to fit or score.
     pub next_frame: Option<NextFrameProbe>,
@@ -84,6 +102,7 @@ pub fn ceiling(corpus: &Corpus) -> Result<Ceiling, DataError> {
         train: following(&train)?,
         test: following(&test)?,
         classifier: classify(&train, &test)?,
+        styles: classify_styles(&train, &test),
         next_frame: next_frame_probe::probe(&train, &test)?,
     })
 }
@@ -189,21 +208,87 @@ fn bars(windows: &[&Window]) -> Result<Vec<Bar>, DataError> {
 
 fn classify(train: &[&Window], test: &[&Window]) -> Result<Option<BarClassifier>, DataError> {
     const CLASSES: usize = 3;
-    let (train, test) = (bars(train)?, bars(test)?);
-    if train.len() < 3 * CLASSES || test.is_empty() {
+    let examples = |bars: Vec<Bar>| -> Vec<(Vec<f64>, usize)> {
+        bars.into_iter().map(|b| (b.features, b.class)).collect()
+    };
+    let (train, test) = (examples(bars(train)?), examples(bars(test)?));
+    if train.len() < 3 * CLASSES {
         return Ok(None);
     }
-    // Standardise each feature on the training bars.
-    let dims = train[0].features.len();
+    Ok(
+        nearest_centroid(&train, &test, CLASSES).map(|(accuracy, chance)| BarClassifier {
+            train_bars: train.len(),
+            test_bars: test.len(),
+            accuracy,
+            chance,
+        }),
+    )
+}
+
+/// Window-level music features for the style probe: the broad timbre (MFCC 1-2, absolute: a
+/// song's sound, not where a bar stands in it) and the log beat interval.
+fn style_features(w: &Window) -> Option<Vec<f64>> {
+    let n = w.mfcc.len();
+    let beats: Vec<usize> = (0..w.num_frames()).filter(|&f| w.beats[f]).collect();
+    if n == 0 || beats.len() < 2 {
+        return None;
+    }
+    let mean = |k: usize| w.mfcc.iter().map(|m| f64::from(m[k])).sum::<f64>() / n as f64;
+    let interval = (beats[beats.len() - 1] - beats[0]) as f64 / (beats.len() - 1) as f64;
+    Some(vec![mean(1), mean(2), interval.ln()])
+}
+
+/// Music -> style (move pool) on held-out songs, by a nearest-centroid classifier on
+/// [`style_features`] trained on the training windows.
+fn classify_styles(train: &[&Window], test: &[&Window]) -> Option<StyleProbe> {
+    let styles: Vec<&str> = train
+        .iter()
+        .map(|w| w.style.as_str())
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    let examples = |ws: &[&Window]| -> Vec<(Vec<f64>, usize)> {
+        ws.iter()
+            .filter_map(|w| {
+                let class = styles.iter().position(|s| *s == w.style)?;
+                Some((style_features(w)?, class))
+            })
+            .collect()
+    };
+    let (train_x, test_x) = (examples(train), examples(test));
+    if styles.len() < 2 || train_x.len() < 3 * styles.len() {
+        return None;
+    }
+    let (accuracy, chance) = nearest_centroid(&train_x, &test_x, styles.len())?;
+    Some(StyleProbe {
+        styles: styles.len(),
+        train_windows: train_x.len(),
+        test_windows: test_x.len(),
+        accuracy,
+        chance,
+    })
+}
+
+/// Accuracy and chance (the held-out share of its most common class) of a nearest-centroid
+/// classifier on features standardised over `train`; `None` without held-out examples.
+fn nearest_centroid(
+    train: &[(Vec<f64>, usize)],
+    test: &[(Vec<f64>, usize)],
+    classes: usize,
+) -> Option<(f64, f64)> {
+    let dims = train.first()?.0.len();
+    if test.is_empty() {
+        return None;
+    }
     let mut mean = vec![0.0; dims];
     let mut sd = vec![0.0; dims];
-    for b in &train {
-        for (m, v) in mean.iter_mut().zip(&b.features) {
+    for (f, _) in train {
+        for (m, v) in mean.iter_mut().zip(f) {
             *m += v / train.len() as f64;
         }
     }
-    for b in &train {
-        for ((s, v), m) in sd.iter_mut().zip(&b.features).zip(&mean) {
+    for (f, _) in train {
+        for ((s, v), m) in sd.iter_mut().zip(f).zip(&mean) {
             *s += (v - m) * (v - m) / train.len() as f64;
         }
     }
@@ -214,42 +299,39 @@ fn classify(train: &[&Window], test: &[&Window]) -> Result<Option<BarClassifier>
             .map(|((v, m), s)| (v - m) / s.sqrt().max(1e-9))
             .collect()
     };
-    let mut centroids = vec![vec![0.0; dims]; CLASSES];
-    let mut counts = [0usize; CLASSES];
-    for b in &train {
-        let c = b.class;
-        counts[c] += 1;
-        for (o, v) in centroids[c].iter_mut().zip(z(&b.features)) {
+    let mut centroids = vec![vec![0.0; dims]; classes];
+    let mut counts = vec![0usize; classes];
+    for (f, c) in train {
+        counts[*c] += 1;
+        for (o, v) in centroids[*c].iter_mut().zip(z(f)) {
             *o += v;
         }
     }
-    for (c, n) in centroids.iter_mut().zip(counts) {
-        c.iter_mut().for_each(|v| *v /= n.max(1) as f64);
+    for (c, n) in centroids.iter_mut().zip(&counts) {
+        c.iter_mut().for_each(|v| *v /= (*n).max(1) as f64);
     }
     let mut correct = 0usize;
-    let mut test_counts = [0usize; CLASSES];
-    for b in &test {
-        let x = z(&b.features);
+    let mut test_counts = vec![0usize; classes];
+    for (f, truth) in test {
+        let x = z(f);
         let dist = |c: &Vec<f64>| {
             c.iter()
                 .zip(&x)
                 .map(|(a, b)| (a - b) * (a - b))
                 .sum::<f64>()
         };
-        let predicted = (0..CLASSES)
+        let predicted = (0..classes)
+            .filter(|&i| counts[i] > 0)
             .min_by(|&i, &j| dist(&centroids[i]).total_cmp(&dist(&centroids[j])))
             .unwrap_or(0);
-        let truth = b.class;
-        test_counts[truth] += 1;
-        correct += usize::from(predicted == truth);
+        test_counts[*truth] += 1;
+        correct += usize::from(predicted == *truth);
     }
     let most = test_counts.iter().copied().max().unwrap_or(0);
-    Ok(Some(BarClassifier {
-        train_bars: train.len(),
-        test_bars: test.len(),
-        accuracy: correct as f64 / test.len() as f64,
-        chance: most as f64 / test.len() as f64,
-    }))
+    Some((
+        correct as f64 / test.len() as f64,
+        most as f64 / test.len() as f64,
+    ))
 }
 
 impl fmt::Display for Ceiling {
@@ -278,6 +360,14 @@ impl fmt::Display for Ceiling {
                 c.accuracy, c.chance, c.train_bars, c.test_bars
             )?,
             None => writeln!(f, "bar classifier: too few bars")?,
+        }
+        match &self.styles {
+            Some(c) => writeln!(
+                f,
+                "window music -> style ({} styles), held-out songs: accuracy {:.3} vs chance {:.3} ({} training windows, {} held-out windows)",
+                c.styles, c.accuracy, c.chance, c.train_windows, c.test_windows
+            )?,
+            None => writeln!(f, "style probe: fewer than two styles or too few windows")?,
         }
         match &self.next_frame {
             Some(p) => writeln!(

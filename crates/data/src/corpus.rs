@@ -155,6 +155,36 @@ pub struct SkippedSong {
     pub reason: String,
 }
 
+/// Which beat tracker placed a corpus's beats, recorded so that a model trained on it hears the
+/// beats of new songs from the same tracker.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BeatSource {
+    /// librosa's `beat_track` reproduced exactly (every corpus from before the field).
+    #[default]
+    Librosa,
+    /// choreo's beat network and its tempo/phase DBN.
+    Learned,
+}
+
+impl From<choreo_audio::BeatTracker> for BeatSource {
+    fn from(t: choreo_audio::BeatTracker) -> Self {
+        match t {
+            choreo_audio::BeatTracker::Librosa => Self::Librosa,
+            choreo_audio::BeatTracker::Learned => Self::Learned,
+        }
+    }
+}
+
+impl From<BeatSource> for choreo_audio::BeatTracker {
+    fn from(b: BeatSource) -> Self {
+        match b {
+            BeatSource::Librosa => Self::Librosa,
+            BeatSource::Learned => Self::Learned,
+        }
+    }
+}
+
 /// `manifest.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
@@ -171,6 +201,9 @@ pub struct Manifest {
     /// Songs left out (too few beats, undecodable) and why.
     #[serde(default)]
     pub skipped: Vec<SkippedSong>,
+    /// The tracker every song's beats came from.
+    #[serde(default)]
+    pub beat_tracker: BeatSource,
 }
 
 impl Manifest {
@@ -283,6 +316,7 @@ impl Corpus {
             songs: song_entries,
             windows: entries,
             skipped: Vec::new(),
+            beat_tracker: BeatSource::default(),
         };
         Self { manifest, windows }
     }

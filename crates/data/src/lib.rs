@@ -54,12 +54,13 @@ pub mod retime;
 pub mod song_cues;
 pub mod speed_minima;
 pub mod split;
+pub mod style_match;
 mod summary;
 #[cfg(test)]
 mod testutil;
 pub mod warp;
 
-pub use corpus::{Corpus, Manifest, Split, Window};
+pub use corpus::{BeatSource, Corpus, Manifest, Split, Window};
 pub use error::DataError;
 pub use summary::CorpusSummary;
 

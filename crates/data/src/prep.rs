@@ -13,7 +13,7 @@
 //! `preprocessing` blob, so `choreo generate` recovers it from any checkpoint.
 
 use crate::DataError;
-use crate::corpus::{Corpus, FPS, Split, Window};
+use crate::corpus::{BeatSource, Corpus, FPS, Split, Window};
 use choreo_motion::pose::{POSE_DIMS, from_root_relative, to_root_relative};
 use choreo_motion::quantize::Quantizer;
 use choreo_motion::{Fps, Motion, Skeleton};
@@ -50,6 +50,10 @@ pub struct Preprocessing {
     /// [`MUSIC_DIMS`]). Models from before it have none.
     #[serde(default)]
     pub song_level: bool,
+    /// The tracker the training corpus's beats came from, so new songs get their beats from it
+    /// too. Models from before it were all trained on librosa's.
+    #[serde(default)]
+    pub beat_tracker: BeatSource,
 }
 
 /// Width of the model's audio input per frame: 13 MFCC + 13 deltas.
@@ -146,6 +150,7 @@ impl Preprocessing {
             corpus_train_minutes: corpus.manifest.minutes(Some(Split::Train)),
             corpus_test_minutes: corpus.manifest.minutes(Some(Split::Test)),
             song_level: false,
+            beat_tracker: corpus.manifest.beat_tracker,
         })
     }
 
@@ -420,6 +425,20 @@ mod tests {
             assert_eq!(a[MUSIC_DIMS], w.level[t]);
         }
         assert!(p.clone().for_music_dims(30).is_err());
+        // The corpus's beat tracker travels into the model, and models from before the field
+        // were trained on librosa's beats.
+        assert_eq!(p.beat_tracker, BeatSource::Librosa);
+        let mut learned = c.clone();
+        learned.manifest.beat_tracker = BeatSource::Learned;
+        let fitted = Preprocessing::fit(&learned).unwrap();
+        assert_eq!(fitted.beat_tracker, BeatSource::Learned);
+        let json = fitted.to_json();
+        assert_eq!(json["beat_tracker"], "learned");
+        assert_eq!(Preprocessing::from_json(&json).unwrap(), fitted);
+        let mut old = json;
+        old.as_object_mut().unwrap().remove("beat_tracker");
+        let old = Preprocessing::from_json(&old).unwrap();
+        assert_eq!(old.beat_tracker, BeatSource::Librosa);
         // A model must be as wide as its preprocessing's input.
         assert!(heard.check_music_dims(MUSIC_DIMS_WITH_LEVEL).is_ok());
         let err = heard.check_music_dims(MUSIC_DIMS).unwrap_err().to_string();

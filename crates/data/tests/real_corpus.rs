@@ -261,3 +261,82 @@ fn music_predicts_the_dance_energy_of_held_out_songs() {
         t.groove_shuffled
     );
 }
+
+/// `StyleRule::Music` on real songs: every song gets a pool, the training songs are dealt out
+/// evenly, and the pools go by the music: the songs given the calmest pool (slowest moves)
+/// drive less (tempo and brightness, standardised over the songs) than those given the
+/// liveliest.
+#[test]
+fn the_music_picks_each_songs_move_pool() {
+    use choreo_data::build::{StyleRule, default_pools, pool_energy};
+    use choreo_data::graph::{ClipInput, LibraryParams, MoveLibrary};
+    let dir = tempfile::tempdir().unwrap();
+    let sources = sources();
+    let cfg = BuildConfig {
+        seed: 11,
+        max_song_seconds: Some(45.0),
+        cache_dir: Some(dir.path().join("cache")),
+        styles: StyleRule::Music,
+        ..BuildConfig::default()
+    };
+    let corpus = build(&sources, &cfg, &mut |_| {}).unwrap();
+    let songs = &corpus.manifest.songs;
+    assert_eq!(songs.len(), 7);
+    let mut train_counts: HashMap<&str, usize> = HashMap::new();
+    for s in songs.iter().filter(|s| s.split == Split::Train) {
+        *train_counts.entry(s.style.as_str()).or_default() += 1;
+    }
+    let counts: Vec<usize> = train_counts.values().copied().collect();
+    let (lo, hi) = (counts.iter().min(), counts.iter().max());
+    assert!(
+        counts.len() == 3 && hi.zip(lo).is_some_and(|(h, l)| h - l <= 1),
+        "{train_counts:?}"
+    );
+    // The pools by the mean speed of their moves, as the builder ranks them.
+    let clips: Vec<ClipInput> = sources
+        .clips
+        .iter()
+        .map(|c| ClipInput {
+            name: c.name(),
+            style: String::new(),
+            motion: load_clip(&c.path).unwrap(),
+        })
+        .collect();
+    let library = MoveLibrary::new(&clips, &LibraryParams::default()).unwrap();
+    let mut pools = default_pools();
+    pools.sort_by(|a, b| pool_energy(&library, a).total_cmp(&pool_energy(&library, b)));
+    // Each song's drive from its windows' music: standardised log tempo plus MFCC 1.
+    let drive: Vec<(String, f64, f64)> = songs
+        .iter()
+        .map(|s| {
+            let (sum, n) = corpus
+                .windows(Split::Train)
+                .chain(corpus.windows(Split::Test))
+                .filter(|w| w.song == s.name)
+                .flat_map(|w| w.mfcc.iter())
+                .fold((0.0, 0usize), |(a, n), m| (a + f64::from(m[1]), n + 1));
+            (s.style.clone(), s.tempo_bpm.log2(), sum / n.max(1) as f64)
+        })
+        .collect();
+    let z = |pick: &dyn Fn(&(String, f64, f64)) -> f64| -> Vec<f64> {
+        let v: Vec<f64> = drive.iter().map(pick).collect();
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
+        v.iter().map(|x| (x - m) / sd.max(1e-9)).collect()
+    };
+    let (tempo, bright) = (z(&|d| d.1), z(&|d| d.2));
+    let mean_drive = |style: &str| {
+        let d: Vec<f64> = (0..drive.len())
+            .filter(|&i| drive[i].0 == style)
+            .map(|i| (tempo[i] + bright[i]) / 2.0)
+            .collect();
+        d.iter().sum::<f64>() / d.len().max(1) as f64
+    };
+    let (calm, lively) = (&pools[0].name, &pools[2].name);
+    assert!(
+        mean_drive(calm) < mean_drive(lively),
+        "{calm} {:.2} vs {lively} {:.2}",
+        mean_drive(calm),
+        mean_drive(lively)
+    );
+}

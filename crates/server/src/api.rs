@@ -652,12 +652,7 @@ fn analyse_song(
         .map_err(|e| format!("storing the song: {e}"))?;
     let path = file.into_temp_path();
     dancer
-        .analyze_with(
-            &path,
-            choreo_audio::BeatTracker::Librosa,
-            seconds,
-            &mut |_| {},
-        )
+        .analyze_with(&path, dancer.beat_tracker(), seconds, &mut |_| {})
         .map(|a| std::sync::Arc::new(a.features))
         .map_err(|e| crate::error::upload_error(&e, &path))
 }

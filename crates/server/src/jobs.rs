@@ -11,7 +11,6 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use choreo::Dancer;
-use choreo_audio::BeatTracker;
 use serde::Serialize;
 
 use crate::Limits;
@@ -290,7 +289,7 @@ impl Shared {
         let analysis = dancer
             .analyze_with(
                 song,
-                BeatTracker::Librosa,
+                dancer.beat_tracker(),
                 spec.analysed_seconds(),
                 &mut |f| {
                     live.permille.store((f * 200.0) as u32, Ordering::Relaxed);
