@@ -17,7 +17,7 @@ use choreo_eval::shuffled_partner;
 use choreo_model::{GenerateRequest, Precision, PrecisionPolicy};
 use choreo_train::classifier::ClassifierConfig;
 
-use crate::style::{StyleSource, style_embedder};
+use crate::style::{StyleEmbedder, StyleSource, style_embedder, style_following};
 use crate::{BoneOptions, ChoreoError, Dancer, ModelSource, PathMode, sequences};
 
 /// What to evaluate and how.
@@ -166,7 +166,17 @@ pub fn evaluate(
 
     let t_eval = Instant::now();
     let total = ground_truth.len() + generated.len();
-    let embedder = embedder.as_ref().map(|e| e as &dyn Embedder);
+    let style_of = |samples: &[Sample]| -> Result<Option<f64>, ChoreoError> {
+        let Some(e) = embedder.as_ref() else {
+            return Ok(None);
+        };
+        following_of(e, samples, &windows)
+    };
+    let mut style_runs = Vec::new();
+    let style_truth = style_of(&ground_truth)?;
+    style_runs.extend(style_of(&generated)?);
+    let embedder_ref = embedder.as_ref();
+    let embedder = embedder_ref.map(|e| e as &dyn Embedder);
     let mut scoring = |stage, done, _| match stage {
         Stage::Motions => progress(EvalProgress::Scoring(done, total)),
         Stage::Classifier => progress(EvalProgress::StyleFeatures),
@@ -190,6 +200,9 @@ pub fn evaluate(
                 ..opts.clone()
             };
             let generated = generate_all(&other, &dancer, &windows, progress)?;
+            if let Some(e) = embedder_ref {
+                style_runs.extend(following_of(e, &generated, &windows)?);
+            }
             let mut done = 0;
             rows.push(reference.model_row(
                 &generated,
@@ -208,8 +221,41 @@ pub fn evaluate(
     if opts.music_gain {
         report.music_gain = music_gain(&dancer, &windows)?;
     }
+    if let (Some(truth), Some(e), false) = (style_truth, embedder_ref, style_runs.is_empty()) {
+        let n = style_runs.len() as f64;
+        let mean = style_runs.iter().sum::<f64>() / n;
+        let sd = (style_runs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+        notes.push(format!(
+            "style following (the classifier's top-1 against the style the corpus gave each \
+             window, over its {}-frame windows): model {mean:.3} ± {sd:.3} over {} run(s), \
+             ground truth {truth:.3}",
+            e.classifier.window(),
+            style_runs.len()
+        ));
+    }
     report.notes = notes;
     Ok(report)
+}
+
+/// [`style_following`] of samples keyed `song#index` against their windows' styles.
+fn following_of(
+    embedder: &StyleEmbedder,
+    samples: &[Sample],
+    windows: &[&Window],
+) -> Result<Option<f64>, ChoreoError> {
+    let mut dances = Vec::new();
+    let mut labels = Vec::new();
+    for s in samples {
+        let index = s
+            .key
+            .rsplit_once('#')
+            .and_then(|(_, i)| i.parse::<usize>().ok());
+        if let Some(w) = index.and_then(|i| windows.get(i)) {
+            dances.push(&s.motion);
+            labels.push(w.style.as_str());
+        }
+    }
+    style_following(embedder, &dances, &labels)
 }
 
 /// The split as `choreo eval --split` names it.

@@ -167,3 +167,25 @@ pub fn style_embedder(
         StyleSource::Trained { windows },
     ))
 }
+
+/// Style following: the share of the classifier's windows over `dances` that it gives the style
+/// the corpus chose for each dance's own window (`labels`, one per dance). When the corpus
+/// picks the style from the music, a dance that follows its music scores near the classifier's
+/// accuracy and one that hears other music lower. `None` without a label the classifier knows.
+pub fn style_following(
+    embedder: &StyleEmbedder,
+    dances: &[&Motion],
+    labels: &[&str],
+) -> Result<Option<f64>, ChoreoError> {
+    let classes = embedder.classifier.classes();
+    let mut seqs = Vec::new();
+    for (m, style) in dances.iter().zip(labels) {
+        if let Some(label) = classes.iter().position(|c| c == style) {
+            seqs.push(labeled(m, label)?);
+        }
+    }
+    if seqs.is_empty() {
+        return Ok(None);
+    }
+    Ok(Some(embedder.classifier.accuracy(&seqs)?.top1))
+}
