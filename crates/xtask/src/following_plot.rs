@@ -2,7 +2,9 @@
 //! the music's loudness. One song is danced twice by the same model and seeds: hearing its own
 //! music, and hearing another song's (the shuffled-music control). The SVG plots the song's
 //! loudness envelope over the dance-energy envelope (mean joint speed) of both, each smoothed
-//! like the energy-following metric (2 s FWHM), with their Pearson r against the song.
+//! like the energy-following metric (2 s FWHM), with the Pearson r of each dance against both
+//! songs' loudness: a dance that follows what it hears correlates more with the loudness it
+//! heard than with the other one, even when the two songs rise and fall alike.
 
 use std::path::PathBuf;
 
@@ -76,28 +78,31 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // The dance starts from a calm real seed pose and takes a few seconds to reach its level,
     // which a quiet intro rewards whatever the model hears: r is also given past that start.
     let settled = ((SETTLE_SECONDS * fps) as usize).min(loud_own.len() / 2);
-    let r = |energy: &[f64]| {
+    // r[dance][loudness]: [whole song, past the settling time], dance 0 heard the song.
+    let r = |energy: &[f64], loud: &[f64]| {
         [
-            pearson(energy, &loud_own),
-            pearson(&energy[settled..], &loud_own[settled..]),
+            pearson(energy, loud),
+            pearson(&energy[settled..], &loud[settled..]),
         ]
     };
-    let (r_own, r_other) = (r(&heard_own), r(&heard_other));
-    println!(
-        "energy vs {} loudness: r = {:.3} hearing it, {:.3} hearing {}; after {SETTLE_SECONDS} s: {:.3} and {:.3}",
-        name(&args.song),
-        r_own[0],
-        r_other[0],
-        name(&args.shuffled),
-        r_own[1],
-        r_other[1],
-    );
+    let r = [
+        [r(&heard_own, &loud_own), r(&heard_own, &loud_other)],
+        [r(&heard_other, &loud_own), r(&heard_other, &loud_other)],
+    ];
+    let (own, other) = (name(&args.song), name(&args.shuffled));
+    for (dance, heard) in [(0, &own), (1, &other)] {
+        println!(
+            "hearing {heard}: r = {:.3} with the loudness of {own}, {:.3} with that of {other}; \
+             after {SETTLE_SECONDS} s: {:.3} and {:.3}",
+            r[dance][0][0], r[dance][1][0], r[dance][0][1], r[dance][1][1],
+        );
+    }
     draw(
         &args,
         fps,
         [&loud_own, &loud_other],
         [&heard_own, &heard_other],
-        [r_own, r_other],
+        r,
     )
     .with_context(|| format!("drawing {}", args.out.display()))
 }
@@ -115,7 +120,7 @@ fn draw(
     fps: f64,
     loud: [&Vec<f64>; 2],
     energy: [&Vec<f64>; 2],
-    r: [[f64; 2]; 2],
+    r: [[[f64; 2]; 2]; 2],
 ) -> anyhow::Result<()> {
     let root = SVGBackend::new(&args.out, (900, 560)).into_drawing_area();
     root.fill(&WHITE)?;
@@ -193,15 +198,17 @@ fn draw(
     chart
         .draw_series(LineSeries::new(series(energy[0]), blue.stroke_width(2)))?
         .label(format!(
-            "hearing {own}: r = {:.2} with the loudness of {own} ({:.2} after {SETTLE_SECONDS} s)",
-            r[0][0], r[0][1]
+            "hearing {own}: r = {:.2} with its loudness, {:.2} with {other}'s \
+             (after {SETTLE_SECONDS} s: {:.2}, {:.2})",
+            r[0][0][0], r[0][1][0], r[0][0][1], r[0][1][1]
         ))
         .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], blue.stroke_width(2)));
     chart
         .draw_series(LineSeries::new(series(energy[1]), red.stroke_width(2)))?
         .label(format!(
-            "hearing {other}: r = {:.2} with the loudness of {own} ({:.2} after {SETTLE_SECONDS} s)",
-            r[1][0], r[1][1]
+            "hearing {other}: r = {:.2} with its loudness, {:.2} with {own}'s \
+             (after {SETTLE_SECONDS} s: {:.2}, {:.2})",
+            r[1][1][0], r[1][0][0], r[1][1][1], r[1][0][1]
         ))
         .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], red.stroke_width(2)));
     chart
