@@ -4,7 +4,8 @@
 //! rotation, limbs lost their twist, feet got toes, every format was written from one rigid
 //! skeleton and its pelvis became rigid, when the default model became one that listens,
 //! when it began to hear the song-level loudness and to be sampled with music guidance 3, and
-//! when it learned the hits that land on the beat;
+//! when it learned the hits that land on the beat, and when it and `generate` moved to the
+//! learned tracker's beats;
 //! VRMA and VMD pinned when they were added), with `--path fixed` since the root path became
 //! anchored on the feet; the defaults, `--precision auto` and the anchored path, are pinned too. A
 //! refactor that changes a single sample, a float's last bit or the file layout fails here.
@@ -24,27 +25,27 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "dance.bvh",
         &["--precision", "f32", "--path", "fixed"],
-        &["f6a2c6ad40376f47dcd6ccf4b70c1215e5497bdb0f9fab5fa3ff3cadad973549"],
+        &["b0d9b2a89d654fa0c22628157e5d25fe23efa073bfe2089c54e857d05295b4c7"],
     ),
     (
         "dance.npz",
         &["--precision", "f32", "--path", "fixed"],
-        &["b1ada2239876d699843bd84575a3f6279787e7a7f80fb3945ecb3e387b6d7651"],
+        &["7292a77f7d4bc87adfeb48e2ea8b854a4906a67f20a1521efcf522c559ab7a01"],
     ),
     (
         "dance.json",
         &["--precision", "f32", "--path", "fixed"],
-        &["2de21e5457207c49838154b5419ce6788b21f19cc35194ce7a2ec44f423f15d5"],
+        &["858a904d48c67621b34ffcb92c6a4f8ad8b034434ccb3668284984f842294e59"],
     ),
     (
         "dance.vrma",
         &["--precision", "f32", "--path", "fixed"],
-        &["59b63a1b4915bbe40d6bb067c4ecfbdd1f33c7eb0a6fee680cdb0bb23609f568"],
+        &["3e4202c5e09414d451c06066863ea8bbe071267a2e13f0705eb6202190e09d9f"],
     ),
     (
         "dance.vmd",
         &["--precision", "f32", "--path", "fixed"],
-        &["0d9d53a83b58707cc75b6d206162e6967317f696db7a01d1aecc942c622d6170"],
+        &["a2dd389a306a081cf83467b3d4b770ee067436287165497ed5dbeca0fa49d87d"],
     ),
     (
         "crowd.bvh",
@@ -59,8 +60,8 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
             "fixed",
         ],
         &[
-            "a197269ec75d570ad088adcbb92c2f9ecf5229bf43d9ea10dd92ba9566af30aa",
-            "79e3ff609a98ef192e6582b4bee6b7a352d8c0cf65b87a70ce6159dd682ddb81",
+            "f71277718bb27f5bc2a1d766e64a45887653f1d0a6c1df8f40d8754546c72225",
+            "e67c777e2312a10443ce86321d3106362b9b526c1317f336d1e28987d52d730b",
         ],
     ),
     // `--precision auto`, which on this tier samples in int8 (the AVX2 kernels), pinned when
@@ -68,14 +69,14 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "int8.bvh",
         &["--precision", "int8", "--path", "fixed"],
-        &["19d38904e9edfc79e11dff3d1401dfaed5665ad06e42bdc78b5e02555afec0a1"],
+        &["685aa2df9a012962f633387d1e946fd4bff6d2ddd5bd3171d4b8ef2eb03dd63c"],
     ),
     (
         "fixed-crowd.bvh",
         &["--dancers", "2", "--seconds", "10", "--path", "fixed"],
         &[
-            "2edef6779d7db40cde5647ecced0d0ad5827390ac642569c16955f1035786c1a",
-            "80e2485d26e12c9fd78f83c92fa1d4209f2f610fb4513cc676d6c245bad530a5",
+            "36a14eaa46539ef69302e44d89f2e69ae3297c99466b8802f2c73147c1dbdfd1",
+            "42a9d5b875324c4c7ccb3e6648ebe23e34107de68415abe59b6848e5c5c70d1d",
         ],
     ),
     // What users get: auto precision and the root path anchored on the planted feet, pinned
@@ -83,19 +84,19 @@ const PINS: &[(&str, &[&str], &[&str])] = &[
     (
         "auto.bvh",
         &[],
-        &["1cec83585333cd05b128ea805cc075b97abd912b8edac0b9761218a36776d728"],
+        &["37730dac8ab9ef0700c2d6f874a06845bf0affefab8a37b6fbe8daa54a505723"],
     ),
     (
         "anchored.npz",
         &["--precision", "f32"],
-        &["4eef4635353b780b854cdfcb69cadd7392dcbc4a3344701626a5be2f4ea4843e"],
+        &["2dfc1f43d06aefa7a407f1facb34430fa7e04b878ae1093b67b11a2c11fcdb72"],
     ),
     (
         "auto-crowd.bvh",
         &["--dancers", "2", "--seconds", "10"],
         &[
-            "bef200faf623354c033b50f71554c85bc43c9c709416b0e085db5cb5981d6738",
-            "92fdf76ff82120d303b757a8f295f62655eee53f81e273de33d6b1a76c04d6e4",
+            "2efde5a8c862ac65c983fc5a242c1af6c0b64ebc60cff0a4ce6a19887102f356",
+            "d7e736ae235594d4dc2f421ad03836cf83543257424c343aa66db2dfc8a55f63",
         ],
     ),
 ];
