@@ -346,17 +346,8 @@ pub fn build(
     let total = sources.songs.len();
     for (i, song) in sources.songs.iter().enumerate() {
         let name = names[i].0.clone();
-        let skip = |reason: String, skipped: &mut Vec<SkippedSong>| {
-            let event = BuildEvent::SongSkipped {
-                name: name.clone(),
-                reason: reason.clone(),
-            };
-            skipped.push(SkippedSong {
-                song: name.clone(),
-                reason,
-            });
-            event
-        };
+        let skip =
+            |reason: String, skipped: &mut Vec<SkippedSong>| skip_song(&name, reason, skipped);
         let analysed = match analyze(&song.source, cfg.cache_dir.as_deref(), cfg.beats) {
             Ok(a) => a,
             Err(e) => {
@@ -416,17 +407,8 @@ pub fn build(
     for ((i, music, cached, _), style) in analysed_songs.into_iter().zip(styles) {
         let name = names[i].0.clone();
         let song = &sources.songs[i];
-        let skip = |reason: String, skipped: &mut Vec<SkippedSong>| {
-            let event = BuildEvent::SongSkipped {
-                name: name.clone(),
-                reason: reason.clone(),
-            };
-            skipped.push(SkippedSong {
-                song: name.clone(),
-                reason,
-            });
-            event
-        };
+        let skip =
+            |reason: String, skipped: &mut Vec<SkippedSong>| skip_song(&name, reason, skipped);
         let Some(pool) = cfg.pools.iter().find(|p| p.name == style) else {
             continue;
         };
@@ -566,6 +548,18 @@ pub fn tile_if_cyclic(motion: &Motion, min_seconds: f64) -> Result<Motion, DataE
         motion.skeleton().clone(),
         positions,
     )?)
+}
+
+/// Records that `name` was left out and why; the event to report.
+fn skip_song(name: &str, reason: String, skipped: &mut Vec<SkippedSong>) -> BuildEvent {
+    skipped.push(SkippedSong {
+        song: name.to_string(),
+        reason: reason.clone(),
+    });
+    BuildEvent::SongSkipped {
+        name: name.to_string(),
+        reason,
+    }
 }
 
 /// Mean joint speed (m/s) of the moves `pool` may use: how lively its dancing is.
