@@ -166,12 +166,7 @@ async fn an_uploaded_song_is_danced_and_each_dancer_comes_back_as_the_library_ma
     // The same dance made by the library directly.
     let dancer = dancer();
     let song = dancer
-        .analyze_with(
-            &song_path(),
-            choreo_audio::BeatTracker::Librosa,
-            Some(4.0),
-            &mut |_| {},
-        )
+        .analyze_with(&song_path(), dancer.beat_tracker(), Some(4.0), &mut |_| {})
         .unwrap();
     let opts = DanceOptions {
         dancers: 2,

@@ -35,12 +35,7 @@ fn analysed(seconds: f64) -> (Dancer, choreo_audio::SongFeatures) {
     let dancer = Dancer::load(&ModelSource::Default, Precision::F32).unwrap();
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../assets/sample-song.flac");
     let analysis = dancer
-        .analyze_with(
-            &path,
-            choreo_audio::BeatTracker::Librosa,
-            Some(seconds),
-            &mut |_| {},
-        )
+        .analyze_with(&path, dancer.beat_tracker(), Some(seconds), &mut |_| {})
         .unwrap();
     (dancer, analysis.features)
 }
