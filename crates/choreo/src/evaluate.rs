@@ -19,6 +19,7 @@ use choreo_train::classifier::ClassifierConfig;
 
 use crate::style::{StyleEmbedder, StyleSource, style_embedder, style_following};
 use crate::{BoneOptions, ChoreoError, Dancer, ModelSource, PathMode, sequences};
+use choreo_eval::structure_following::structure_following;
 
 /// What to evaluate and how.
 #[derive(Clone, Debug)]
@@ -175,6 +176,8 @@ pub fn evaluate(
     let mut style_runs = Vec::new();
     let style_truth = style_of(&ground_truth)?;
     style_runs.extend(style_of(&generated)?);
+    let structure_truth = structure_of(&ground_truth, &windows)?;
+    let mut structure_runs = vec![structure_of(&generated, &windows)?];
     let embedder_ref = embedder.as_ref();
     let embedder = embedder_ref.map(|e| e as &dyn Embedder);
     let mut scoring = |stage, done, _| match stage {
@@ -203,6 +206,7 @@ pub fn evaluate(
             if let Some(e) = embedder_ref {
                 style_runs.extend(following_of(e, &generated, &windows)?);
             }
+            structure_runs.push(structure_of(&generated, &windows)?);
             let mut done = 0;
             rows.push(reference.model_row(
                 &generated,
@@ -221,10 +225,15 @@ pub fn evaluate(
     if opts.music_gain {
         report.music_gain = music_gain(&dancer, &windows)?;
     }
+    let (mean, sd) = mean_sd(&structure_runs);
+    notes.push(format!(
+        "structure following (where a window's music repeats an earlier bar's, does the dance \
+         repeat its moves: r over bar pairs 4 or more bars apart, scored against each window's \
+         own music): model {mean:.3} ± {sd:.3} over {} run(s), ground truth {structure_truth:.3}",
+        structure_runs.len()
+    ));
     if let (Some(truth), Some(e), false) = (style_truth, embedder_ref, style_runs.is_empty()) {
-        let n = style_runs.len() as f64;
-        let mean = style_runs.iter().sum::<f64>() / n;
-        let sd = (style_runs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+        let (mean, sd) = mean_sd(&style_runs);
         notes.push(format!(
             "style following (the classifier's top-1 against the style the corpus gave each \
              window, over its {}-frame windows): model {mean:.3} ± {sd:.3} over {} run(s), \
@@ -237,6 +246,45 @@ pub fn evaluate(
     Ok(report)
 }
 
+/// The window a sample keyed `song#index` was made for.
+fn window_of<'a>(sample: &Sample, windows: &[&'a Window]) -> Option<(usize, &'a Window)> {
+    let (_, index) = sample.key.rsplit_once('#')?;
+    let index = index.parse::<usize>().ok()?;
+    Some((index, windows.get(index)?))
+}
+
+/// Mean and population standard deviation.
+fn mean_sd(x: &[f64]) -> (f64, f64) {
+    let n = x.len().max(1) as f64;
+    let mean = x.iter().sum::<f64>() / n;
+    let sd = (x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
+    (mean, sd)
+}
+
+/// Mean structure following of samples keyed `song#index`, each against its own window's music
+/// and bars, whatever it heard (as BAS is scored).
+fn structure_of(samples: &[Sample], windows: &[&Window]) -> Result<f64, ChoreoError> {
+    let mut total = 0.0;
+    let mut n = 0usize;
+    for s in samples {
+        let Some((index, w)) = window_of(s, windows) else {
+            continue;
+        };
+        let beats: Vec<usize> = (0..w.num_frames()).filter(|&f| w.beats[f]).collect();
+        let music: Vec<f32> = w.mfcc.iter().flatten().copied().collect();
+        total += structure_following(&s.motion, &beats, &music, choreo_data::prep::MUSIC_DIMS)
+            .map_err(|source| {
+                ChoreoError::Data(choreo_data::DataError::Metric {
+                    window: index,
+                    song: w.song.clone(),
+                    source,
+                })
+            })?;
+        n += 1;
+    }
+    Ok(total / n.max(1) as f64)
+}
+
 /// [`style_following`] of samples keyed `song#index` against their windows' styles.
 fn following_of(
     embedder: &StyleEmbedder,
@@ -246,11 +294,7 @@ fn following_of(
     let mut dances = Vec::new();
     let mut labels = Vec::new();
     for s in samples {
-        let index = s
-            .key
-            .rsplit_once('#')
-            .and_then(|(_, i)| i.parse::<usize>().ok());
-        if let Some(w) = index.and_then(|i| windows.get(i)) {
+        if let Some((_, w)) = window_of(s, windows) {
             dances.push(&s.motion);
             labels.push(w.style.as_str());
         }

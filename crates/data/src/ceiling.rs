@@ -6,7 +6,8 @@
 //!   and the music's loudness envelopes, loudness = MFCC 0), with the window's own music and
 //!   with the music of its [`shuffled partner`](shuffled_partner) in the same split;
 //! - **groove alignment** per window (pelvis lows on the beat), with its own beats and its
-//!   partner's;
+//!   partner's; and **structure following** (where the music repeats, the moves repeat), with
+//!   its own music and its partner's;
 //! - **a held-out classifier** from bar-level music features (loudness, its change since the
 //!   previous bar, the broad timbre MFCC 1-2, all relative to the window; beat interval) to the energy
 //!   class the choreography chose
@@ -25,6 +26,7 @@ use std::fmt;
 
 use choreo_eval::music_following::{energy_following_of, groove_alignment, speed_envelope};
 use choreo_eval::shuffled_partner;
+use choreo_eval::structure_following::structure_following;
 
 use crate::next_frame_probe::{self, NextFrameProbe};
 use crate::speed_minima::mean_speed;
@@ -35,6 +37,8 @@ const BEATS_PER_BAR: usize = 4;
 /// MFCCs a bar's features hold: 0 (loudness) and 1-2 (broad spectral shape). More timbre
 /// dimensions only add noise to a nearest-centroid classifier on a few hundred bars.
 const FEATURE_MFCCS: usize = 3;
+/// MFCC and delta values per corpus frame.
+const MFCC_DIMS: usize = 26;
 
 /// Energy following of one split: mean r with the windows' own music and with their
 /// partners' music.
@@ -50,6 +54,10 @@ pub struct Following {
     /// lows on the beat) with the window's own beats and with its partner's.
     pub groove_own: f64,
     pub groove_shuffled: f64,
+    /// Mean structure following ([`choreo_eval::structure_following`]: repeated music,
+    /// repeated moves) with the window's own music and with its partner's.
+    pub structure_own: f64,
+    pub structure_shuffled: f64,
 }
 
 /// The held-out classifier's result.
@@ -116,6 +124,8 @@ fn following(windows: &[&Window]) -> Result<Following, DataError> {
             shuffled: 0.0,
             groove_own: 0.0,
             groove_shuffled: 0.0,
+            structure_own: 0.0,
+            structure_shuffled: 0.0,
         });
     }
     let fps = crate::corpus::FPS;
@@ -132,6 +142,8 @@ fn following(windows: &[&Window]) -> Result<Following, DataError> {
         .collect::<Result<_, DataError>>()?;
     let (mut own, mut shuffled) = (0.0, 0.0);
     let (mut groove_own, mut groove_shuffled) = (0.0, 0.0);
+    let (mut structure_own, mut structure_shuffled) = (0.0, 0.0);
+    let flat = |w: &Window| -> Vec<f32> { w.mfcc.iter().flatten().copied().collect() };
     for (i, motion) in motions.iter().enumerate() {
         let speed = speed_envelope(motion);
         own += energy_following_of(&speed, &windows[i].loudness(), fps).map_err(invalid(i))?;
@@ -139,6 +151,15 @@ fn following(windows: &[&Window]) -> Result<Following, DataError> {
         shuffled += energy_following_of(&speed, &partner.loudness(), fps).map_err(invalid(i))?;
         groove_own += groove_alignment(motion, &windows[i].beat_times()).map_err(invalid(i))?;
         groove_shuffled += groove_alignment(motion, &partner.beat_times()).map_err(invalid(i))?;
+        // The bars are the dance's own (its moves were placed on them); the partner's music
+        // fills them.
+        let bars: Vec<usize> = (0..windows[i].num_frames())
+            .filter(|&f| windows[i].beats[f])
+            .collect();
+        structure_own +=
+            structure_following(motion, &bars, &flat(windows[i]), MFCC_DIMS).map_err(invalid(i))?;
+        structure_shuffled +=
+            structure_following(motion, &bars, &flat(partner), MFCC_DIMS).map_err(invalid(i))?;
     }
     let n_f = n as f64;
     Ok(Following {
@@ -147,6 +168,8 @@ fn following(windows: &[&Window]) -> Result<Following, DataError> {
         shuffled: shuffled / n_f,
         groove_own: groove_own / n_f,
         groove_shuffled: groove_shuffled / n_f,
+        structure_own: structure_own / n_f,
+        structure_shuffled: structure_shuffled / n_f,
     })
 }
 
@@ -351,6 +374,13 @@ impl fmt::Display for Ceiling {
                 s.groove_own,
                 s.groove_shuffled,
                 s.groove_own - s.groove_shuffled
+            )?;
+            writeln!(
+                f,
+                "structure following, {name}: {:.3} with own music, {:.3} with shuffled music (gap {:.3})",
+                s.structure_own,
+                s.structure_shuffled,
+                s.structure_own - s.structure_shuffled
             )?;
         }
         match &self.classifier {

@@ -7,6 +7,7 @@
 //! | motion beats, beat P/R/F (±2 frames) | [`motion_beats`] | Kim et al. 2003, paper §5.1.2 |
 //! | Beat Align Score, FACT and Bailando variants | [`bas`] | Li et al. 2021, Li et al. 2022 |
 //! | energy following, groove alignment (pelvis-height BAS) | [`music_following`] | (choreo: does the dance follow the music) |
+//! | structure following (repeated music, repeated moves) | [`structure_following`] | (choreo: does the dance follow the song's form) |
 //! | FID (careful matrix square root) | [`fid`] | Heusel et al. 2017 |
 //! | A-seq-D, I-seq-D, S-music-D, Div_k, Div_g | [`diversity`] | paper §5.1.3, AIST++ |
 //! | kinetic features (FID_k, Div_k) | [`kinetic`] | AIST++ / fairmotion |
@@ -65,6 +66,7 @@ mod oracle_tests;
 pub mod pfc;
 pub mod plausibility;
 pub mod report;
+pub mod structure_following;
 #[cfg(test)]
 mod testutil;
 
