@@ -92,6 +92,11 @@ pub struct BuildArgs {
     /// songs' traits), so the music says which moves a song gets.
     #[arg(long, value_enum, default_value_t = StylesArg::Shuffled)]
     styles: StylesArg,
+    /// Dance the song's structure: where a bar's music repeats an earlier section's (its
+    /// timbre and loudness, bar by bar), the moves that section had come back at the same
+    /// places. Needs the bars, so the learned tracker's beats.
+    #[arg(long)]
+    structure: bool,
 }
 
 /// How `choreo data build --styles` gives each song a pool.
@@ -145,6 +150,9 @@ fn build_cmd(args: BuildArgs) -> anyhow::Result<()> {
         ..BuildConfig::default()
     };
     cfg.choreo.intensity_weight_m = args.intensity_weight;
+    if args.structure {
+        cfg.choreo.echo_bonus_m = choreo_data::choreograph::ECHO_BONUS_M;
+    }
     if args.no_expression {
         cfg.expression = None;
     }

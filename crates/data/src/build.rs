@@ -421,6 +421,7 @@ pub fn build(
             beats: &music.beat_times,
             downbeats: &music.downbeat_times,
             loudness: &loudness,
+            mfcc: &music.mfcc,
         };
         let mut dance = match choreograph_to_music(
             &library,

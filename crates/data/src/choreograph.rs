@@ -60,7 +60,18 @@ pub struct ChoreoParams {
     /// temperature: moves fill bars the way a dancer counts them, and a poor join still loses
     /// to a good one). 0 ignores the bars.
     pub bar_penalty_m: f64,
+    /// Bonus, in metres of pose distance, for the move (and step) that started at the same
+    /// place of an earlier bar that this bar's music repeats ([`crate::song_structure`]), when
+    /// the bars and the MFCCs are known: a returning section gets its routine back. 0 (the
+    /// default) ignores the structure; [`ECHO_BONUS_M`] is what `choreo data build
+    /// --structure` uses.
+    pub echo_bonus_m: f64,
 }
+
+/// The echo bonus of `choreo data build --structure` (0.3 m, a full loudness mismatch): it has
+/// to outweigh a poorer join than the first time, since the move before differs. Half of it
+/// echoed only 38 % of a returning section's moves in the unit test, this all of them.
+pub const ECHO_BONUS_M: f64 = 0.3;
 
 impl Default for ChoreoParams {
     fn default() -> Self {
@@ -77,6 +88,7 @@ impl Default for ChoreoParams {
             intensity_weight_m: 0.3,
             loudness_smooth_seconds: LEVEL_SMOOTH_SECONDS,
             bar_penalty_m: 0.05,
+            echo_bonus_m: 0.0,
         }
     }
 }
@@ -106,6 +118,10 @@ pub struct Placement {
     /// The move's energy rank (0 slowest .. 1 fastest of the pool) after its warp.
     #[serde(default)]
     pub energy_rank: Option<f64>,
+    /// Whether the move repeats the one at the same place of an earlier section whose music
+    /// this bar repeats ([`ChoreoParams::echo_bonus_m`]).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub echo: bool,
 }
 
 /// The synthesised dance.
@@ -128,6 +144,8 @@ struct Fit {
     join: f64,
     /// When matched to the loudness.
     ranks: Option<Ranks>,
+    /// Whether it repeats an earlier section's move here.
+    echo: bool,
 }
 
 /// (music loudness rank, move energy rank), each in `[0, 1]`.
@@ -186,6 +204,9 @@ pub struct MusicCues<'a> {
     /// One loudness value per output frame at [`ChoreoParams::fps`], any monotone scale such
     /// as dB or MFCC 0; empty: timing only.
     pub loudness: &'a [f64],
+    /// The music's MFCCs per output frame, for the song's structure
+    /// ([`ChoreoParams::echo_bonus_m`]); empty: no structure.
+    pub mfcc: &'a [[f32; 26]],
 }
 
 /// Synthesises `duration` seconds of dance to the music `beats` (seconds) from moves of
@@ -233,6 +254,7 @@ pub fn choreograph_to_music(
             .map(|&t| music.downbeats.iter().any(|&d| (d - t).abs() < 1e-3))
             .collect()
     };
+    let echoes = Echoes::new(&grid, music, params);
     let pool: Vec<usize> = (0..library.moves.len())
         .filter(|&m| allowed(&library.variants[library.moves[m].variant]))
         .collect();
@@ -256,6 +278,8 @@ pub fn choreograph_to_music(
     let mut recent: Vec<usize> = Vec::new(); // variants of the latest moves, newest last
     let mut cursor = 0usize;
     let frame_of = |t: f64| ((t * fps).ceil().max(0.0) as usize).min(frames);
+    // The (move, step) that started at each half beat of the grid.
+    let mut started: Vec<Option<(usize, usize)>> = vec![None; grid.len()];
 
     while cursor + 1 < grid.len() && frame_of(grid[cursor]) < frames {
         let fits = feasible(
@@ -269,6 +293,7 @@ pub fn choreograph_to_music(
             &bar_lines,
             params,
         );
+        let fits = echoes.favour(fits, cursor, &started, params);
         let chosen = pick(&fits, params, rng);
         let Some(fit) = chosen else {
             // Hold the pose for one beat: nothing can be warped onto this stretch of beats.
@@ -292,6 +317,7 @@ pub fn choreograph_to_music(
                 join_cost_m: 0.0,
                 music_rank: None,
                 energy_rank: None,
+                echo: false,
             });
             end_pose = Some(pose);
             cursor = next;
@@ -345,7 +371,9 @@ pub fn choreograph_to_music(
             join_cost_m: fit.join,
             music_rank: fit.ranks.map(|r| r.0),
             energy_rank: fit.ranks.map(|r| r.1),
+            echo: fit.echo,
         });
+        started[cursor] = Some((fit.mv, fit.step));
         last_move = Some(fit.mv);
         recent.push(mv.variant);
         if recent.len() > params.memory {
@@ -370,6 +398,67 @@ pub fn choreograph_to_music(
         placements,
         placed_beats,
     })
+}
+
+/// Where on the grid a repeated bar's earlier twin lies, for [`ChoreoParams::echo_bonus_m`].
+struct Echoes {
+    /// For each half beat of the grid, the half beat at the same place of the bar its bar
+    /// repeats.
+    twin: Vec<Option<usize>>,
+}
+
+impl Echoes {
+    fn new(grid: &[f64], music: &MusicCues<'_>, params: &ChoreoParams) -> Self {
+        let mut twin = vec![None; grid.len()];
+        if params.echo_bonus_m <= 0.0 || music.mfcc.is_empty() || music.downbeats.is_empty() {
+            return Self { twin };
+        }
+        // Bars as half-beat spans of the grid, and as frame spans of the music.
+        let bar_starts: Vec<usize> = (0..grid.len())
+            .filter(|&g| music.downbeats.iter().any(|&d| (d - grid[g]).abs() < 1e-3))
+            .collect();
+        let frames: Vec<usize> = bar_starts
+            .iter()
+            .map(|&g| ((grid[g] * params.fps).round().max(0.0) as usize).min(music.mfcc.len()))
+            .collect();
+        let repeats = crate::song_structure::repeated_bars(music.mfcc, &frames);
+        for (b, repeat) in repeats.iter().enumerate() {
+            let Some(a) = *repeat else { continue };
+            let end = bar_starts.get(b + 1).copied().unwrap_or(grid.len());
+            let twin_end = bar_starts.get(a + 1).copied().unwrap_or(grid.len());
+            for (offset, slot) in twin[bar_starts[b]..end].iter_mut().enumerate() {
+                let t = bar_starts[a] + offset;
+                if t < twin_end {
+                    *slot = Some(t);
+                }
+            }
+        }
+        Self { twin }
+    }
+
+    /// `fits` with the move that started at the twin of `cursor`, if it fits here at the same
+    /// step, made [`ChoreoParams::echo_bonus_m`] cheaper.
+    fn favour(
+        &self,
+        mut fits: Vec<Fit>,
+        cursor: usize,
+        started: &[Option<(usize, usize)>],
+        params: &ChoreoParams,
+    ) -> Vec<Fit> {
+        let echo = self
+            .twin
+            .get(cursor)
+            .copied()
+            .flatten()
+            .and_then(|t| started.get(t).copied().flatten());
+        if let Some((mv, step)) = echo {
+            for f in fits.iter_mut().filter(|f| f.mv == mv && f.step == step) {
+                f.cost -= params.echo_bonus_m;
+                f.echo = true;
+            }
+        }
+        fits
+    }
 }
 
 /// Every (move, step) that fits the grid from `cursor` within the warp limits, with its cost.
@@ -434,6 +523,7 @@ fn feasible(
                 cost: join + cost + params.repeat_penalty_m * repeats,
                 join,
                 ranks,
+                echo: false,
             });
         }
     }
@@ -595,6 +685,75 @@ mod tests {
             loud / quiet > 1.15 * (l / q),
             "matched: quiet half {quiet:.3} m/s, loud half {loud:.3} m/s; timing only: {q:.3}, {l:.3}"
         );
+    }
+
+    /// A song in the form A B A B C (four bars each): with the structure known, the second
+    /// A and B are danced with the moves the first ones had, at the same places; without it
+    /// they get new moves.
+    #[test]
+    fn a_returning_section_gets_its_moves_back() {
+        let lib = library();
+        let (bpm, fps) = (110.0, 24.0);
+        let bar_s = 4.0 * 60.0 / bpm;
+        let duration = 20.0 * bar_s;
+        let beats = song(bpm, 0.0, duration);
+        let downbeats: Vec<f64> = beats.iter().copied().step_by(4).collect();
+        let frames = (duration * fps).round() as usize;
+        let section = |f: usize| {
+            let s = (f as f64 / fps / (4.0 * bar_s)) as usize;
+            [0, 1, 0, 1, 2][s.min(4)]
+        };
+        let mfcc: Vec<[f32; 26]> = (0..frames)
+            .map(|f| {
+                let (s, bar) = (section(f), (f as f64 / fps / bar_s) as usize % 4);
+                std::array::from_fn(|k| {
+                    ((s as f32 + 1.0) * (k as f32 + 1.0) + bar as f32 * 1.7 * k as f32).sin() * 10.0
+                })
+            })
+            .collect();
+        let dance = |echo: f64| {
+            let params = ChoreoParams {
+                echo_bonus_m: echo,
+                ..ChoreoParams::default()
+            };
+            let cues = MusicCues {
+                beats: &beats,
+                downbeats: &downbeats,
+                mfcc: &mfcc,
+                ..MusicCues::default()
+            };
+            let mut rng = ChaCha8Rng::seed_from_u64(9);
+            choreograph_to_music(&lib, &|_| true, &cues, duration, &params, &mut rng).unwrap()
+        };
+        // Share of the moves starting in the second A B that the first A B has at the same
+        // place (8 bars earlier, within a frame).
+        let echoed = |d: &Choreography| {
+            let lag = 8.0 * bar_s * fps;
+            let (from, to) = ((8.0 * bar_s * fps) as usize, (16.0 * bar_s * fps) as usize);
+            let later: Vec<&Placement> = d
+                .placements
+                .iter()
+                .filter(|p| p.clip.is_some() && p.start_frame >= from && p.start_frame < to)
+                .collect();
+            let same = later
+                .iter()
+                .filter(|p| {
+                    d.placements.iter().any(|q| {
+                        q.clip == p.clip
+                            && q.mirrored == p.mirrored
+                            && q.step == p.step
+                            && (q.source_start_s - p.source_start_s).abs() < 1e-9
+                            && (q.start_frame as f64 + lag - p.start_frame as f64).abs() <= 1.0
+                    })
+                })
+                .count();
+            same as f64 / later.len().max(1) as f64
+        };
+        let (with, without) = (echoed(&dance(ECHO_BONUS_M)), echoed(&dance(0.0)));
+        eprintln!(
+            "moves echoing the first A B: {with:.2} with the structure, {without:.2} without"
+        );
+        assert!(with > 0.7 && without < 0.4, "{with} vs {without}");
     }
 
     /// With the bars known (a downbeat every 4 beats) moves stay inside a bar or fill whole

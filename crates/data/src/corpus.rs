@@ -530,6 +530,7 @@ mod tests {
                     join_cost_m: 0.0,
                     music_rank: None,
                     energy_rank: None,
+                    echo: false,
                 }],
                 placed_beats: vec![],
             },

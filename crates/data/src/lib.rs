@@ -52,6 +52,7 @@ pub mod next_frame_probe;
 pub mod prep;
 pub mod retime;
 pub mod song_cues;
+pub mod song_structure;
 pub mod speed_minima;
 pub mod split;
 pub mod style_match;

@@ -1,5 +1,5 @@
 //! A corpus at a glance: minutes of music-dance pairs per split, songs, windows, source clips
-//! and styles (what `choreo data build` and `choreo data info` print).
+//! styles and repeated sections (what `choreo data build` and `choreo data info` print).
 
 use std::fmt;
 
@@ -48,6 +48,15 @@ impl fmt::Display for CorpusSummary<'_> {
         for style in styles {
             let n = m.songs.iter().filter(|s| s.style == style).count();
             writeln!(f, "  style {style}: {n} songs")?;
+        }
+        let moves = || m.songs.iter().flat_map(|s| &s.placements);
+        let echoes = moves().filter(|p| p.echo).count();
+        if echoes > 0 {
+            writeln!(
+                f,
+                "structure: {echoes} of {} moves repeat an earlier section's",
+                moves().filter(|p| p.clip.is_some()).count()
+            )?;
         }
         Ok(())
     }
