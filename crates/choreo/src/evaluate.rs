@@ -203,9 +203,7 @@ pub fn evaluate(
                 ..opts.clone()
             };
             let generated = generate_all(&other, &dancer, &windows, progress)?;
-            if let Some(e) = embedder_ref {
-                style_runs.extend(following_of(e, &generated, &windows)?);
-            }
+            style_runs.extend(style_of(&generated)?);
             structure_runs.push(structure_of(&generated, &windows)?);
             let mut done = 0;
             rows.push(reference.model_row(
@@ -270,16 +268,13 @@ fn structure_of(samples: &[Sample], windows: &[&Window]) -> Result<f64, ChoreoEr
         let Some((index, w)) = window_of(s, windows) else {
             continue;
         };
-        let beats: Vec<usize> = (0..w.num_frames()).filter(|&f| w.beats[f]).collect();
-        let music: Vec<f32> = w.mfcc.iter().flatten().copied().collect();
-        total += structure_following(&s.motion, &beats, &music, choreo_data::prep::MUSIC_DIMS)
-            .map_err(|source| {
-                ChoreoError::Data(choreo_data::DataError::Metric {
-                    window: index,
-                    song: w.song.clone(),
-                    source,
-                })
-            })?;
+        total += structure_following(&s.motion, &w.beat_frames(), &w.mfcc).map_err(|source| {
+            ChoreoError::Data(choreo_data::DataError::Metric {
+                window: index,
+                song: w.song.clone(),
+                source,
+            })
+        })?;
         n += 1;
     }
     Ok(total / n.max(1) as f64)

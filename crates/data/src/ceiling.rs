@@ -37,8 +37,6 @@ const BEATS_PER_BAR: usize = 4;
 /// MFCCs a bar's features hold: 0 (loudness) and 1-2 (broad spectral shape). More timbre
 /// dimensions only add noise to a nearest-centroid classifier on a few hundred bars.
 const FEATURE_MFCCS: usize = 3;
-/// MFCC and delta values per corpus frame.
-const MFCC_DIMS: usize = 26;
 
 /// Energy following of one split: mean r with the windows' own music and with their
 /// partners' music.
@@ -143,7 +141,6 @@ fn following(windows: &[&Window]) -> Result<Following, DataError> {
     let (mut own, mut shuffled) = (0.0, 0.0);
     let (mut groove_own, mut groove_shuffled) = (0.0, 0.0);
     let (mut structure_own, mut structure_shuffled) = (0.0, 0.0);
-    let flat = |w: &Window| -> Vec<f32> { w.mfcc.iter().flatten().copied().collect() };
     for (i, motion) in motions.iter().enumerate() {
         let speed = speed_envelope(motion);
         own += energy_following_of(&speed, &windows[i].loudness(), fps).map_err(invalid(i))?;
@@ -153,13 +150,11 @@ fn following(windows: &[&Window]) -> Result<Following, DataError> {
         groove_shuffled += groove_alignment(motion, &partner.beat_times()).map_err(invalid(i))?;
         // The bars are the dance's own (its moves were placed on them); the partner's music
         // fills them.
-        let bars: Vec<usize> = (0..windows[i].num_frames())
-            .filter(|&f| windows[i].beats[f])
-            .collect();
+        let bars = windows[i].beat_frames();
         structure_own +=
-            structure_following(motion, &bars, &flat(windows[i]), MFCC_DIMS).map_err(invalid(i))?;
+            structure_following(motion, &bars, &windows[i].mfcc).map_err(invalid(i))?;
         structure_shuffled +=
-            structure_following(motion, &bars, &flat(partner), MFCC_DIMS).map_err(invalid(i))?;
+            structure_following(motion, &bars, &partner.mfcc).map_err(invalid(i))?;
     }
     let n_f = n as f64;
     Ok(Following {
@@ -187,7 +182,7 @@ fn bars(windows: &[&Window]) -> Result<Vec<Bar>, DataError> {
     let mut out = Vec::new();
     for w in windows {
         let speed = mean_speed(&w.motion()?);
-        let beats: Vec<usize> = (0..w.num_frames()).filter(|&f| w.beats[f]).collect();
+        let beats = w.beat_frames();
         let mut rows: Vec<(Vec<f64>, f64)> = Vec::new();
         for bar in beats.windows(BEATS_PER_BAR + 1).step_by(BEATS_PER_BAR) {
             let (a, b) = (bar[0], bar[BEATS_PER_BAR]);
@@ -252,7 +247,7 @@ fn classify(train: &[&Window], test: &[&Window]) -> Result<Option<BarClassifier>
 /// song's sound, not where a bar stands in it) and the log beat interval.
 fn style_features(w: &Window) -> Option<Vec<f64>> {
     let n = w.mfcc.len();
-    let beats: Vec<usize> = (0..w.num_frames()).filter(|&f| w.beats[f]).collect();
+    let beats = w.beat_frames();
     if n == 0 || beats.len() < 2 {
         return None;
     }

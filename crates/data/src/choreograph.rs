@@ -246,15 +246,21 @@ pub fn choreograph_to_music(
         return Err(song_err(format!("duration {duration} s is not positive")));
     }
     let grid = half_beat_grid(beats, duration).map_err(song_err)?;
-    // Which half beats of the grid start a bar (the grid keeps the beats it was given).
-    let bar_lines: Vec<bool> = if music.downbeats.is_empty() || params.bar_penalty_m <= 0.0 {
+    // Which half beats of the grid start a bar (the grid keeps the beats it was given); none
+    // when the bars are not known.
+    let on_bar_line: Vec<bool> = if music.downbeats.is_empty() {
         Vec::new()
     } else {
         grid.iter()
             .map(|&t| music.downbeats.iter().any(|&d| (d - t).abs() < 1e-3))
             .collect()
     };
-    let echoes = Echoes::new(&grid, music, params);
+    let bar_lines: &[bool] = if params.bar_penalty_m > 0.0 {
+        &on_bar_line
+    } else {
+        &[]
+    };
+    let echoes = Echoes::new(&grid, &on_bar_line, music, params);
     let pool: Vec<usize> = (0..library.moves.len())
         .filter(|&m| allowed(&library.variants[library.moves[m].variant]))
         .collect();
@@ -290,7 +296,7 @@ pub fn choreograph_to_music(
             last_move,
             &recent,
             intensity.as_ref(),
-            &bar_lines,
+            bar_lines,
             params,
         );
         let fits = echoes.favour(fits, cursor, &started, params);
@@ -408,15 +414,20 @@ struct Echoes {
 }
 
 impl Echoes {
-    fn new(grid: &[f64], music: &MusicCues<'_>, params: &ChoreoParams) -> Self {
+    /// `on_bar_line`: which half beats of `grid` start a bar (empty when the bars are not
+    /// known).
+    fn new(
+        grid: &[f64],
+        on_bar_line: &[bool],
+        music: &MusicCues<'_>,
+        params: &ChoreoParams,
+    ) -> Self {
         let mut twin = vec![None; grid.len()];
-        if params.echo_bonus_m <= 0.0 || music.mfcc.is_empty() || music.downbeats.is_empty() {
+        if params.echo_bonus_m <= 0.0 || music.mfcc.is_empty() {
             return Self { twin };
         }
         // Bars as half-beat spans of the grid, and as frame spans of the music.
-        let bar_starts: Vec<usize> = (0..grid.len())
-            .filter(|&g| music.downbeats.iter().any(|&d| (d - grid[g]).abs() < 1e-3))
-            .collect();
+        let bar_starts: Vec<usize> = (0..on_bar_line.len()).filter(|&g| on_bar_line[g]).collect();
         let frames: Vec<usize> = bar_starts
             .iter()
             .map(|&g| ((grid[g] * params.fps).round().max(0.0) as usize).min(music.mfcc.len()))

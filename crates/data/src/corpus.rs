@@ -76,13 +76,16 @@ impl Window {
         self.mfcc.iter().map(|m| m[0]).collect()
     }
 
+    /// Frames of the music beats of the window, from its first frame.
+    pub fn beat_frames(&self) -> Vec<usize> {
+        (0..self.num_frames()).filter(|&f| self.beats[f]).collect()
+    }
+
     /// Times (s) of the music beats of the window, from its first frame.
     pub fn beat_times(&self) -> Vec<f64> {
-        self.beats
-            .iter()
-            .enumerate()
-            .filter(|(_, b)| **b)
-            .map(|(f, _)| f as f64 / FPS)
+        self.beat_frames()
+            .into_iter()
+            .map(|f| f as f64 / FPS)
             .collect()
     }
 }

@@ -3,14 +3,15 @@
 //! back), as music-driven choreography does (Shiratori et al. 2006 segment the music by
 //! structure; ChoreoMaster 2021 keeps repeated music with repeated dance).
 //!
-//! Each bar (between two downbeats) is described by its mean MFCC 0-12, standardised over the
+//! Each bar (between two downbeats) is described as the evaluation's structure following does
+//! ([`choreo_eval::structure_following::bar_sound`]): its mean MFCC 0-12, standardised over the
 //! song's bars so the song's constant colour drops out. Bar `b` repeats bar `a` when `a` lies at
 //! least [`MIN_LAG_BARS`] bars earlier and the two agree (cosine similarity at least
 //! [`SIMILARITY`]) together with a neighbour pair (`a - 1, b - 1` or `a + 1, b + 1`), so one
 //! chance match of a single bar is not a section; of several such bars the most similar wins.
 
-/// MFCCs per bar feature: the loudness and the timbre envelope, not the fine detail.
-const COEFFICIENTS: usize = 13;
+use choreo_eval::structure_following::{bar_sound, cosine};
+
 /// Bars a repeat must lie behind the bar it repeats (a section, not the bar before).
 pub const MIN_LAG_BARS: usize = 4;
 /// Cosine similarity of standardised bar features above which two bars sound alike.
@@ -20,42 +21,16 @@ pub const SIMILARITY: f64 = 0.8;
 /// `mfcc`), the earlier bar it repeats, if any.
 pub fn repeated_bars(mfcc: &[[f32; 26]], bar_starts: &[usize]) -> Vec<Option<usize>> {
     let n = bar_starts.len();
-    let features: Vec<Option<[f64; COEFFICIENTS]>> = (0..n)
+    let bars: Vec<(usize, usize)> = (0..n)
         .map(|b| {
-            let start = bar_starts[b];
             let end = bar_starts.get(b + 1).copied().unwrap_or(mfcc.len());
-            let frames = mfcc.get(start..end.min(mfcc.len()))?;
-            if frames.is_empty() {
-                return None;
-            }
-            Some(std::array::from_fn(|k| {
-                frames.iter().map(|m| f64::from(m[k])).sum::<f64>() / frames.len() as f64
-            }))
+            (bar_starts[b], end)
         })
         .collect();
-    let known: Vec<&[f64; COEFFICIENTS]> = features.iter().flatten().collect();
-    if known.len() < 2 {
-        return vec![None; n];
-    }
-    let mut mean = [0.0; COEFFICIENTS];
-    let mut sd = [0.0; COEFFICIENTS];
-    for k in 0..COEFFICIENTS {
-        mean[k] = known.iter().map(|f| f[k]).sum::<f64>() / known.len() as f64;
-        let var = known.iter().map(|f| (f[k] - mean[k]).powi(2)).sum::<f64>() / known.len() as f64;
-        sd[k] = var.sqrt().max(1e-9);
-    }
-    let unit: Vec<Option<[f64; COEFFICIENTS]>> = features
-        .iter()
-        .map(|f| {
-            let f = f.as_ref()?;
-            let z: [f64; COEFFICIENTS] = std::array::from_fn(|k| (f[k] - mean[k]) / sd[k]);
-            let norm = z.iter().map(|v| v * v).sum::<f64>().sqrt();
-            (norm > 1e-9).then(|| std::array::from_fn(|k| z[k] / norm))
-        })
-        .collect();
+    // The evaluation's bar description, so the corpus repeats what its score compares.
+    let unit = bar_sound(mfcc, &bars);
     let sim = |a: usize, b: usize| -> Option<f64> {
-        let (x, y) = (unit.get(a)?.as_ref()?, unit.get(b)?.as_ref()?);
-        Some(x.iter().zip(y).map(|(p, q)| p * q).sum())
+        Some(cosine(unit.get(a)?.as_ref()?, unit.get(b)?.as_ref()?))
     };
     let alike = |a: usize, b: usize| sim(a, b).is_some_and(|s| s >= SIMILARITY);
     (0..n)
@@ -78,6 +53,7 @@ pub fn repeated_bars(mfcc: &[[f32; 26]], bar_starts: &[usize]) -> Vec<Option<usi
 #[cfg(test)]
 mod tests {
     use super::*;
+    use choreo_eval::structure_following::MUSIC_DIMS;
 
     /// A song of 8-frame bars whose sections follow `form` ('A', 'B', ...), each section 2 bars
     /// with its own two-bar timbre, plus a little noise.
@@ -92,7 +68,7 @@ mod tests {
                 for _ in 0..8 {
                     noise = (noise * 3.9 * (1.0 - noise)).clamp(0.01, 0.99);
                     let mut m = [0f32; 26];
-                    for (k, v) in m.iter_mut().enumerate().take(COEFFICIENTS) {
+                    for (k, v) in m.iter_mut().enumerate().take(MUSIC_DIMS) {
                         *v = ((s + 1.0) * (k as f32 + 1.0) + bar as f32 * 2.5 * k as f32).sin()
                             * 10.0
                             + noise;

@@ -7,8 +7,9 @@
 //!
 //! - bars: four beats each, from the music's beat frames (the first bar starts on the first
 //!   beat inside the dance);
-//! - music per bar: the mean of the first [`MUSIC_DIMS`] per-frame music features (choreo
-//!   passes MFCC 0-12), standardised over the dance's bars, compared by cosine similarity;
+//! - music per bar: [`bar_sound`], the mean of the first [`MUSIC_DIMS`] per-frame music
+//!   features (MFCC 0-12 for choreo), standardised over the dance's bars, compared by cosine
+//!   similarity;
 //! - motion per bar: the pose relative to the pelvis at [`POSE_SAMPLES`] evenly spaced frames of
 //!   the bar, turned so the hips of the bar's first frame face +z (a move danced facing another
 //!   way is the same move), compared by minus the RMS joint distance (metres);
@@ -32,19 +33,14 @@ pub const POSE_SAMPLES: usize = 8;
 pub const MIN_PAIRS: usize = 3;
 
 /// Structure following of `motion` (17-joint H36M) to its music: `beat_frames` (ascending
-/// motion frames) and `music` (`dims` features per motion frame, frame-major).
-pub fn structure_following(
+/// motion frames) and `music` (one row of features per motion frame; choreo passes MFCC + Δ).
+pub fn structure_following<R: AsRef<[f32]>>(
     motion: &Motion,
     beat_frames: &[usize],
-    music: &[f32],
-    dims: usize,
+    music: &[R],
 ) -> Result<f64, EvalError> {
     check_h36m(motion, "structure following", 1)?;
-    let used = dims.min(MUSIC_DIMS);
-    if used == 0 {
-        return Ok(0.0);
-    }
-    let frames = motion.num_frames().min(music.len() / dims);
+    let frames = motion.num_frames().min(music.len());
     let beats: Vec<usize> = beat_frames
         .iter()
         .copied()
@@ -59,22 +55,15 @@ pub fn structure_following(
     if bars.len() <= MIN_LAG_BARS {
         return Ok(0.0);
     }
-    let sound: Vec<Vec<f64>> = bars
-        .iter()
-        .map(|&(a, b)| {
-            (0..used)
-                .map(|k| {
-                    (a..b).map(|f| f64::from(music[f * dims + k])).sum::<f64>() / (b - a) as f64
-                })
-                .collect()
-        })
-        .collect();
-    let sound = unit_rows(standardised(sound));
+    let sound = bar_sound(music, &bars);
     let moves: Vec<Vec<f64>> = bars.iter().map(|&(a, b)| bar_poses(motion, a, b)).collect();
     let (mut music_sim, mut motion_sim) = (Vec::new(), Vec::new());
     for j in 0..bars.len() {
         for i in 0..j.saturating_sub(MIN_LAG_BARS - 1) {
-            music_sim.push(sound[i].iter().zip(&sound[j]).map(|(p, q)| p * q).sum());
+            music_sim.push(match (&sound[i], &sound[j]) {
+                (Some(x), Some(y)) => cosine(x, y),
+                _ => 0.0,
+            });
             let sq: f64 = moves[i]
                 .iter()
                 .zip(&moves[j])
@@ -89,32 +78,54 @@ pub fn structure_following(
     Ok(pearson(&music_sim, &motion_sim))
 }
 
-/// Each column standardised over the rows.
-fn standardised(mut rows: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
-    let n = rows.len() as f64;
-    let dims = rows.first().map_or(0, Vec::len);
-    for k in 0..dims {
-        let mean = rows.iter().map(|r| r[k]).sum::<f64>() / n;
-        let sd = (rows.iter().map(|r| (r[k] - mean).powi(2)).sum::<f64>() / n).sqrt();
-        for r in &mut rows {
-            r[k] = (r[k] - mean) / sd.max(1e-9);
-        }
-    }
-    rows
-}
-
-/// Each row scaled to length 1 (a zero row stays zero).
-fn unit_rows(rows: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
-    rows.into_iter()
-        .map(|r| {
-            let norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
-            if norm > 1e-12 {
-                r.iter().map(|v| v / norm).collect()
-            } else {
-                r
-            }
+/// Each bar's music, for comparing bars by [`cosine`]: the mean of the first [`MUSIC_DIMS`]
+/// features of the bar's frames `[a, b)`, standardised over the bars that have frames (so the
+/// song's constant colour drops out) and scaled to length 1. `None` for a bar without frames in
+/// `music`, or one that sits at the bars' mean in every feature.
+pub fn bar_sound<R: AsRef<[f32]>>(music: &[R], bars: &[(usize, usize)]) -> Vec<Option<Vec<f64>>> {
+    let means: Vec<Option<Vec<f64>>> = bars
+        .iter()
+        .map(|&(a, b)| {
+            let rows = music.get(a..b.min(music.len()))?;
+            let width = rows.first()?.as_ref().len().min(MUSIC_DIMS);
+            Some(
+                (0..width)
+                    .map(|k| {
+                        rows.iter()
+                            .map(|r| r.as_ref().get(k).map_or(0.0, |&v| f64::from(v)))
+                            .sum::<f64>()
+                            / rows.len() as f64
+                    })
+                    .collect(),
+            )
+        })
+        .collect();
+    let known: Vec<&Vec<f64>> = means.iter().flatten().collect();
+    let dims = known.iter().map(|m| m.len()).min().unwrap_or(0);
+    let n = known.len().max(1) as f64;
+    let mean: Vec<f64> = (0..dims)
+        .map(|k| known.iter().map(|m| m[k]).sum::<f64>() / n)
+        .collect();
+    let sd: Vec<f64> = (0..dims)
+        .map(|k| {
+            let var = known.iter().map(|m| (m[k] - mean[k]).powi(2)).sum::<f64>() / n;
+            var.sqrt().max(1e-9)
+        })
+        .collect();
+    means
+        .iter()
+        .map(|m| {
+            let m = m.as_ref()?;
+            let z: Vec<f64> = (0..dims).map(|k| (m[k] - mean[k]) / sd[k]).collect();
+            let norm = z.iter().map(|v| v * v).sum::<f64>().sqrt();
+            (norm > 1e-9).then(|| z.iter().map(|v| v / norm).collect())
         })
         .collect()
+}
+
+/// Cosine similarity of two unit vectors (their dot product).
+pub fn cosine(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(p, q)| p * q).sum()
 }
 
 /// The bar `[a, b)` as [`POSE_SAMPLES`] pelvis-relative poses facing +z, flattened.
@@ -152,7 +163,7 @@ mod tests {
 
     /// 12 bars of 8 frames (a beat every 2 frames); bar `k` plays section `form[k]`, whose
     /// music is its own 13-d colour and whose move is a wrist wave of its own speed.
-    fn dance(form: &[usize], music_form: &[usize]) -> (Motion, Vec<usize>, Vec<f32>) {
+    fn dance(form: &[usize], music_form: &[usize]) -> (Motion, Vec<usize>, Vec<[f32; MUSIC_DIMS]>) {
         let rest = rest_pose();
         let mut frames = Vec::new();
         let mut music = Vec::new();
@@ -166,7 +177,9 @@ mod tests {
                     pose = pose.map(|p| DVec3::new(-p.x, p.y, -p.z));
                 }
                 frames.push(pose);
-                music.extend((0..MUSIC_DIMS).map(|d| ((m + 1) as f32 * (d as f32 + 1.0)).sin()));
+                music.push(std::array::from_fn(|d| {
+                    ((m + 1) as f32 * (d as f32 + 1.0)).sin()
+                }));
             }
         }
         let beats = (0..form.len() * 4).map(|b| b * 2).collect();
@@ -177,12 +190,12 @@ mod tests {
     fn a_dance_that_repeats_with_its_music_scores_high_and_one_that_does_not_near_zero() {
         let form = [0, 1, 2, 0, 1, 2, 3, 0, 1, 2, 3, 0];
         let (m, beats, music) = dance(&form, &form);
-        let r = structure_following(&m, &beats, &music, MUSIC_DIMS).unwrap();
+        let r = structure_following(&m, &beats, &music).unwrap();
         assert!(r > 0.9, "{r}");
         // The same dance against music whose sections fall elsewhere.
         let other = [3, 3, 0, 1, 0, 2, 1, 3, 2, 0, 1, 1];
         let (_, _, shuffled) = dance(&form, &other);
-        let s = structure_following(&m, &beats, &shuffled, MUSIC_DIMS).unwrap();
+        let s = structure_following(&m, &beats, &shuffled).unwrap();
         assert!(s < 0.5 && s < r - 0.4, "{s} vs {r}");
     }
 
@@ -190,15 +203,13 @@ mod tests {
     fn too_few_bars_or_no_music_score_zero() {
         let form = [0, 1, 0];
         let (m, beats, music) = dance(&form, &form);
-        assert_eq!(
-            structure_following(&m, &beats, &music, MUSIC_DIMS).unwrap(),
-            0.0
-        );
+        assert_eq!(structure_following(&m, &beats, &music).unwrap(), 0.0);
         let (m, beats, _) = dance(&[0; 12], &[0; 12]);
         assert_eq!(
-            structure_following(&m, &beats, &[], MUSIC_DIMS).unwrap(),
+            structure_following::<[f32; MUSIC_DIMS]>(&m, &beats, &[]).unwrap(),
             0.0
         );
-        assert_eq!(structure_following(&m, &beats, &[], 0).unwrap(), 0.0);
+        let featureless = vec![Vec::<f32>::new(); 96];
+        assert_eq!(structure_following(&m, &beats, &featureless).unwrap(), 0.0);
     }
 }
